@@ -1,0 +1,172 @@
+//! Discretisation of continuous dynamics over one sampling period.
+
+use nalgebra::SVector;
+
+use crate::{Dynamics, Error, Model, Number};
+
+/// How continuous dynamics become a one-step predictor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Integrator {
+    /// Explicit Euler with `substeps` equal steps per sampling period.
+    Euler {
+        /// Steps per sampling period, at least 1.
+        substeps: usize,
+    },
+    /// The classical fourth-order Runge-Kutta method with `substeps` equal
+    /// steps per sampling period.
+    Rk4 {
+        /// Steps per sampling period, at least 1.
+        substeps: usize,
+    },
+    /// The user's function already is the predictor `x(k+1) = F(x(k), u(k))`.
+    Discrete,
+}
+
+impl Integrator {
+    /// Checks the number of substeps.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when `substeps` is zero.
+    pub fn validate(&self) -> Result<(), Error> {
+        match *self {
+            Integrator::Euler { substeps } | Integrator::Rk4 { substeps } if substeps == 0 => {
+                Err(Error::InvalidSetting {
+                    name: "substeps",
+                    value: "0".into(),
+                    reason: "an integrator needs at least one step per sampling period",
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Advances `x` over `duration` seconds with `u` held constant.
+    ///
+    /// For [`Integrator::Discrete`], `f` is the predictor itself and
+    /// `duration` is ignored.
+    pub fn integrate<D, F, const NX: usize, const NU: usize>(
+        &self,
+        f: F,
+        x: &SVector<D, NX>,
+        u: &SVector<D, NU>,
+        duration: f64,
+    ) -> SVector<D, NX>
+    where
+        D: Number,
+        F: Fn(&SVector<D, NX>, &SVector<D, NU>) -> SVector<D, NX>,
+    {
+        match *self {
+            Integrator::Discrete => f(x, u),
+            Integrator::Euler { substeps } => euler(f, x, u, duration, substeps),
+            Integrator::Rk4 { substeps } => rk4(f, x, u, duration, substeps),
+        }
+    }
+}
+
+/// Explicit Euler: `substeps` steps of `h = duration / substeps`.
+pub fn euler<D, F, const NX: usize, const NU: usize>(
+    f: F,
+    x: &SVector<D, NX>,
+    u: &SVector<D, NU>,
+    duration: f64,
+    substeps: usize,
+) -> SVector<D, NX>
+where
+    D: Number,
+    F: Fn(&SVector<D, NX>, &SVector<D, NU>) -> SVector<D, NX>,
+{
+    let n = substeps.max(1);
+    let h = D::from(duration / n as f64);
+    let mut state = *x;
+    for _ in 0..n {
+        let k = f(&state, u);
+        state += k * h;
+    }
+    state
+}
+
+/// Classical RK4: `substeps` steps of `h = duration / substeps`.
+pub fn rk4<D, F, const NX: usize, const NU: usize>(
+    f: F,
+    x: &SVector<D, NX>,
+    u: &SVector<D, NU>,
+    duration: f64,
+    substeps: usize,
+) -> SVector<D, NX>
+where
+    D: Number,
+    F: Fn(&SVector<D, NX>, &SVector<D, NU>) -> SVector<D, NX>,
+{
+    let n = substeps.max(1);
+    let hf = duration / n as f64;
+    let h = D::from(hf);
+    let half = D::from(0.5 * hf);
+    let sixth = D::from(hf / 6.0);
+    let two = D::from(2.0);
+    let mut state = *x;
+    for _ in 0..n {
+        let k1 = f(&state, u);
+        let k2 = f(&(state + k1 * half), u);
+        let k3 = f(&(state + k2 * half), u);
+        let k4 = f(&(state + k3 * h), u);
+        state += (k1 + k2 * two + k3 * two + k4) * sixth;
+    }
+    state
+}
+
+/// A [`Model`] made from [`Dynamics`] by an [`Integrator`]: the way to get a
+/// predictor by hand, without the derive.
+#[derive(Clone, Debug)]
+pub struct Discretized<F> {
+    dynamics: F,
+    integrator: Integrator,
+    sample_time: f64,
+}
+
+impl<F> Discretized<F> {
+    /// Discretises `dynamics` over `sample_time` seconds.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when the sampling time is not positive and
+    /// finite, or the integrator has no substeps.
+    pub fn new(dynamics: F, integrator: Integrator, sample_time: f64) -> Result<Self, Error> {
+        integrator.validate()?;
+        if !(sample_time.is_finite() && sample_time > 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "sample_time",
+                value: sample_time.to_string(),
+                reason: "the sampling time must be positive and finite",
+            });
+        }
+        Ok(Self {
+            dynamics,
+            integrator,
+            sample_time,
+        })
+    }
+
+    /// The continuous dynamics.
+    pub fn dynamics(&self) -> &F {
+        &self.dynamics
+    }
+
+    /// The integrator.
+    pub fn integrator(&self) -> Integrator {
+        self.integrator
+    }
+}
+
+impl<F: Dynamics<NX, NU>, const NX: usize, const NU: usize> Model<NX, NU> for Discretized<F> {
+    fn sample_time(&self) -> f64 {
+        self.sample_time
+    }
+
+    fn predict<D: Number>(&self, x: &SVector<D, NX>, u: &SVector<D, NU>) -> SVector<D, NX> {
+        self.integrator.integrate(
+            |x, u| self.dynamics.derivative(x, u),
+            x,
+            u,
+            self.sample_time,
+        )
+    }
+}

@@ -1,0 +1,94 @@
+//! Discrete-time predictors and continuous-time dynamics.
+
+use nalgebra::{SMatrix, SVector};
+use num_dual::{Derivative, DualSVec64};
+
+use crate::Number;
+
+/// A discrete-time predictor `x(k+1) = F(x(k), u(k))` over one sampling period.
+///
+/// `NX` is the number of states and `NU` the number of inputs. Most users
+/// derive this trait (`#[derive(Model)]`) from a continuous dynamics function;
+/// writing it by hand takes two methods, [`Model::sample_time`] and
+/// [`Model::predict`], and the Jacobians then come from dual numbers through
+/// the provided [`Model::linearize`].
+pub trait Model<const NX: usize, const NU: usize> {
+    /// The sampling time `T` in seconds: the period over which [`Model::predict`]
+    /// holds the input constant (zero-order hold).
+    fn sample_time(&self) -> f64;
+
+    /// One step of the predictor, generic over the number type so that the
+    /// same function gives values (`f64`) and exact derivatives (dual numbers).
+    fn predict<D: Number>(&self, x: &SVector<D, NX>, u: &SVector<D, NU>) -> SVector<D, NX>;
+
+    /// The next state and the Jacobians `A = dF/dx`, `B = dF/du` at `(x, u)`.
+    ///
+    /// The provided implementation evaluates [`Model::predict`] twice, with
+    /// dual numbers seeded over the `NX` state directions and then over the
+    /// `NU` input directions. The derive overrides it with a single pass over
+    /// all `NX + NU` directions.
+    fn linearize(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> Linearization<NX, NU> {
+        let ux = u.map(DualSVec64::<NX>::from);
+        let xx = seed_vector(x);
+        let fx = self.predict(&xx, &ux);
+        let xu = x.map(DualSVec64::<NU>::from);
+        let uu = seed_vector(u);
+        let fu = self.predict(&xu, &uu);
+        Linearization {
+            next: fx.map(|v| v.re),
+            a: jacobian_rows(&fx),
+            b: jacobian_rows(&fu),
+        }
+    }
+}
+
+/// The value and first derivatives of a predictor at one point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Linearization<const NX: usize, const NU: usize> {
+    /// `F(x, u)`.
+    pub next: SVector<f64, NX>,
+    /// `dF/dx`, `NX x NX`.
+    pub a: SMatrix<f64, NX, NX>,
+    /// `dF/du`, `NX x NU`.
+    pub b: SMatrix<f64, NX, NU>,
+}
+
+/// Continuous-time dynamics `x' = f(x, u)`, generic over the number type.
+///
+/// Used by [`crate::Discretized`] to build a [`Model`] with an integrator and by
+/// [`crate::simulate::IntegratedPlant`] to simulate the real system with finer steps.
+pub trait Dynamics<const NX: usize, const NU: usize> {
+    /// The time derivative of the state.
+    fn derivative<D: Number>(&self, x: &SVector<D, NX>, u: &SVector<D, NU>) -> SVector<D, NX>;
+}
+
+/// A vector of dual numbers whose component `i` is seeded in direction `i`.
+pub fn seed_vector<const N: usize>(x: &SVector<f64, N>) -> SVector<DualSVec64<N>, N> {
+    SVector::from_fn(|i, _| DualSVec64::<N>::from(x[i]).derivative(i))
+}
+
+/// A vector of dual numbers over `N` directions, seeded from `offset`: component
+/// `i` is seeded in direction `offset + i` (for seeding states and inputs
+/// together).
+pub fn seed_vector_at<const M: usize, const N: usize>(
+    x: &SVector<f64, M>,
+    offset: usize,
+) -> SVector<DualSVec64<N>, M> {
+    SVector::from_fn(|i, _| DualSVec64::<N>::from(x[i]).derivative(offset + i))
+}
+
+/// The derivative of each component of `f` (rows) in each of the `N` seeded
+/// directions (columns).
+pub fn jacobian_rows<const M: usize, const N: usize>(
+    f: &SVector<DualSVec64<N>, M>,
+) -> SMatrix<f64, M, N> {
+    let mut jac = SMatrix::<f64, M, N>::zeros();
+    for (i, fi) in f.iter().enumerate() {
+        if let Derivative(Some(eps)) = &fi.eps {
+            for j in 0..N {
+                jac[(i, j)] = eps[j];
+            }
+        }
+    }
+    jac
+}

@@ -1,0 +1,291 @@
+//! Solver and controller settings.
+
+use std::time::Duration;
+
+use nalgebra::SVector;
+
+use crate::Error;
+
+/// How the optimal control problem becomes a nonlinear program.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Formulation {
+    /// Condensed single shooting: the decision variables are the `Nc * nu`
+    /// free inputs; states are functions of them (the paper's formulation).
+    #[default]
+    SingleShooting,
+}
+
+/// The quadratic model of the cost that each SQP iteration minimises.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[non_exhaustive]
+pub enum HessianApproximation {
+    /// The exact Hessian of the cost with respect to states and inputs (second
+    /// order dual numbers), chained through the exact first-order
+    /// sensitivities of the dynamics (generalised Gauss-Newton: the dynamics'
+    /// curvature is left out), then made positive definite by clipping its
+    /// eigenvalues at `regularization`.
+    #[default]
+    Exact,
+    /// `J^T J` of the cost's residuals ([`crate::Cost::residuals`]); needs a
+    /// cost with a least-squares form.
+    GaussNewton,
+    /// A damped (Powell) BFGS update of the condensed Hessian, started from
+    /// the exact one at each control step.
+    DampedBfgs,
+}
+
+/// How many SQP iterations a control step takes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum IterationMode {
+    /// Iterate until the KKT tolerance, the iteration cap or the time budget.
+    #[default]
+    Sqp,
+    /// Real-time iteration: one SQP iteration per control step, warm-started
+    /// from the shifted last solution.
+    RealTimeIteration,
+}
+
+/// Whether constraints may be violated at a price.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Softening {
+    /// Constraints must hold; a QP that cannot satisfy them fails.
+    Hard,
+    /// Each violation is a slack variable `s >= 0` charged `penalty * s` in
+    /// the objective (an exact L1 penalty: with a penalty above the
+    /// constraint's multiplier, the soft problem has the hard one's solution
+    /// whenever that one is feasible).
+    Soft {
+        /// The price per unit of violation, positive.
+        penalty: f64,
+    },
+}
+
+impl Default for Softening {
+    fn default() -> Self {
+        Softening::Soft { penalty: 1.0e4 }
+    }
+}
+
+/// Settings of the controller and its SQP solver.
+///
+/// A plain struct with public fields and a [`Default`]; the builder validates
+/// it ([`Settings::validate`]) and refuses invalid values with an error that
+/// names them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// Prediction horizon `Np`, in samples (at least 1).
+    pub prediction_horizon: usize,
+    /// Control horizon `Nc <= Np`: the number of free inputs; inputs after
+    /// the first `Nc` are held at the last free one (move blocking).
+    pub control_horizon: usize,
+    /// Single or multiple shooting.
+    pub formulation: Formulation,
+    /// The Hessian approximation.
+    pub hessian: HessianApproximation,
+    /// Full SQP or real-time iteration.
+    pub mode: IterationMode,
+    /// The cap on SQP iterations per control step (at least 1).
+    pub max_iterations: usize,
+    /// Stop when the KKT residual (the infinity norm of the gradient of the
+    /// Lagrangian, and of the constraint violation) is below this.
+    pub kkt_tolerance: f64,
+    /// Also stop when the step has used this much time (checked between
+    /// iterations).
+    pub time_budget: Option<Duration>,
+    /// The smallest eigenvalue allowed in the Hessian model (Levenberg-Marquardt
+    /// style regularisation), positive.
+    pub regularization: f64,
+    /// Softening of the nonlinear stage constraints.
+    pub constraint_softening: Softening,
+    /// Softening of the state bounds.
+    pub state_bound_softening: Softening,
+    /// Armijo constant of the line search, in (0, 0.5).
+    pub armijo: f64,
+    /// The smallest line-search step before the iteration gives up, in (0, 1).
+    pub min_step: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            prediction_horizon: 10,
+            control_horizon: 10,
+            formulation: Formulation::default(),
+            hessian: HessianApproximation::default(),
+            mode: IterationMode::default(),
+            max_iterations: 20,
+            kkt_tolerance: 1.0e-6,
+            time_budget: None,
+            regularization: 1.0e-6,
+            constraint_softening: Softening::default(),
+            state_bound_softening: Softening::default(),
+            armijo: 1.0e-4,
+            min_step: 1.0e-3,
+        }
+    }
+}
+
+fn invalid(name: &'static str, value: impl ToString, reason: &'static str) -> Error {
+    Error::InvalidSetting {
+        name,
+        value: value.to_string(),
+        reason,
+    }
+}
+
+impl Settings {
+    /// Default settings with the given horizons.
+    pub fn with_horizons(prediction_horizon: usize, control_horizon: usize) -> Self {
+        Self {
+            prediction_horizon,
+            control_horizon,
+            ..Self::default()
+        }
+    }
+
+    /// Checks every setting.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] naming the first setting out of its domain.
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.prediction_horizon == 0 {
+            return Err(invalid(
+                "prediction_horizon",
+                0,
+                "the prediction horizon must be at least 1",
+            ));
+        }
+        if self.control_horizon == 0 {
+            return Err(invalid(
+                "control_horizon",
+                0,
+                "the control horizon must be at least 1",
+            ));
+        }
+        if self.control_horizon > self.prediction_horizon {
+            return Err(Error::InvalidSetting {
+                name: "control_horizon",
+                value: format!(
+                    "{} (prediction_horizon = {})",
+                    self.control_horizon, self.prediction_horizon
+                ),
+                reason: "the control horizon cannot exceed the prediction horizon",
+            });
+        }
+        if self.max_iterations == 0 {
+            return Err(invalid(
+                "max_iterations",
+                0,
+                "at least one SQP iteration is needed",
+            ));
+        }
+        if !(self.kkt_tolerance.is_finite() && self.kkt_tolerance > 0.0) {
+            return Err(invalid(
+                "kkt_tolerance",
+                self.kkt_tolerance,
+                "the tolerance must be positive and finite",
+            ));
+        }
+        if !(self.regularization.is_finite() && self.regularization > 0.0) {
+            return Err(invalid(
+                "regularization",
+                self.regularization,
+                "the regularisation must be positive and finite",
+            ));
+        }
+        for (name, s) in [
+            ("constraint_softening", self.constraint_softening),
+            ("state_bound_softening", self.state_bound_softening),
+        ] {
+            if let Softening::Soft { penalty } = s
+                && !(penalty.is_finite() && penalty > 0.0)
+            {
+                return Err(invalid(name, penalty, "the penalty must be positive and finite"));
+            }
+        }
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return Err(invalid("armijo", self.armijo, "must lie in (0, 0.5)"));
+        }
+        if !(self.min_step > 0.0 && self.min_step < 1.0) {
+            return Err(invalid("min_step", self.min_step, "must lie in (0, 1)"));
+        }
+        if let Some(b) = self.time_budget
+            && b.is_zero()
+        {
+            return Err(invalid("time_budget", "0 s", "the time budget must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Lower and upper bounds on a vector; infinite entries are unbounded.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds<const N: usize> {
+    lower: SVector<f64, N>,
+    upper: SVector<f64, N>,
+}
+
+impl<const N: usize> Bounds<N> {
+    /// No bounds.
+    pub fn unbounded() -> Self {
+        Self {
+            lower: SVector::repeat(f64::NEG_INFINITY),
+            upper: SVector::repeat(f64::INFINITY),
+        }
+    }
+
+    /// `lower <= v <= upper`, component-wise.
+    ///
+    /// # Errors
+    /// [`Error::InvalidBounds`] when a lower bound exceeds its upper bound,
+    /// [`Error::NanBound`] when a bound is NaN.
+    pub fn new(
+        kind: &'static str,
+        lower: SVector<f64, N>,
+        upper: SVector<f64, N>,
+    ) -> Result<Self, Error> {
+        for i in 0..N {
+            if lower[i].is_nan() || upper[i].is_nan() {
+                return Err(Error::NanBound { kind, index: i });
+            }
+            if lower[i] > upper[i] {
+                return Err(Error::InvalidBounds {
+                    kind,
+                    index: i,
+                    lower: lower[i],
+                    upper: upper[i],
+                });
+            }
+        }
+        Ok(Self { lower, upper })
+    }
+
+    /// `-limit <= v <= limit` for every component.
+    ///
+    /// # Errors
+    /// As [`Bounds::new`]; a negative limit is a lower bound above its upper.
+    pub fn symmetric(kind: &'static str, limit: SVector<f64, N>) -> Result<Self, Error> {
+        Self::new(kind, -limit, limit)
+    }
+
+    /// The lower bounds.
+    pub fn lower(&self) -> &SVector<f64, N> {
+        &self.lower
+    }
+
+    /// The upper bounds.
+    pub fn upper(&self) -> &SVector<f64, N> {
+        &self.upper
+    }
+
+    /// `v` clamped into the bounds.
+    pub fn clamp(&self, v: &SVector<f64, N>) -> SVector<f64, N> {
+        SVector::from_fn(|i, _| v[i].clamp(self.lower[i], self.upper[i]))
+    }
+
+    /// Whether `v` lies within the bounds.
+    pub fn contains(&self, v: &SVector<f64, N>) -> bool {
+        (0..N).all(|i| v[i] >= self.lower[i] && v[i] <= self.upper[i])
+    }
+}

@@ -1,0 +1,1 @@
+//! The servo arm (written in its own issue).
