@@ -4,20 +4,28 @@
 #![warn(missing_docs)]
 
 mod constraint;
+mod controller;
 mod cost;
+mod dense;
 mod error;
 mod integrator;
 mod model;
 mod number;
+mod qp;
+mod report;
 mod scheduler;
 mod settings;
+mod shooting;
+pub mod simulate;
 
 pub use constraint::{Constraint, NoConstraints};
+pub use controller::{Controller, ControllerBuilder, Step};
 pub use cost::Cost;
 pub use error::Error;
 pub use integrator::{Discretized, Integrator, euler, rk4};
 pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at};
 pub use number::Number;
+pub use report::{QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use settings::{Bounds, Formulation, HessianApproximation, IterationMode, Settings, Softening};
 

@@ -1,0 +1,343 @@
+//! The receding-horizon controller: builder, step, warm start, fallback.
+
+use std::time::Instant;
+
+use nalgebra::SVector;
+
+use crate::report::Report;
+use crate::scheduler::SchedulerContext;
+use crate::shooting::SingleShooting;
+use crate::{
+    Bounds, Constraint, Cost, Error, HessianApproximation, Model, NoConstraints, Settings,
+    WeightScheduler,
+};
+
+/// Assembles a [`Controller`]: the model, the cost and the weight scheduler
+/// are required; settings, bounds and constraints are optional.
+#[must_use]
+pub struct ControllerBuilder<const NX: usize, const NU: usize, M, C, S, G = NoConstraints> {
+    model: M,
+    cost: C,
+    scheduler: S,
+    constraints: G,
+    settings: Settings,
+    input_bounds: Bounds<NU>,
+    state_bounds: Bounds<NX>,
+    initial_input: SVector<f64, NU>,
+}
+
+impl<const NX: usize, const NU: usize, M, C, S, G> ControllerBuilder<NX, NU, M, C, S, G>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU>,
+{
+    /// The solver's settings (horizons, Hessian, iteration limits, ...).
+    pub fn settings(mut self, settings: Settings) -> Self {
+        self.settings = settings;
+        self
+    }
+
+    /// Bounds on every input of the horizon (hard: the QP never leaves them).
+    pub fn input_bounds(mut self, bounds: Bounds<NU>) -> Self {
+        self.input_bounds = bounds;
+        self
+    }
+
+    /// Bounds on every predicted state `x_1..x_Np`, softened as
+    /// [`Settings::state_bound_softening`] says.
+    pub fn state_bounds(mut self, bounds: Bounds<NX>) -> Self {
+        self.state_bounds = bounds;
+        self
+    }
+
+    /// Nonlinear stage constraints `g_j <= 0`.
+    pub fn constraints<G2: Constraint<NX, NU>>(
+        self,
+        constraints: G2,
+    ) -> ControllerBuilder<NX, NU, M, C, S, G2> {
+        ControllerBuilder {
+            model: self.model,
+            cost: self.cost,
+            scheduler: self.scheduler,
+            constraints,
+            settings: self.settings,
+            input_bounds: self.input_bounds,
+            state_bounds: self.state_bounds,
+            initial_input: self.initial_input,
+        }
+    }
+
+    /// The input the first step's plan starts from (default zero, clamped to
+    /// the input bounds).
+    pub fn initial_input(mut self, input: SVector<f64, NU>) -> Self {
+        self.initial_input = input;
+        self
+    }
+
+    /// Validates everything and allocates the solver's workspace.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a setting out of its domain (including a
+    /// non-positive sampling time of the model, or Gauss-Newton with a cost
+    /// that has no residuals), [`Error::NonFinite`] for a non-finite initial
+    /// input.
+    pub fn build(self) -> Result<Controller<NX, NU, M, C, S, G>, Error> {
+        self.settings.validate()?;
+        let dt = self.model.sample_time();
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::InvalidSetting {
+                name: "sample_time",
+                value: dt.to_string(),
+                reason: "the model's sampling time must be positive and finite",
+            });
+        }
+        if self.settings.hessian == HessianApproximation::GaussNewton
+            && self.cost.residual_count() == 0
+        {
+            return Err(Error::InvalidSetting {
+                name: "hessian",
+                value: "GaussNewton".into(),
+                reason: "the cost has no least-squares residuals (Cost::residual_count is 0)",
+            });
+        }
+        if let Some(i) = self.initial_input.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "initial input",
+                index: i,
+                value: self.initial_input[i],
+            });
+        }
+        let shooting = SingleShooting::new(
+            &self.settings,
+            &self.input_bounds,
+            &self.state_bounds,
+            self.constraints.count(),
+            self.cost.residual_count(),
+            self.input_bounds.clamp(&self.initial_input),
+        );
+        Ok(Controller {
+            model: self.model,
+            cost: self.cost,
+            scheduler: self.scheduler,
+            constraints: self.constraints,
+            settings: self.settings,
+            input_bounds: self.input_bounds,
+            state_bounds: self.state_bounds,
+            shooting,
+            weights: None,
+            step_count: 0,
+            last_input: None,
+            sample_time: dt,
+        })
+    }
+}
+
+/// A nonlinear model predictive controller.
+///
+/// Built by [`Controller::builder`]; each [`Controller::step`] measures, asks
+/// the scheduler for weights, optimises the plan over the horizon by SQP
+/// (warm-started from the last plan, shifted by one sample), and returns the
+/// first input.
+pub struct Controller<const NX: usize, const NU: usize, M, C, S, G = NoConstraints>
+where
+    C: Cost<NX, NU>,
+{
+    model: M,
+    cost: C,
+    scheduler: S,
+    constraints: G,
+    settings: Settings,
+    input_bounds: Bounds<NU>,
+    state_bounds: Bounds<NX>,
+    shooting: SingleShooting<NX, NU>,
+    weights: Option<C::Weights>,
+    step_count: usize,
+    last_input: Option<SVector<f64, NU>>,
+    sample_time: f64,
+}
+
+/// The result of one control step. Borrowed from the controller, so that a
+/// step allocates nothing.
+#[derive(Debug)]
+pub struct Step<'a, const NX: usize, const NU: usize, W> {
+    /// The input to apply now, always within the input bounds.
+    pub input: SVector<f64, NU>,
+    /// The predicted states `x_1..x_Np` under the returned plan.
+    pub predicted_states: &'a [SVector<f64, NX>],
+    /// The planned inputs `u_0..u_{Np-1}` (held after the control horizon).
+    pub predicted_inputs: &'a [SVector<f64, NU>],
+    /// The weights the scheduler chose for this step.
+    pub weights: &'a W,
+    /// How the solve went.
+    pub report: Report,
+}
+
+impl<const NX: usize, const NU: usize, M, C, S> Controller<NX, NU, M, C, S, NoConstraints>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+{
+    /// Starts building a controller for `model` minimising `cost` with
+    /// weights from `scheduler` (use [`crate::Fixed`] for constant weights).
+    pub fn builder(
+        model: M,
+        cost: C,
+        scheduler: S,
+    ) -> ControllerBuilder<NX, NU, M, C, S, NoConstraints> {
+        ControllerBuilder {
+            model,
+            cost,
+            scheduler,
+            constraints: NoConstraints,
+            settings: Settings::default(),
+            input_bounds: Bounds::unbounded(),
+            state_bounds: Bounds::unbounded(),
+            initial_input: SVector::zeros(),
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize, M, C, S, G> Controller<NX, NU, M, C, S, G>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU>,
+{
+    /// One control step at time `t` (seconds) from the measured state `x`.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] when `t` or a component of `x` is NaN or
+    /// infinite; [`Error::Scheduler`] when the scheduler fails. A solver that
+    /// does not converge is not an error: see [`Report::status`].
+    pub fn step(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+    ) -> Result<Step<'_, NX, NU, C::Weights>, Error> {
+        let start = Instant::now();
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time",
+                index: 0,
+                value: t,
+            });
+        }
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "state",
+                index: i,
+                value: x[i],
+            });
+        }
+        let context = SchedulerContext {
+            step: self.step_count,
+            time: t,
+            state: x,
+            last_input: self.last_input.as_ref(),
+            last_prediction: self.shooting.last_prediction(),
+        };
+        let weights = self
+            .scheduler
+            .weights(&context)
+            .map_err(Error::Scheduler)?;
+        let weights = self.weights.insert(weights);
+        let mut report = self.shooting.solve(
+            &self.model,
+            &self.cost,
+            &self.constraints,
+            weights,
+            &self.settings,
+            &self.input_bounds,
+            &self.state_bounds,
+            t,
+            self.sample_time,
+            x,
+            start,
+        );
+        let input = self.input_bounds.clamp(&self.shooting.first_input());
+        self.step_count += 1;
+        self.last_input = Some(input);
+        report.solve_time = start.elapsed();
+        Ok(Step {
+            input,
+            predicted_states: self.shooting.predicted_states(),
+            predicted_inputs: self.shooting.predicted_inputs(),
+            weights,
+            report,
+        })
+    }
+
+    /// [`Controller::step`] with the state as a slice, for callers whose
+    /// measurements are not statically sized.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`] when `x.len() != NX`, then as [`Controller::step`].
+    pub fn step_slice(
+        &mut self,
+        t: f64,
+        x: &[f64],
+    ) -> Result<Step<'_, NX, NU, C::Weights>, Error> {
+        if x.len() != NX {
+            return Err(Error::Dimension {
+                what: "state",
+                expected: NX,
+                actual: x.len(),
+            });
+        }
+        let x = SVector::<f64, NX>::from_column_slice(x);
+        self.step(t, &x)
+    }
+
+    /// Forgets the warm start: the next step starts from `input` held over
+    /// the horizon (clamped to the bounds).
+    pub fn reset(&mut self, input: SVector<f64, NU>) {
+        self.shooting.reset(self.input_bounds.clamp(&input));
+        self.last_input = None;
+        self.step_count = 0;
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The cost.
+    pub fn cost(&self) -> &C {
+        &self.cost
+    }
+
+    /// The scheduler.
+    pub fn scheduler(&self) -> &S {
+        &self.scheduler
+    }
+
+    /// The constraints.
+    pub fn constraints(&self) -> &G {
+        &self.constraints
+    }
+
+    /// The input bounds.
+    pub fn input_bounds(&self) -> &Bounds<NU> {
+        &self.input_bounds
+    }
+
+    /// The state bounds.
+    pub fn state_bounds(&self) -> &Bounds<NX> {
+        &self.state_bounds
+    }
+
+    /// The number of structural non-zeros of the QP's Hessian and constraint
+    /// matrices: fixed when the controller is built, whatever the steps do.
+    pub fn qp_pattern_sizes(&self) -> (usize, usize) {
+        self.shooting.qp_pattern_sizes()
+    }
+}

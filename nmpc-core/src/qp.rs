@@ -1,0 +1,268 @@
+//! The QP inside each SQP iteration: dense data, solved by Clarabel with its
+//! sparsity built once and only values updated afterwards.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// A convex QP `min 1/2 z'Hz + q'z  s.t.  Az <= b`, stored densely
+/// (column-major) with a structural pattern that never changes.
+#[derive(Clone, Debug)]
+pub(crate) struct DenseQp {
+    pub n: usize,
+    pub m: usize,
+    /// `n x n`, symmetric, column-major.
+    pub h: Vec<f64>,
+    pub q: Vec<f64>,
+    /// `m x n`, column-major.
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+}
+
+impl DenseQp {
+    pub fn new(n: usize, m: usize) -> Self {
+        Self {
+            n,
+            m,
+            h: vec![0.0; n * n],
+            q: vec![0.0; n],
+            a: vec![0.0; m * n],
+            b: vec![0.0; m],
+        }
+    }
+
+    #[inline]
+    pub fn a_mut(&mut self, row: usize, col: usize) -> &mut f64 {
+        &mut self.a[col * self.m + row]
+    }
+}
+
+/// Why a QP gave no usable solution.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum QpFailure {
+    /// The linearised constraints admit no solution.
+    Infeasible,
+    /// Clarabel stopped at its iteration or time limit.
+    NotConverged,
+    /// Clarabel reported a numerical error or no progress.
+    Numerical,
+    /// The QP's data contained NaN or infinite values.
+    NonFiniteData,
+    /// The Hessian could not be factorised.
+    Factorisation,
+}
+
+impl core::fmt::Display for QpFailure {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            QpFailure::Infeasible => "the linearised constraints are infeasible",
+            QpFailure::NotConverged => "the QP solver reached its iteration limit",
+            QpFailure::Numerical => "the QP solver reported a numerical error",
+            QpFailure::NonFiniteData => "the QP data is not finite",
+            QpFailure::Factorisation => "the Hessian is not positive definite",
+        })
+    }
+}
+
+/// Solves [`DenseQp`]s of one fixed shape.
+pub(crate) struct QpSolver {
+    n: usize,
+    m: usize,
+    p: CscMatrix<f64>,
+    p_index: Vec<usize>,
+    a: CscMatrix<f64>,
+    a_index: Vec<usize>,
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    /// The primal solution.
+    pub x: Vec<f64>,
+    /// The multipliers of `Az <= b` (non-negative).
+    pub z: Vec<f64>,
+    /// Cholesky scratch for the unconstrained case.
+    chol: Vec<f64>,
+    /// Clarabel's iterations at the last solve.
+    pub iterations: u32,
+}
+
+impl QpSolver {
+    /// `h_pattern(i, j)` (for `i <= j`) and `a_pattern(row, col)` say which
+    /// entries may ever be non-zero; the pattern is fixed from here on.
+    pub fn new(
+        n: usize,
+        m: usize,
+        h_pattern: impl Fn(usize, usize) -> bool,
+        a_pattern: impl Fn(usize, usize) -> bool,
+    ) -> Self {
+        let (p, p_index) = csc_from_pattern(n, n, |i, j| i <= j && h_pattern(i, j));
+        let (a, a_index) = csc_from_pattern(m, n, a_pattern);
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            presolve_enable: false,
+            max_iter: 100,
+            ..DefaultSettings::default()
+        };
+        Self {
+            n,
+            m,
+            p,
+            p_index,
+            a,
+            a_index,
+            cones: vec![SupportedConeT::NonnegativeConeT(m)],
+            settings,
+            solver: None,
+            x: vec![0.0; n],
+            z: vec![0.0; m],
+            chol: vec![0.0; n * n],
+            iterations: 0,
+        }
+    }
+
+    /// The number of structural non-zeros of `P` and `A` (fixed for the
+    /// solver's life).
+    pub fn pattern_sizes(&self) -> (usize, usize) {
+        (self.p.nzval.len(), self.a.nzval.len())
+    }
+
+    pub fn solve(&mut self, qp: &DenseQp) -> Result<(), QpFailure> {
+        debug_assert_eq!((qp.n, qp.m), (self.n, self.m));
+        if !(qp.h.iter().chain(&qp.q).chain(&qp.a).chain(&qp.b)).all(|v| v.is_finite()) {
+            return Err(QpFailure::NonFiniteData);
+        }
+        if self.m == 0 {
+            return self.solve_unconstrained(qp);
+        }
+        for (v, &k) in self.p.nzval.iter_mut().zip(&self.p_index) {
+            *v = qp.h[k];
+        }
+        for (v, &k) in self.a.nzval.iter_mut().zip(&self.a_index) {
+            *v = qp.a[k];
+        }
+        let updated = match self.solver.as_mut() {
+            Some(s) => s
+                .update_P(&self.p.nzval)
+                .and_then(|_| s.update_A(&self.a.nzval))
+                .and_then(|_| s.update_q(&qp.q))
+                .and_then(|_| s.update_b(&qp.b))
+                .is_ok(),
+            None => false,
+        };
+        if !updated {
+            match DefaultSolver::new(
+                &self.p,
+                &qp.q,
+                &self.a,
+                &qp.b,
+                &self.cones,
+                self.settings.clone(),
+            ) {
+                Ok(s) => self.solver = Some(s),
+                Err(_) => return Err(QpFailure::Numerical),
+            }
+        }
+        let solver = self.solver.as_mut().expect("solver was just built");
+        solver.solve();
+        let sol = &solver.solution;
+        self.iterations = sol.iterations;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                self.x.copy_from_slice(&sol.x);
+                self.z.copy_from_slice(&sol.z);
+                if self.x.iter().chain(&self.z).all(|v| v.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(QpFailure::Numerical)
+                }
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                Err(QpFailure::Infeasible)
+            }
+            SolverStatus::MaxIterations | SolverStatus::MaxTime => Err(QpFailure::NotConverged),
+            _ => Err(QpFailure::Numerical),
+        }
+    }
+
+    /// Without constraints the QP is the linear system `H z = -q`.
+    fn solve_unconstrained(&mut self, qp: &DenseQp) -> Result<(), QpFailure> {
+        self.chol.copy_from_slice(&qp.h);
+        if !cholesky_in_place(&mut self.chol, self.n) {
+            return Err(QpFailure::Factorisation);
+        }
+        for (x, q) in self.x.iter_mut().zip(&qp.q) {
+            *x = -q;
+        }
+        cholesky_solve(&self.chol, self.n, &mut self.x);
+        self.iterations = 0;
+        Ok(())
+    }
+}
+
+/// A CSC matrix holding every entry the pattern allows (explicit zeros
+/// included, so that later value updates keep the same structure), and for
+/// each stored entry its index in a dense column-major array.
+fn csc_from_pattern(
+    rows: usize,
+    cols: usize,
+    pattern: impl Fn(usize, usize) -> bool,
+) -> (CscMatrix<f64>, Vec<usize>) {
+    let mut colptr = Vec::with_capacity(cols + 1);
+    let mut rowval = Vec::new();
+    let mut index = Vec::new();
+    colptr.push(0);
+    for j in 0..cols {
+        for i in 0..rows {
+            if pattern(i, j) {
+                rowval.push(i);
+                index.push(j * rows + i);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    let nzval = vec![0.0; rowval.len()];
+    (CscMatrix::new(rows, cols, colptr, rowval, nzval), index)
+}
+
+/// Lower Cholesky factor of a symmetric positive definite column-major
+/// matrix, in place. Returns false when a pivot is not positive.
+pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[k * n + j] * a[k * n + j];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in (j + 1)..n {
+            let mut s = a[j * n + i];
+            for k in 0..j {
+                s -= a[k * n + i] * a[k * n + j];
+            }
+            a[j * n + i] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L L' x = b` in place with the factor from [`cholesky_in_place`].
+pub(crate) fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
+    for i in 0..n {
+        let mut s = x[i];
+        for k in 0..i {
+            s -= l[k * n + i] * x[k];
+        }
+        x[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = x[i];
+        for k in (i + 1)..n {
+            s -= l[i * n + k] * x[k];
+        }
+        x[i] = s / l[i * n + i];
+    }
+}

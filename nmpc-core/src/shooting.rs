@@ -1,0 +1,1016 @@
+//! Condensed single shooting: the decision variables are the `Nc * nu` free
+//! inputs, the states follow from the model, and each SQP iteration solves one
+//! dense QP in the input increments.
+//!
+//! A multiple-shooting formulation would sit beside this type with the same
+//! `solve` contract, keeping states as variables and the QP sparse.
+
+use std::time::Instant;
+
+use nalgebra::{SMatrix, SVector};
+use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
+
+use crate::dense::clip_eigenvalues;
+use crate::model::seed_vector;
+use crate::qp::{DenseQp, QpSolver};
+use crate::report::{Report, Status};
+use crate::{
+    Bounds, Constraint, Cost, HessianApproximation, IterationMode, Model, Settings, Softening,
+};
+
+/// Which side of a bound a QP row encodes.
+#[derive(Clone, Copy, Debug)]
+struct BoundRow {
+    component: usize,
+    upper: bool,
+}
+
+pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
+    np: usize,
+    nc: usize,
+    /// Free input variables, `Nc * NU`.
+    nuf: usize,
+    ng: usize,
+    nr: usize,
+    input_rows: Vec<(usize, bool)>,
+    state_rows: Vec<BoundRow>,
+    g_slack: Option<usize>,
+    x_slack: Option<usize>,
+    nvar: usize,
+    row_g: usize,
+    row_x: usize,
+    row_s: usize,
+
+    u: Vec<f64>,
+    u_trial: Vec<f64>,
+    xs: Vec<SVector<f64, NX>>,
+    us: Vec<SVector<f64, NU>>,
+    a: Vec<SMatrix<f64, NX, NX>>,
+    b: Vec<SMatrix<f64, NX, NU>>,
+    /// `S_j = dx_j/dU` for `j = 1..Np`, each `NX x nuf`, column-major.
+    sens: Vec<f64>,
+    grad: Vec<f64>,
+    hess: Vec<f64>,
+    bfgs: Vec<f64>,
+    lag_prev: Vec<f64>,
+    u_prev: Vec<f64>,
+    tmp: Vec<f64>,
+    work: Vec<f64>,
+    g_val: Vec<f64>,
+    g_jac: Vec<f64>,
+    gx: Vec<DualSVec64<NX>>,
+    gu: Vec<DualSVec64<NU>>,
+    gf: Vec<f64>,
+    rx: Vec<DualSVec64<NX>>,
+    ru: Vec<DualSVec64<NU>>,
+    rf: Vec<f64>,
+    qp: DenseQp,
+    solver: QpSolver,
+    pred_x: Vec<SVector<f64, NX>>,
+    pred_u: Vec<SVector<f64, NU>>,
+    has_prediction: bool,
+    shift_pending: bool,
+}
+
+/// The merit function's parts at one point.
+#[derive(Clone, Copy, Debug)]
+struct Merit {
+    objective: f64,
+    g_violation: f64,
+    x_violation: f64,
+    max_violation: f64,
+}
+
+impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
+    pub fn new(
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        ng: usize,
+        nr: usize,
+        initial_input: SVector<f64, NU>,
+    ) -> Self {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nuf = nc * NU;
+        let mut input_rows = Vec::new();
+        for blk in 0..nc {
+            for i in 0..NU {
+                if input_bounds.lower()[i].is_finite() {
+                    input_rows.push((blk * NU + i, false));
+                }
+                if input_bounds.upper()[i].is_finite() {
+                    input_rows.push((blk * NU + i, true));
+                }
+            }
+        }
+        let mut state_rows = Vec::new();
+        for i in 0..NX {
+            if state_bounds.lower()[i].is_finite() {
+                state_rows.push(BoundRow {
+                    component: i,
+                    upper: false,
+                });
+            }
+            if state_bounds.upper()[i].is_finite() {
+                state_rows.push(BoundRow {
+                    component: i,
+                    upper: true,
+                });
+            }
+        }
+        let mut nvar = nuf;
+        let g_slack = match settings.constraint_softening {
+            Softening::Soft { .. } if ng > 0 => {
+                nvar += np;
+                Some(nvar - np)
+            }
+            _ => None,
+        };
+        let x_slack = match settings.state_bound_softening {
+            Softening::Soft { .. } if !state_rows.is_empty() => {
+                nvar += np;
+                Some(nvar - np)
+            }
+            _ => None,
+        };
+        let row_g = input_rows.len();
+        let row_x = row_g + np * ng;
+        let row_s = row_x + np * state_rows.len();
+        let m = row_s + (nvar - nuf);
+
+        let ncols = |j: usize| j.min(nc) * NU;
+        let ir = input_rows.clone();
+        let sr_len = state_rows.len();
+        let a_pattern = move |row: usize, col: usize| -> bool {
+            if row < row_g {
+                ir[row].0 == col
+            } else if row < row_x {
+                let j = (row - row_g) / ng + 1;
+                col < ncols(j) || g_slack.is_some_and(|s| col == s + j - 1)
+            } else if row < row_s {
+                let j = (row - row_x) / sr_len + 1;
+                col < ncols(j) || x_slack.is_some_and(|s| col == s + j - 1)
+            } else {
+                col == nuf + (row - row_s)
+            }
+        };
+        let solver = QpSolver::new(nvar, m, |i, j| i < nuf && j < nuf, a_pattern);
+
+        let mut u = vec![0.0; nuf];
+        for blk in 0..nc {
+            u[blk * NU..(blk + 1) * NU].copy_from_slice(initial_input.as_slice());
+        }
+        Self {
+            np,
+            nc,
+            nuf,
+            ng,
+            nr,
+            input_rows,
+            state_rows,
+            g_slack,
+            x_slack,
+            nvar,
+            row_g,
+            row_x,
+            row_s,
+            u_trial: u.clone(),
+            u,
+            xs: vec![SVector::zeros(); np + 1],
+            us: vec![SVector::zeros(); np],
+            a: vec![SMatrix::zeros(); np],
+            b: vec![SMatrix::zeros(); np],
+            sens: vec![0.0; np * NX * nuf],
+            grad: vec![0.0; nuf],
+            hess: vec![0.0; nuf * nuf],
+            bfgs: vec![0.0; nuf * nuf],
+            lag_prev: vec![0.0; nuf],
+            u_prev: vec![0.0; nuf],
+            tmp: vec![0.0; NX.max(nr) * nuf],
+            work: vec![0.0; 2 * nuf * nuf + nuf],
+            g_val: vec![0.0; np * ng],
+            g_jac: vec![0.0; np * ng * nuf],
+            gx: vec![DualSVec64::from(0.0); ng],
+            gu: vec![DualSVec64::from(0.0); ng],
+            gf: vec![0.0; ng],
+            rx: vec![DualSVec64::from(0.0); nr],
+            ru: vec![DualSVec64::from(0.0); nr],
+            rf: vec![0.0; nr],
+            qp: DenseQp::new(nvar, m),
+            solver,
+            pred_x: vec![SVector::zeros(); np],
+            pred_u: vec![SVector::zeros(); np],
+            has_prediction: false,
+            shift_pending: false,
+        }
+    }
+
+    pub fn qp_pattern_sizes(&self) -> (usize, usize) {
+        self.solver.pattern_sizes()
+    }
+
+    pub fn last_prediction(&self) -> &[SVector<f64, NX>] {
+        if self.has_prediction { &self.pred_x } else { &[] }
+    }
+
+    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        &self.pred_x
+    }
+
+    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
+        &self.pred_u
+    }
+
+    pub fn first_input(&self) -> SVector<f64, NU> {
+        SVector::from_column_slice(&self.u[..NU])
+    }
+
+    pub fn reset(&mut self, input: SVector<f64, NU>) {
+        for blk in 0..self.nc {
+            self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
+        }
+        self.has_prediction = false;
+        self.shift_pending = false;
+    }
+
+    #[inline]
+    fn block(&self, stage_input: usize) -> usize {
+        stage_input.min(self.nc - 1)
+    }
+
+    /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
+    fn rollout<M: Model<NX, NU>>(
+        &mut self,
+        model: &M,
+        x0: &SVector<f64, NX>,
+        trial: bool,
+    ) -> bool {
+        self.xs[0] = *x0;
+        for i in 0..self.np {
+            let off = self.block(i) * NU;
+            let src = if trial { &self.u_trial } else { &self.u };
+            let ui = SVector::<f64, NU>::from_column_slice(&src[off..off + NU]);
+            self.us[i] = ui;
+            self.xs[i + 1] = model.predict(&self.xs[i], &ui);
+            if !self.xs[i + 1].iter().all(|v| v.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Objective and violations along the current rollout.
+    #[allow(clippy::too_many_arguments)]
+    fn merit<C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+    ) -> Merit {
+        let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
+        let mut objective = 0.0;
+        let mut g_violation = 0.0;
+        let mut x_violation = 0.0;
+        let mut max_violation: f64 = 0.0;
+        for j in 1..=self.np {
+            let t = t0 + j as f64 * dt;
+            let (x, u) = (&self.xs[j], &self.us[j - 1]);
+            if gauss_newton {
+                cost.residuals(j, t, x, u, w, &mut self.rf);
+                objective += 0.5 * self.rf.iter().map(|r| r * r).sum::<f64>();
+            } else {
+                objective += cost.stage(j, t, x, u, w);
+            }
+            if j == self.np {
+                objective += cost.terminal(t, x, w);
+            }
+            if self.ng > 0 {
+                constraints.evaluate(j, t, x, u, &mut self.gf);
+                let v = self.gf.iter().fold(0.0f64, |m, &g| m.max(g));
+                g_violation += v;
+                max_violation = max_violation.max(v);
+            }
+            let mut v: f64 = 0.0;
+            for r in &self.state_rows {
+                let xi = x[r.component];
+                v = v.max(if r.upper {
+                    xi - state_bounds.upper()[r.component]
+                } else {
+                    state_bounds.lower()[r.component] - xi
+                });
+            }
+            x_violation += v;
+            max_violation = max_violation.max(v);
+        }
+        Merit {
+            objective,
+            g_violation,
+            x_violation,
+            max_violation,
+        }
+    }
+
+    fn merit_value(m: &Merit, g_pen: f64, x_pen: f64) -> f64 {
+        m.objective + g_pen * m.g_violation + x_pen * m.x_violation
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve<M, C, G>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        x0: &SVector<f64, NX>,
+        start: Instant,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        // Warm start: the last plan shifted by one sample, clamped.
+        if self.shift_pending && self.nc > 1 {
+            self.u.copy_within(NU.., 0);
+        }
+        self.shift_pending = true;
+        for blk in 0..self.nc {
+            for i in 0..NU {
+                let k = blk * NU + i;
+                self.u[k] = self.u[k].clamp(input_bounds.lower()[i], input_bounds.upper()[i]);
+            }
+        }
+
+        let mut g_pen = match settings.constraint_softening {
+            Softening::Soft { penalty } => penalty,
+            Softening::Hard => 0.0,
+        };
+        let mut x_pen = match settings.state_bound_softening {
+            Softening::Soft { penalty } => penalty,
+            Softening::Hard => 0.0,
+        };
+        let g_hard = matches!(settings.constraint_softening, Softening::Hard);
+        let x_hard = matches!(settings.state_bound_softening, Softening::Hard);
+
+        let mut report = Report {
+            status: Status::MaxIterations,
+            sqp_iterations: 0,
+            qp_iterations: 0,
+            objective: f64::NAN,
+            kkt_residual: f64::INFINITY,
+            constraint_violation: 0.0,
+            solve_time: Default::default(),
+            fallback: true,
+        };
+
+        if !self.rollout(model, x0, false) {
+            report.status = Status::NonFiniteModel;
+            return self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report);
+        }
+        let mut merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+        if !merit.objective.is_finite() {
+            report.status = Status::NonFiniteModel;
+            return self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report);
+        }
+
+        let max_iter = match settings.mode {
+            IterationMode::Sqp => settings.max_iterations,
+            IterationMode::RealTimeIteration => 1,
+        };
+        for iter in 0..max_iter {
+            if iter > 0
+                && let Some(budget) = settings.time_budget
+                && start.elapsed() >= budget
+            {
+                report.status = Status::MaxTime;
+                break;
+            }
+            report.sqp_iterations += 1;
+            if !self.linearize(model, cost, constraints, w, settings, t0, dt) {
+                report.status = Status::NonFiniteModel;
+                break;
+            }
+            self.hessian_model(settings, iter);
+            self.build_qp(settings, input_bounds, state_bounds, g_pen, x_pen);
+            if let Err(why) = self.solver.solve(&self.qp) {
+                report.status = Status::QpFailed(why);
+                break;
+            }
+            report.qp_iterations += self.solver.iterations as usize;
+            report.kkt_residual = self.kkt_residual(g_hard, x_hard);
+            if settings.hessian == HessianApproximation::DampedBfgs {
+                self.store_lagrangian_gradient();
+            }
+            // Exact penalties for hard constraints: above the multipliers' sums.
+            if g_hard && self.ng > 0 {
+                g_pen = g_pen.max(1.1 * self.stage_multiplier_sum(self.row_g, self.ng) + 1e-6);
+            }
+            if x_hard && !self.state_rows.is_empty() {
+                x_pen = x_pen.max(
+                    1.1 * self.stage_multiplier_sum(self.row_x, self.state_rows.len()) + 1e-6,
+                );
+            }
+
+            // Directional derivative of the L1 merit along the QP step.
+            let d = &self.solver.x;
+            let mut slope: f64 = self.grad.iter().zip(d).map(|(g, d)| g * d).sum();
+            let slack_sum = |s: Option<usize>| -> f64 {
+                s.map_or(0.0, |s0| d[s0..s0 + self.np].iter().map(|v| v.max(0.0)).sum())
+            };
+            slope += g_pen * (slack_sum(self.g_slack) - merit.g_violation);
+            slope += x_pen * (slack_sum(self.x_slack) - merit.x_violation);
+            let phi0 = Self::merit_value(&merit, g_pen, x_pen);
+
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            while alpha >= settings.min_step {
+                for k in 0..self.nuf {
+                    let lo = input_bounds.lower()[k % NU];
+                    let hi = input_bounds.upper()[k % NU];
+                    self.u_trial[k] = (self.u[k] + alpha * self.solver.x[k]).clamp(lo, hi);
+                }
+                if self.rollout(model, x0, true) {
+                    let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+                    let phi = Self::merit_value(&m, g_pen, x_pen);
+                    if phi.is_finite()
+                        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0)
+                            || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
+                    {
+                        accepted = Some(m);
+                        break;
+                    }
+                }
+                alpha *= 0.5;
+            }
+            let Some(m) = accepted else {
+                report.status = if report.kkt_residual <= settings.kkt_tolerance {
+                    Status::Converged
+                } else {
+                    Status::LineSearchFailed
+                };
+                if report.status.is_converged() {
+                    report.fallback = false;
+                }
+                break;
+            };
+            if settings.hessian == HessianApproximation::DampedBfgs {
+                self.u_prev.copy_from_slice(&self.u);
+            }
+            std::mem::swap(&mut self.u, &mut self.u_trial);
+            merit = m;
+            report.fallback = false;
+            if report.kkt_residual <= settings.kkt_tolerance {
+                report.status = Status::Converged;
+                break;
+            }
+            report.status = match settings.mode {
+                IterationMode::Sqp => Status::MaxIterations,
+                IterationMode::RealTimeIteration => Status::RealTimeIteration,
+            };
+        }
+        self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report)
+    }
+
+    /// Rolls out the returned plan for the prediction and the report.
+    #[allow(clippy::too_many_arguments)]
+    fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        x0: &SVector<f64, NX>,
+        mut report: Report,
+    ) -> Report {
+        let finite = self.rollout(model, x0, false);
+        let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+        report.objective = if finite { m.objective } else { f64::NAN };
+        report.constraint_violation = m.max_violation;
+        self.pred_x.copy_from_slice(&self.xs[1..]);
+        self.pred_u.copy_from_slice(&self.us);
+        self.has_prediction = finite;
+        report
+    }
+
+    /// Jacobians of the dynamics along the rollout, the sensitivities, and
+    /// the condensed gradient, Hessian and constraint rows.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        t0: f64,
+        dt: f64,
+    ) -> bool {
+        let (np, nuf) = (self.np, self.nuf);
+        for i in 0..np {
+            let lin = model.linearize(&self.xs[i], &self.us[i]);
+            if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
+                return false;
+            }
+            self.a[i] = lin.a;
+            self.b[i] = lin.b;
+        }
+        // S_1 = B_0 E_0, S_{j+1} = A_j S_j + B_j E_j.
+        let stride = NX * nuf;
+        self.sens.fill(0.0);
+        for j in 1..=np {
+            let i = j - 1;
+            let off = self.block(i) * NU;
+            let (before, cur) = self.sens.split_at_mut(i * stride);
+            let cur = &mut cur[..stride];
+            if i > 0 {
+                let prev = &before[(i - 1) * stride..];
+                let ncol = i.min(self.nc) * NU;
+                let a = &self.a[i];
+                for c in 0..ncol {
+                    for r in 0..NX {
+                        let mut s = 0.0;
+                        for k in 0..NX {
+                            s += a[(r, k)] * prev[c * NX + k];
+                        }
+                        cur[c * NX + r] = s;
+                    }
+                }
+            }
+            let b = &self.b[i];
+            for l in 0..NU {
+                for r in 0..NX {
+                    cur[(off + l) * NX + r] += b[(r, l)];
+                }
+            }
+        }
+
+        self.grad.fill(0.0);
+        self.hess.fill(0.0);
+        let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
+        for j in 1..=np {
+            let t = t0 + j as f64 * dt;
+            let x = self.xs[j];
+            let u = self.us[j - 1];
+            let off = self.block(j - 1) * NU;
+            let ncol = j.min(self.nc) * NU;
+            if gauss_newton {
+                self.condense_residuals(cost, w, j, t, &x, &u, off, ncol);
+                if j == np {
+                    let (_, gx, hxx) = terminal_second_order(cost, t, &x, w);
+                    self.condense_stage(j, off, ncol, &gx, &hxx, None);
+                }
+            } else {
+                let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, w);
+                if j == np {
+                    let (_, tgx, thxx) = terminal_second_order(cost, t, &x, w);
+                    gx += tgx;
+                    hxx += thxx;
+                }
+                let uterms = stage_input_terms(cost, j, t, &x, &u, w);
+                self.condense_stage(j, off, ncol, &gx, &hxx, uterms.as_ref());
+            }
+        }
+        if !self.grad.iter().chain(&self.hess).all(|v| v.is_finite()) {
+            return false;
+        }
+
+        // Constraint rows: G_j = Gx_j S_j + Gu_j E_{j-1}.
+        if self.ng > 0 {
+            let ng = self.ng;
+            for j in 1..=np {
+                let t = t0 + j as f64 * dt;
+                let xd = seed_vector(&self.xs[j]);
+                let ud = self.us[j - 1].map(DualSVec64::<NX>::from);
+                constraints.evaluate(j, t, &xd, &ud, &mut self.gx);
+                let xf = self.xs[j].map(DualSVec64::<NU>::from);
+                let uf = seed_vector(&self.us[j - 1]);
+                constraints.evaluate(j, t, &xf, &uf, &mut self.gu);
+                let off = self.block(j - 1) * NU;
+                let ncol = j.min(self.nc) * NU;
+                let s = &self.sens[(j - 1) * stride..j * stride];
+                for r in 0..ng {
+                    let row = (j - 1) * ng + r;
+                    self.g_val[row] = self.gx[r].re;
+                    let jac = &mut self.g_jac[row * nuf..(row + 1) * nuf];
+                    jac.fill(0.0);
+                    if let Derivative(Some(e)) = &self.gx[r].eps {
+                        for c in 0..ncol {
+                            let mut v = 0.0;
+                            for k in 0..NX {
+                                v += e[k] * s[c * NX + k];
+                            }
+                            jac[c] = v;
+                        }
+                    }
+                    if let Derivative(Some(e)) = &self.gu[r].eps {
+                        for l in 0..NU {
+                            jac[off + l] += e[l];
+                        }
+                    }
+                }
+            }
+            if !self.g_val.iter().chain(&self.g_jac).all(|v| v.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Adds one stage's gradient and Hessian, in `(x, u)`, condensed through
+    /// `S_j` and the input block at `off`.
+    fn condense_stage(
+        &mut self,
+        j: usize,
+        off: usize,
+        ncol: usize,
+        gx: &SVector<f64, NX>,
+        hxx: &SMatrix<f64, NX, NX>,
+        uterms: Option<&InputTerms<NX, NU>>,
+    ) {
+        let nuf = self.nuf;
+        let stride = NX * nuf;
+        let s = &self.sens[(j - 1) * stride..j * stride];
+        for c in 0..ncol {
+            let mut v = 0.0;
+            for k in 0..NX {
+                v += gx[k] * s[c * NX + k];
+            }
+            self.grad[c] += v;
+        }
+        // T = Hxx S, then S' T.
+        for c in 0..ncol {
+            for r in 0..NX {
+                let mut v = 0.0;
+                for k in 0..NX {
+                    v += hxx[(r, k)] * s[c * NX + k];
+                }
+                self.tmp[c * NX + r] = v;
+            }
+        }
+        for c2 in 0..ncol {
+            for c1 in 0..=c2 {
+                let mut v = 0.0;
+                for k in 0..NX {
+                    v += s[c1 * NX + k] * self.tmp[c2 * NX + k];
+                }
+                self.hess[c2 * nuf + c1] += v;
+                if c1 != c2 {
+                    self.hess[c1 * nuf + c2] += v;
+                }
+            }
+        }
+        if let Some(ut) = uterms {
+            for l in 0..NU {
+                self.grad[off + l] += ut.gu[l];
+            }
+            for c in 0..ncol {
+                for l in 0..NU {
+                    let mut v = 0.0;
+                    for k in 0..NX {
+                        v += s[c * NX + k] * ut.hxu[(k, l)];
+                    }
+                    self.hess[(off + l) * nuf + c] += v;
+                    self.hess[c * nuf + off + l] += v;
+                }
+            }
+            for l1 in 0..NU {
+                for l2 in 0..NU {
+                    self.hess[(off + l2) * nuf + off + l1] += ut.huu[(l1, l2)];
+                }
+            }
+        }
+    }
+
+    /// Gauss-Newton: `J_r = Rx S_j + Ru E`, gradient `J_r' r`, Hessian `J_r' J_r`.
+    #[allow(clippy::too_many_arguments)]
+    fn condense_residuals<C: Cost<NX, NU>>(
+        &mut self,
+        cost: &C,
+        w: &C::Weights,
+        j: usize,
+        t: f64,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        off: usize,
+        ncol: usize,
+    ) {
+        let (nr, nuf) = (self.nr, self.nuf);
+        let stride = NX * nuf;
+        cost.residuals(j, t, &seed_vector(x), &u.map(DualSVec64::<NX>::from), w, &mut self.rx);
+        cost.residuals(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), w, &mut self.ru);
+        let s = &self.sens[(j - 1) * stride..j * stride];
+        // tmp: J_r, nr x nuf column-major.
+        for c in 0..ncol {
+            for r in 0..nr {
+                let mut v = 0.0;
+                if let Derivative(Some(e)) = &self.rx[r].eps {
+                    for k in 0..NX {
+                        v += e[k] * s[c * NX + k];
+                    }
+                }
+                self.tmp[c * nr + r] = v;
+            }
+        }
+        for r in 0..nr {
+            if let Derivative(Some(e)) = &self.ru[r].eps {
+                for l in 0..NU {
+                    self.tmp[(off + l) * nr + r] += e[l];
+                }
+            }
+        }
+        let ncol = ncol.max(off + NU);
+        for c in 0..ncol {
+            let mut v = 0.0;
+            for r in 0..nr {
+                v += self.tmp[c * nr + r] * self.rx[r].re;
+            }
+            self.grad[c] += v;
+        }
+        for c2 in 0..ncol {
+            for c1 in 0..ncol {
+                let mut v = 0.0;
+                for r in 0..nr {
+                    v += self.tmp[c1 * nr + r] * self.tmp[c2 * nr + r];
+                }
+                self.hess[c2 * nuf + c1] += v;
+            }
+        }
+    }
+
+    /// Makes the condensed Hessian positive definite (or updates BFGS).
+    fn hessian_model(&mut self, settings: &Settings, iter: usize) {
+        let n = self.nuf;
+        match settings.hessian {
+            HessianApproximation::DampedBfgs if iter > 0 => {
+                self.bfgs_update();
+                self.hess.copy_from_slice(&self.bfgs);
+            }
+            _ => {}
+        }
+        clip_eigenvalues(&mut self.hess, n, settings.regularization, &mut self.work);
+        if settings.hessian == HessianApproximation::DampedBfgs {
+            self.bfgs.copy_from_slice(&self.hess);
+        }
+    }
+
+    /// The gradient of the Lagrangian at the current point with the QP's
+    /// multipliers (for the next BFGS update).
+    fn store_lagrangian_gradient(&mut self) {
+        let nuf = self.nuf;
+        let m = self.qp.m;
+        for c in 0..nuf {
+            let mut v = self.grad[c];
+            for row in 0..m {
+                v += self.qp.a[c * m + row] * self.solver.z[row];
+            }
+            self.lag_prev[c] = v;
+        }
+    }
+
+    /// Powell-damped BFGS update of `bfgs` with `s = u - u_prev` and
+    /// `y = grad L(u) - grad L(u_prev)`, both with the last QP's multipliers
+    /// (the rows of `qp.a` still hold the previous linearisation's constraint
+    /// Jacobian, which is the consistent choice for the old point; the new
+    /// gradient of the cost enters through `grad`).
+    fn bfgs_update(&mut self) {
+        let n = self.nuf;
+        let m = self.qp.m;
+        let (y, rest) = self.work.split_at_mut(n);
+        let (sv, rest) = rest.split_at_mut(n);
+        let bs = &mut rest[..n];
+        for c in 0..n {
+            let mut v = self.grad[c];
+            for row in 0..m {
+                v += self.qp.a[c * m + row] * self.solver.z[row];
+            }
+            y[c] = v - self.lag_prev[c];
+            sv[c] = self.u[c] - self.u_prev[c];
+        }
+        let b = &mut self.bfgs;
+        for r in 0..n {
+            bs[r] = (0..n).map(|c| b[c * n + r] * sv[c]).sum();
+        }
+        let sbs: f64 = (0..n).map(|k| sv[k] * bs[k]).sum();
+        let sy: f64 = (0..n).map(|k| sv[k] * y[k]).sum();
+        if !(sbs > 1e-300) {
+            return;
+        }
+        let theta = if sy >= 0.2 * sbs { 1.0 } else { 0.8 * sbs / (sbs - sy) };
+        for k in 0..n {
+            y[k] = theta * y[k] + (1.0 - theta) * bs[k];
+        }
+        let sr: f64 = (0..n).map(|k| sv[k] * y[k]).sum();
+        if !(sr > 1e-300) {
+            return;
+        }
+        for c in 0..n {
+            for r in 0..n {
+                b[c * n + r] += -bs[r] * bs[c] / sbs + y[r] * y[c] / sr;
+            }
+        }
+    }
+
+    fn build_qp(
+        &mut self,
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        g_pen: f64,
+        x_pen: f64,
+    ) {
+        let (nuf, np, ng) = (self.nuf, self.np, self.ng);
+        let n = self.nvar;
+        let qp = &mut self.qp;
+        for c in 0..nuf {
+            for r in 0..nuf {
+                qp.h[c * n + r] = self.hess[c * nuf + r];
+            }
+            qp.q[c] = self.grad[c];
+        }
+        if let Some(s0) = self.g_slack {
+            qp.q[s0..s0 + np].fill(g_pen);
+        }
+        if let Some(s0) = self.x_slack {
+            qp.q[s0..s0 + np].fill(x_pen);
+        }
+        let _ = settings;
+        qp.a.fill(0.0);
+        for (row, &(col, upper)) in self.input_rows.iter().enumerate() {
+            let i = col % NU;
+            if upper {
+                *qp.a_mut(row, col) = 1.0;
+                qp.b[row] = input_bounds.upper()[i] - self.u[col];
+            } else {
+                *qp.a_mut(row, col) = -1.0;
+                qp.b[row] = self.u[col] - input_bounds.lower()[i];
+            }
+        }
+        for j in 1..=np {
+            for r in 0..ng {
+                let row = self.row_g + (j - 1) * ng + r;
+                let src = (j - 1) * ng + r;
+                for c in 0..nuf {
+                    *qp.a_mut(row, c) = self.g_jac[src * nuf + c];
+                }
+                if let Some(s0) = self.g_slack {
+                    *qp.a_mut(row, s0 + j - 1) = -1.0;
+                }
+                qp.b[row] = -self.g_val[src];
+            }
+        }
+        let nsr = self.state_rows.len();
+        let stride = NX * nuf;
+        for j in 1..=np {
+            let s = &self.sens[(j - 1) * stride..j * stride];
+            for (k, br) in self.state_rows.iter().enumerate() {
+                let row = self.row_x + (j - 1) * nsr + k;
+                let i = br.component;
+                let sign = if br.upper { 1.0 } else { -1.0 };
+                for c in 0..nuf {
+                    *qp.a_mut(row, c) = sign * s[c * NX + i];
+                }
+                if let Some(s0) = self.x_slack {
+                    *qp.a_mut(row, s0 + j - 1) = -1.0;
+                }
+                qp.b[row] = if br.upper {
+                    state_bounds.upper()[i] - self.xs[j][i]
+                } else {
+                    self.xs[j][i] - state_bounds.lower()[i]
+                };
+            }
+        }
+        for k in 0..(n - nuf) {
+            let row = self.row_s + k;
+            *qp.a_mut(row, nuf + k) = -1.0;
+            qp.b[row] = 0.0;
+        }
+    }
+
+    /// Stationarity, complementarity and hard-constraint violation at the
+    /// current point with the QP's multipliers.
+    fn kkt_residual(&self, g_hard: bool, x_hard: bool) -> f64 {
+        let (nuf, m) = (self.nuf, self.qp.m);
+        let z = &self.solver.z;
+        let mut res: f64 = 0.0;
+        for c in 0..nuf {
+            let mut v = self.grad[c];
+            for row in 0..m {
+                v += self.qp.a[c * m + row] * z[row];
+            }
+            res = res.max(v.abs());
+        }
+        // Row slack at (d = 0, s = current violation): b - A (0, s).
+        for row in 0..self.row_s {
+            let hard_row = row < self.row_g
+                || (row < self.row_x && g_hard)
+                || (row >= self.row_x && x_hard);
+            let mut slack = self.qp.b[row];
+            if !hard_row {
+                // The slack absorbs the violation: the row holds with equality.
+                slack = slack.max(0.0);
+            }
+            res = res.max(z[row] * slack.max(0.0));
+            if hard_row {
+                res = res.max((-slack).max(0.0));
+            }
+        }
+        res
+    }
+
+    /// The largest per-stage sum of multipliers of a row group.
+    fn stage_multiplier_sum(&self, first_row: usize, rows_per_stage: usize) -> f64 {
+        let z = &self.solver.z;
+        (0..self.np)
+            .map(|j| {
+                z[first_row + j * rows_per_stage..first_row + (j + 1) * rows_per_stage]
+                    .iter()
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The input-dependent part of a stage's second-order model.
+struct InputTerms<const NX: usize, const NU: usize> {
+    gu: SVector<f64, NU>,
+    huu: SMatrix<f64, NU, NU>,
+    hxu: SMatrix<f64, NX, NU>,
+}
+
+/// Value, gradient and Hessian of stage `j` in `x` (second-order duals).
+fn stage_second_order_x<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+    cost: &C,
+    j: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    w: &C::Weights,
+) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
+    let xd = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
+        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
+    });
+    let ud = u.map(Dual2SVec64::<NX>::from_re);
+    let v = cost.stage(j, t, &xd, &ud, w);
+    dual2_parts(&v)
+}
+
+fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+    cost: &C,
+    t: f64,
+    x: &SVector<f64, NX>,
+    w: &C::Weights,
+) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
+    let xd = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
+        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
+    });
+    let v = cost.terminal(t, &xd, w);
+    dual2_parts(&v)
+}
+
+fn dual2_parts<const N: usize>(v: &Dual2SVec64<N>) -> (f64, SVector<f64, N>, SMatrix<f64, N, N>) {
+    let g = v.v1.0.map(|g| g.transpose()).unwrap_or_else(SVector::zeros);
+    let h = v.v2.0.unwrap_or_else(SMatrix::zeros);
+    (v.re, g, h)
+}
+
+/// The stage's gradient in `u` and Hessian blocks `Huu`, `Hxu`, or `None`
+/// when the stage does not depend on `u` at all (detected structurally: the
+/// dual part stays empty).
+fn stage_input_terms<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+    cost: &C,
+    j: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    w: &C::Weights,
+) -> Option<InputTerms<NX, NU>> {
+    let probe = cost.stage(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), w);
+    probe.eps.0?;
+    let ud = SVector::<Dual2SVec64<NU>, NU>::from_fn(|i, _| {
+        Dual2SVec64::<NU>::from_re(u[i]).derivative(i)
+    });
+    let (_, gu, huu) = dual2_parts(&cost.stage(j, t, &x.map(Dual2SVec64::<NU>::from_re), &ud, w));
+    let xh = SVector::<HyperDualSVec64<NX, NU>, NX>::from_fn(|i, _| {
+        HyperDualSVec64::<NX, NU>::from_re(x[i]).derivative1(i)
+    });
+    let uh = SVector::<HyperDualSVec64<NX, NU>, NU>::from_fn(|i, _| {
+        HyperDualSVec64::<NX, NU>::from_re(u[i]).derivative2(i)
+    });
+    let cross = cost.stage(j, t, &xh, &uh, w);
+    let hxu = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
+    Some(InputTerms { gu, huu, hxu })
+}

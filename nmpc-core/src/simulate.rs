@@ -1,0 +1,216 @@
+//! Closed-loop simulation: a plant, a loop that records every step, and
+//! summary statistics.
+
+use std::time::Duration;
+
+use nalgebra::SVector;
+
+use crate::{Constraint, Controller, Cost, Dynamics, Error, Model, Report, WeightScheduler};
+
+/// The real system the controller acts on: it may differ from the model.
+pub trait Plant<const NX: usize, const NU: usize> {
+    /// The state after `duration` seconds from `x` at time `t` under the
+    /// input `u`, held constant.
+    fn advance(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        duration: f64,
+    ) -> SVector<f64, NX>;
+}
+
+/// A plant simulated from continuous dynamics by RK4 with a fixed number of
+/// steps per sampling period (finer than the model's, typically).
+#[derive(Clone, Debug)]
+pub struct IntegratedPlant<F> {
+    dynamics: F,
+    substeps: usize,
+}
+
+impl<F> IntegratedPlant<F> {
+    /// `substeps` RK4 steps per call of [`Plant::advance`].
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when `substeps` is zero.
+    pub fn new(dynamics: F, substeps: usize) -> Result<Self, Error> {
+        if substeps == 0 {
+            return Err(Error::InvalidSetting {
+                name: "plant_substeps",
+                value: "0".into(),
+                reason: "the plant needs at least one integration step per sample",
+            });
+        }
+        Ok(Self { dynamics, substeps })
+    }
+
+    /// The plant's dynamics.
+    pub fn dynamics(&self) -> &F {
+        &self.dynamics
+    }
+}
+
+impl<F: Dynamics<NX, NU>, const NX: usize, const NU: usize> Plant<NX, NU> for IntegratedPlant<F> {
+    fn advance(
+        &mut self,
+        _t: f64,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        duration: f64,
+    ) -> SVector<f64, NX> {
+        crate::rk4(
+            |x, u| self.dynamics.derivative(x, u),
+            x,
+            u,
+            duration,
+            self.substeps,
+        )
+    }
+}
+
+/// One control step of a closed loop.
+#[derive(Clone, Debug)]
+pub struct StepRecord<const NX: usize, const NU: usize, W> {
+    /// The step's number, from 0.
+    pub step: usize,
+    /// The time of the measurement.
+    pub time: f64,
+    /// The measured state.
+    pub state: SVector<f64, NX>,
+    /// The input applied until the next step.
+    pub input: SVector<f64, NU>,
+    /// The weights the scheduler chose.
+    pub weights: W,
+    /// The solver's report.
+    pub report: Report,
+    /// The predicted states `x_1..x_Np`.
+    pub predicted_states: Vec<SVector<f64, NX>>,
+}
+
+/// A recorded closed loop.
+#[derive(Clone, Debug)]
+pub struct ClosedLoop<const NX: usize, const NU: usize, W> {
+    /// Every step, in order.
+    pub records: Vec<StepRecord<NX, NU, W>>,
+    /// The state after the last step's input was applied.
+    pub final_state: SVector<f64, NX>,
+    /// The time at `final_state`.
+    pub final_time: f64,
+}
+
+/// Statistics of a closed loop's solves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Summary {
+    /// Control steps.
+    pub steps: usize,
+    /// Median solve time.
+    pub solve_time_median: Duration,
+    /// 95th percentile of the solve time (nearest rank).
+    pub solve_time_p95: Duration,
+    /// Largest solve time.
+    pub solve_time_max: Duration,
+    /// Mean SQP iterations per step.
+    pub sqp_iterations_mean: f64,
+    /// Steps whose status is converged.
+    pub converged: usize,
+    /// Steps that returned the shifted last plan (no iteration succeeded).
+    pub fallbacks: usize,
+}
+
+impl<const NX: usize, const NU: usize, W> ClosedLoop<NX, NU, W> {
+    /// Solve-time and iteration statistics.
+    pub fn summary(&self) -> Summary {
+        let reports: Vec<Report> = self.records.iter().map(|r| r.report).collect();
+        summarize(&reports)
+    }
+}
+
+/// Statistics over any set of reports.
+pub fn summarize(reports: &[Report]) -> Summary {
+    let mut times: Vec<Duration> = reports.iter().map(|r| r.solve_time).collect();
+    times.sort();
+    let pick = |q: f64| -> Duration {
+        if times.is_empty() {
+            Duration::ZERO
+        } else {
+            let rank = ((q * times.len() as f64).ceil() as usize).clamp(1, times.len());
+            times[rank - 1]
+        }
+    };
+    let n = reports.len();
+    Summary {
+        steps: n,
+        solve_time_median: if n == 0 {
+            Duration::ZERO
+        } else if n % 2 == 1 {
+            times[n / 2]
+        } else {
+            (times[n / 2 - 1] + times[n / 2]) / 2
+        },
+        solve_time_p95: pick(0.95),
+        solve_time_max: times.last().copied().unwrap_or_default(),
+        sqp_iterations_mean: if n == 0 {
+            0.0
+        } else {
+            reports.iter().map(|r| r.sqp_iterations as f64).sum::<f64>() / n as f64
+        },
+        converged: reports.iter().filter(|r| r.status.is_converged()).count(),
+        fallbacks: reports.iter().filter(|r| r.fallback).count(),
+    }
+}
+
+/// Runs `steps` control steps from `x0` at `t0`: measure, step the
+/// controller, apply the input to the plant for one sampling period.
+/// `observe` sees each record as it is made (for progress output).
+///
+/// # Errors
+/// Whatever [`Controller::step`] returns, and [`Error::NonFinite`] when the
+/// plant's state becomes NaN or infinite.
+pub fn run_closed_loop<const NX: usize, const NU: usize, M, C, S, G, P>(
+    controller: &mut Controller<NX, NU, M, C, S, G>,
+    plant: &mut P,
+    x0: SVector<f64, NX>,
+    t0: f64,
+    steps: usize,
+    mut observe: impl FnMut(&StepRecord<NX, NU, C::Weights>),
+) -> Result<ClosedLoop<NX, NU, C::Weights>, Error>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU>,
+    P: Plant<NX, NU>,
+{
+    let dt = controller.model().sample_time();
+    let mut x = x0;
+    let mut records = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let t = t0 + k as f64 * dt;
+        let step = controller.step(t, &x)?;
+        let record = StepRecord {
+            step: k,
+            time: t,
+            state: x,
+            input: step.input,
+            weights: step.weights.clone(),
+            report: step.report,
+            predicted_states: step.predicted_states.to_vec(),
+        };
+        let u = step.input;
+        observe(&record);
+        records.push(record);
+        x = plant.advance(t, &x, &u, dt);
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "plant state",
+                index: i,
+                value: x[i],
+            });
+        }
+    }
+    Ok(ClosedLoop {
+        records,
+        final_state: x,
+        final_time: t0 + steps as f64 * dt,
+    })
+}
