@@ -5,6 +5,7 @@
 //! A multiple-shooting formulation would sit beside this type with the same
 //! `solve` contract, keeping states as variables and the QP sparse.
 
+use std::any::Any;
 use std::time::Instant;
 
 use nalgebra::{SMatrix, SVector};
@@ -66,6 +67,9 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     rf: Vec<f64>,
     qp: DenseQp,
     solver: QpSolver,
+    /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
+    direct_g: Option<Box<dyn Any + Send>>,
+    direct_r: Option<Box<dyn Any + Send>>,
     pred_x: Vec<SVector<f64, NX>>,
     pred_u: Vec<SVector<f64, NU>>,
     has_prediction: bool,
@@ -199,6 +203,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             rf: vec![0.0; nr],
             qp: DenseQp::new(nvar, m),
             solver,
+            direct_g: None,
+            direct_r: None,
             pred_x: vec![SVector::zeros(); np],
             pred_u: vec![SVector::zeros(); np],
             has_prediction: false,
@@ -396,7 +402,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 break;
             }
             report.sqp_iterations += 1;
-            if !self.linearize(model, cost, constraints, w, settings, t0, dt) {
+            let ok = match self.nuf {
+                1 => self.linearize_direct::<1, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+                2 => self.linearize_direct::<2, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+                3 => self.linearize_direct::<3, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+                4 => self.linearize_direct::<4, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+                5..=8 => {
+                    self.linearize_direct::<8, _, _, _>(model, cost, constraints, w, settings, t0, dt)
+                }
+                _ => self.linearize(model, cost, constraints, w, settings, t0, dt),
+            };
+            if !ok {
                 report.status = Status::NonFiniteModel;
                 break;
             }
@@ -628,6 +644,140 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
         true
+    }
+
+    /// The same quantities as [`Self::linearize`] for few free inputs
+    /// (`nuf <= N`): dual numbers seeded over the `N >= Nc * nu` input
+    /// directions are carried through the whole horizon, so the states'
+    /// derivative parts are the sensitivities `S_j` themselves (no Jacobians
+    /// of `NX + NU` directions per stage, no matrix products), and the cost is
+    /// evaluated on second-order duals over the same `N` directions, seeded
+    /// from `S_j`, which yields `S_j' H S_j` and `S_j' g` at once.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize_direct<const N: usize, M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        t0: f64,
+        dt: f64,
+    ) -> bool {
+        debug_assert!(self.nuf <= N);
+        self.grad.fill(0.0);
+        self.hess.fill(0.0);
+        let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
+        let zero = DualSVec64::<N>::from(0.0);
+        let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
+        let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
+        let ok = self.direct_pass::<N, M, C, G>(model, cost, constraints, w, gauss_newton, t0, dt, &mut gbuf, &mut rbuf);
+        put_buffer(&mut self.direct_g, gbuf);
+        put_buffer(&mut self.direct_r, rbuf);
+        ok
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn direct_pass<const N: usize, M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        gauss_newton: bool,
+        t0: f64,
+        dt: f64,
+        gbuf: &mut [DualSVec64<N>],
+        rbuf: &mut [DualSVec64<N>],
+    ) -> bool {
+        let (np, nuf) = (self.np, self.nuf);
+        let stride = NX * nuf;
+        let mut x: SVector<DualSVec64<N>, NX> = self.xs[0].map(DualSVec64::<N>::from);
+        for j in 1..=np {
+            let off = self.block(j - 1) * NU;
+            let u: SVector<DualSVec64<N>, NU> = SVector::from_fn(|l, _| {
+                DualSVec64::<N>::from(self.us[j - 1][l]).derivative(off + l)
+            });
+            x = model.predict(&x, &u);
+            let s = &mut self.sens[(j - 1) * stride..j * stride];
+            for (k, xk) in x.iter().enumerate() {
+                if !xk.re.is_finite() {
+                    return false;
+                }
+                match &xk.eps.0 {
+                    Some(e) => {
+                        for c in 0..nuf {
+                            s[c * NX + k] = e[c];
+                        }
+                    }
+                    None => {
+                        for c in 0..nuf {
+                            s[c * NX + k] = 0.0;
+                        }
+                    }
+                }
+            }
+            // Keep the rollout's values: they are the same numbers.
+            let t = t0 + j as f64 * dt;
+            let last = j == np;
+            if gauss_newton {
+                cost.residuals(j, t, &x, &u, w, rbuf);
+                for r in rbuf.iter() {
+                    let (re, e) = (r.re, r.eps.0);
+                    if let Some(e) = e {
+                        for c in 0..nuf {
+                            self.grad[c] += e[c] * re;
+                            for c2 in 0..nuf {
+                                self.hess[c2 * nuf + c] += e[c] * e[c2];
+                            }
+                        }
+                    }
+                }
+                if last {
+                    let v = cost.terminal(t, &to_second_order(&x), w);
+                    self.add_second_order(&v);
+                }
+            } else {
+                let x2 = to_second_order(&x);
+                let u2 = to_second_order(&u);
+                let mut v = cost.stage(j, t, &x2, &u2, w);
+                if last {
+                    v += cost.terminal(t, &x2, w);
+                }
+                self.add_second_order(&v);
+            }
+            if self.ng > 0 {
+                let ng = self.ng;
+                constraints.evaluate(j, t, &x, &u, gbuf);
+                for r in 0..ng {
+                    let row = (j - 1) * ng + r;
+                    let (re, e) = (gbuf[r].re, gbuf[r].eps.0);
+                    self.g_val[row] = re;
+                    let jac = &mut self.g_jac[row * nuf..(row + 1) * nuf];
+                    match e {
+                        Some(e) => jac.copy_from_slice(&e.as_slice()[..nuf]),
+                        None => jac.fill(0.0),
+                    }
+                }
+            }
+        }
+        self.grad.iter().chain(&self.hess).chain(&self.g_val).chain(&self.g_jac).all(|v| v.is_finite())
+    }
+
+    fn add_second_order<const N: usize>(&mut self, v: &Dual2SVec64<N>) {
+        let nuf = self.nuf;
+        if let Some(g) = &v.v1.0 {
+            for c in 0..nuf {
+                self.grad[c] += g[c];
+            }
+        }
+        if let Some(h) = &v.v2.0 {
+            for c2 in 0..nuf {
+                for c1 in 0..nuf {
+                    self.hess[c2 * nuf + c1] += h[(c1, c2)];
+                }
+            }
+        }
     }
 
     /// Adds one stage's gradient and Hessian, in `(x, u)`, condensed through
@@ -981,6 +1131,35 @@ fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     dual2_parts(&v)
 }
 
+/// Second-order duals with the first-order parts of `x` and no second-order
+/// part: a point moving linearly along the seeded directions.
+fn to_second_order<const N: usize, const R: usize>(
+    x: &SVector<DualSVec64<N>, R>,
+) -> SVector<Dual2SVec64<N>, R> {
+    x.map(|v| {
+        Dual2SVec64::<N>::new(
+            v.re,
+            Derivative::new(v.eps.0.map(|e| e.transpose())),
+            Derivative::none(),
+        )
+    })
+}
+
+/// Takes a typed buffer of `len` values out of an untyped slot (allocating
+/// only the first time, or if the slot held another type), to be put back
+/// with [`put_buffer`]. Each controller uses one direction count `N`, so after
+/// its first step no allocation happens.
+fn take_buffer<T: Copy + 'static>(slot: &mut Option<Box<dyn Any + Send>>, len: usize, zero: T) -> Box<Vec<T>> {
+    match slot.take().map(|b| b.downcast::<Vec<T>>()) {
+        Some(Ok(v)) if v.len() == len => v,
+        _ => Box::new(vec![zero; len]),
+    }
+}
+
+fn put_buffer<T: Send + 'static>(slot: &mut Option<Box<dyn Any + Send>>, buffer: Box<Vec<T>>) {
+    *slot = Some(buffer);
+}
+
 fn dual2_parts<const N: usize>(v: &Dual2SVec64<N>) -> (f64, SVector<f64, N>, SMatrix<f64, N, N>) {
     let g = v.v1.0.map(|g| g.transpose()).unwrap_or_else(SVector::zeros);
     let h = v.v2.0.unwrap_or_else(SMatrix::zeros);
@@ -1013,4 +1192,78 @@ fn stage_input_terms<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     let cross = cost.stage(j, t, &xh, &uh, w);
     let hxu = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
     Some(InputTerms { gu, huu, hxu })
+}
+
+#[cfg(test)]
+mod tests {
+    //! The few-inputs path and the general path compute the same condensed
+    //! quantities by different routes (dual numbers through the horizon
+    //! versus per-stage Jacobians chained by matrix products); they must agree.
+    use super::*;
+    use crate::{Discretized, Dynamics, Integrator, Number};
+
+    #[derive(Clone, Copy)]
+    struct Pendulum;
+
+    impl Dynamics<2, 2> for Pendulum {
+        fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 2>) -> SVector<D, 2> {
+            SVector::from([x[1] + u[1] * 0.3, -(x[0].sin() * 9.81) - x[1] * 0.1 + u[0] * u[1].cos()])
+        }
+    }
+
+    struct Quartic;
+
+    impl Cost<2, 2> for Quartic {
+        type Weights = f64;
+        fn stage<D: Number>(&self, j: usize, t: f64, x: &SVector<D, 2>, u: &SVector<D, 2>, w: &f64) -> D {
+            let e = x[0] - (t * 0.5).sin();
+            e * e * e * e * *w + x[1] * x[1] * (0.1 * j as f64) + u[0] * u[1] * 0.05 + (u[0] * x[0]).sin() * 0.2
+        }
+        fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 2>, _w: &f64) -> D {
+            x[0].cos() * x[1] * 3.0
+        }
+    }
+
+    struct Ring;
+
+    impl Constraint<2, 2> for Ring {
+        fn count(&self) -> usize {
+            2
+        }
+        fn evaluate<D: Number>(&self, _j: usize, t: f64, x: &SVector<D, 2>, u: &SVector<D, 2>, out: &mut [D]) {
+            out[0] = x[0] * x[0] + x[1] * x[1] - 4.0 + t;
+            out[1] = u[0] * x[1] - 1.0;
+        }
+    }
+
+    #[test]
+    fn few_input_path_matches_general_path() {
+        for (np, nc) in [(4, 1), (5, 2)] {
+            let settings = Settings::with_horizons(np, nc);
+            let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
+            let ub = Bounds::<2>::unbounded();
+            let xb = Bounds::<2>::unbounded();
+            let mut ss = SingleShooting::<2, 2>::new(&settings, &ub, &xb, 2, 0, SVector::from([0.3, -0.2]));
+            for (k, v) in ss.u.iter_mut().enumerate() {
+                *v = 0.3 - 0.17 * k as f64;
+            }
+            let x0 = SVector::from([0.4, -0.3]);
+            assert!(ss.rollout(&model, &x0, false));
+            assert!(ss.linearize(&model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2));
+            let general = (ss.grad.clone(), ss.hess.clone(), ss.sens.clone(), ss.g_jac.clone(), ss.g_val.clone());
+            assert!(ss.linearize_direct::<4, _, _, _>(&model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2));
+            let direct = (ss.grad.clone(), ss.hess.clone(), ss.sens.clone(), ss.g_jac.clone(), ss.g_val.clone());
+            let close = |a: &[f64], b: &[f64], what: &str| {
+                assert_eq!(a.len(), b.len());
+                for (x, y) in a.iter().zip(b) {
+                    assert!((x - y).abs() <= 1e-10 * (1.0 + x.abs()), "{what}: {x} vs {y} (np {np}, nc {nc})");
+                }
+            };
+            close(&general.0, &direct.0, "gradient");
+            close(&general.1, &direct.1, "hessian");
+            close(&general.2, &direct.2, "sensitivities");
+            close(&general.3, &direct.3, "constraint jacobian");
+            close(&general.4, &direct.4, "constraint values");
+        }
+    }
 }
