@@ -240,10 +240,7 @@ where
             last_input: self.last_input.as_ref(),
             last_prediction: self.shooting.last_prediction(),
         };
-        let weights = self
-            .scheduler
-            .weights(&context)
-            .map_err(Error::Scheduler)?;
+        let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
         let mut report = self.shooting.solve(
             &self.model,
@@ -276,11 +273,7 @@ where
     ///
     /// # Errors
     /// [`Error::Dimension`] when `x.len() != NX`, then as [`Controller::step`].
-    pub fn step_slice(
-        &mut self,
-        t: f64,
-        x: &[f64],
-    ) -> Result<Step<'_, NX, NU, C::Weights>, Error> {
+    pub fn step_slice(&mut self, t: f64, x: &[f64]) -> Result<Step<'_, NX, NU, C::Weights>, Error> {
         if x.len() != NX {
             return Err(Error::Dimension {
                 what: "state",

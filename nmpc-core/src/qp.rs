@@ -2,9 +2,7 @@
 //! sparsity built once and only values updated afterwards.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
 /// A convex QP `min 1/2 z'Hz + q'z  s.t.  Az <= b`, stored densely
 /// (column-major) with a structural pattern that never changes.
@@ -233,7 +231,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
         for k in 0..j {
             d -= a[k * n + j] * a[k * n + j];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();

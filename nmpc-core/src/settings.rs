@@ -201,7 +201,11 @@ impl Settings {
             if let Softening::Soft { penalty } = s
                 && !(penalty.is_finite() && penalty > 0.0)
             {
-                return Err(invalid(name, penalty, "the penalty must be positive and finite"));
+                return Err(invalid(
+                    name,
+                    penalty,
+                    "the penalty must be positive and finite",
+                ));
             }
         }
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
@@ -213,7 +217,11 @@ impl Settings {
         if let Some(b) = self.time_budget
             && b.is_zero()
         {
-            return Err(invalid("time_budget", "0 s", "the time budget must be positive"));
+            return Err(invalid(
+                "time_budget",
+                "0 s",
+                "the time budget must be positive",
+            ));
         }
         Ok(())
     }

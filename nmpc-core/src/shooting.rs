@@ -5,6 +5,9 @@
 //! A multiple-shooting formulation would sit beside this type with the same
 //! `solve` contract, keeping states as variables and the QP sparse.
 
+// Dense numerics over several parallel arrays read best with indices.
+#![allow(clippy::needless_range_loop)]
+
 use std::any::Any;
 use std::time::Instant;
 
@@ -217,7 +220,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     pub fn last_prediction(&self) -> &[SVector<f64, NX>] {
-        if self.has_prediction { &self.pred_x } else { &[] }
+        if self.has_prediction {
+            &self.pred_x
+        } else {
+            &[]
+        }
     }
 
     pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
@@ -246,12 +253,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
-    fn rollout<M: Model<NX, NU>>(
-        &mut self,
-        model: &M,
-        x0: &SVector<f64, NX>,
-        trial: bool,
-    ) -> bool {
+    fn rollout<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>, trial: bool) -> bool {
         self.xs[0] = *x0;
         for i in 0..self.np {
             let off = self.block(i) * NU;
@@ -381,12 +383,34 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
         if !self.rollout(model, x0, false) {
             report.status = Status::NonFiniteModel;
-            return self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report);
+            return self.finish(
+                model,
+                cost,
+                constraints,
+                w,
+                settings,
+                state_bounds,
+                t0,
+                dt,
+                x0,
+                report,
+            );
         }
         let mut merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         if !merit.objective.is_finite() {
             report.status = Status::NonFiniteModel;
-            return self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report);
+            return self.finish(
+                model,
+                cost,
+                constraints,
+                w,
+                settings,
+                state_bounds,
+                t0,
+                dt,
+                x0,
+                report,
+            );
         }
 
         let max_iter = match settings.mode {
@@ -403,13 +427,51 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             report.sqp_iterations += 1;
             let ok = match self.nuf {
-                1 => self.linearize_direct::<1, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-                2 => self.linearize_direct::<2, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-                3 => self.linearize_direct::<3, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-                4 => self.linearize_direct::<4, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-                5..=8 => {
-                    self.linearize_direct::<8, _, _, _>(model, cost, constraints, w, settings, t0, dt)
-                }
+                1 => self.linearize_direct::<1, _, _, _>(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    t0,
+                    dt,
+                ),
+                2 => self.linearize_direct::<2, _, _, _>(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    t0,
+                    dt,
+                ),
+                3 => self.linearize_direct::<3, _, _, _>(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    t0,
+                    dt,
+                ),
+                4 => self.linearize_direct::<4, _, _, _>(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    t0,
+                    dt,
+                ),
+                5..=8 => self.linearize_direct::<8, _, _, _>(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    t0,
+                    dt,
+                ),
                 _ => self.linearize(model, cost, constraints, w, settings, t0, dt),
             };
             if !ok {
@@ -432,16 +494,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 g_pen = g_pen.max(1.1 * self.stage_multiplier_sum(self.row_g, self.ng) + 1e-6);
             }
             if x_hard && !self.state_rows.is_empty() {
-                x_pen = x_pen.max(
-                    1.1 * self.stage_multiplier_sum(self.row_x, self.state_rows.len()) + 1e-6,
-                );
+                x_pen = x_pen
+                    .max(1.1 * self.stage_multiplier_sum(self.row_x, self.state_rows.len()) + 1e-6);
             }
 
             // Directional derivative of the L1 merit along the QP step.
             let d = &self.solver.x;
             let mut slope: f64 = self.grad.iter().zip(d).map(|(g, d)| g * d).sum();
             let slack_sum = |s: Option<usize>| -> f64 {
-                s.map_or(0.0, |s0| d[s0..s0 + self.np].iter().map(|v| v.max(0.0)).sum())
+                s.map_or(0.0, |s0| {
+                    d[s0..s0 + self.np].iter().map(|v| v.max(0.0)).sum()
+                })
             };
             slope += g_pen * (slack_sum(self.g_slack) - merit.g_violation);
             slope += x_pen * (slack_sum(self.x_slack) - merit.x_violation);
@@ -494,7 +557,18 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 IterationMode::RealTimeIteration => Status::RealTimeIteration,
             };
         }
-        self.finish(model, cost, constraints, w, settings, state_bounds, t0, dt, x0, report)
+        self.finish(
+            model,
+            cost,
+            constraints,
+            w,
+            settings,
+            state_bounds,
+            t0,
+            dt,
+            x0,
+            report,
+        )
     }
 
     /// Rolls out the returned plan for the prediction and the report.
@@ -654,7 +728,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// evaluated on second-order duals over the same `N` directions, seeded
     /// from `S_j`, which yields `S_j' H S_j` and `S_j' g` at once.
     #[allow(clippy::too_many_arguments)]
-    fn linearize_direct<const N: usize, M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn linearize_direct<
+        const N: usize,
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    >(
         &mut self,
         model: &M,
         cost: &C,
@@ -671,7 +750,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let zero = DualSVec64::<N>::from(0.0);
         let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
         let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
-        let ok = self.direct_pass::<N, M, C, G>(model, cost, constraints, w, gauss_newton, t0, dt, &mut gbuf, &mut rbuf);
+        let ok = self.direct_pass::<N, M, C, G>(
+            model,
+            cost,
+            constraints,
+            w,
+            gauss_newton,
+            t0,
+            dt,
+            &mut gbuf,
+            &mut rbuf,
+        );
         put_buffer(&mut self.direct_g, gbuf);
         put_buffer(&mut self.direct_r, rbuf);
         ok
@@ -761,7 +850,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
             }
         }
-        self.grad.iter().chain(&self.hess).chain(&self.g_val).chain(&self.g_jac).all(|v| v.is_finite())
+        self.grad
+            .iter()
+            .chain(&self.hess)
+            .chain(&self.g_val)
+            .chain(&self.g_jac)
+            .all(|v| v.is_finite())
     }
 
     fn add_second_order<const N: usize>(&mut self, v: &Dual2SVec64<N>) {
@@ -860,8 +954,22 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     ) {
         let (nr, nuf) = (self.nr, self.nuf);
         let stride = NX * nuf;
-        cost.residuals(j, t, &seed_vector(x), &u.map(DualSVec64::<NX>::from), w, &mut self.rx);
-        cost.residuals(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), w, &mut self.ru);
+        cost.residuals(
+            j,
+            t,
+            &seed_vector(x),
+            &u.map(DualSVec64::<NX>::from),
+            w,
+            &mut self.rx,
+        );
+        cost.residuals(
+            j,
+            t,
+            &x.map(DualSVec64::<NU>::from),
+            &seed_vector(u),
+            w,
+            &mut self.ru,
+        );
         let s = &self.sens[(j - 1) * stride..j * stride];
         // tmp: J_r, nr x nuf column-major.
         for c in 0..ncol {
@@ -956,15 +1064,19 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
         let sbs: f64 = (0..n).map(|k| sv[k] * bs[k]).sum();
         let sy: f64 = (0..n).map(|k| sv[k] * y[k]).sum();
-        if !(sbs > 1e-300) {
+        if sbs.is_nan() || sbs <= 1e-300 {
             return;
         }
-        let theta = if sy >= 0.2 * sbs { 1.0 } else { 0.8 * sbs / (sbs - sy) };
+        let theta = if sy >= 0.2 * sbs {
+            1.0
+        } else {
+            0.8 * sbs / (sbs - sy)
+        };
         for k in 0..n {
             y[k] = theta * y[k] + (1.0 - theta) * bs[k];
         }
         let sr: f64 = (0..n).map(|k| sv[k] * y[k]).sum();
-        if !(sr > 1e-300) {
+        if sr.is_nan() || sr <= 1e-300 {
             return;
         }
         for c in 0..n {
@@ -1065,9 +1177,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
         // Row slack at (d = 0, s = current violation): b - A (0, s).
         for row in 0..self.row_s {
-            let hard_row = row < self.row_g
-                || (row < self.row_x && g_hard)
-                || (row >= self.row_x && x_hard);
+            let hard_row =
+                row < self.row_g || (row < self.row_x && g_hard) || (row >= self.row_x && x_hard);
             let mut slack = self.qp.b[row];
             if !hard_row {
                 // The slack absorbs the violation: the row holds with equality.
@@ -1149,13 +1260,21 @@ fn to_second_order<const N: usize, const R: usize>(
 /// only the first time, or if the slot held another type), to be put back
 /// with [`put_buffer`]. Each controller uses one direction count `N`, so after
 /// its first step no allocation happens.
-fn take_buffer<T: Copy + 'static>(slot: &mut Option<Box<dyn Any + Send>>, len: usize, zero: T) -> Box<Vec<T>> {
+// The slot holds `Box<dyn Any>`; downcasting it yields `Box<Vec<T>>`, moved
+// in and out without allocating.
+#[expect(clippy::box_collection)]
+fn take_buffer<T: Copy + 'static>(
+    slot: &mut Option<Box<dyn Any + Send>>,
+    len: usize,
+    zero: T,
+) -> Box<Vec<T>> {
     match slot.take().map(|b| b.downcast::<Vec<T>>()) {
         Some(Ok(v)) if v.len() == len => v,
         _ => Box::new(vec![zero; len]),
     }
 }
 
+#[expect(clippy::box_collection)]
 fn put_buffer<T: Send + 'static>(slot: &mut Option<Box<dyn Any + Send>>, buffer: Box<Vec<T>>) {
     *slot = Some(buffer);
 }
@@ -1207,7 +1326,10 @@ mod tests {
 
     impl Dynamics<2, 2> for Pendulum {
         fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 2>) -> SVector<D, 2> {
-            SVector::from([x[1] + u[1] * 0.3, -(x[0].sin() * 9.81) - x[1] * 0.1 + u[0] * u[1].cos()])
+            SVector::from([
+                x[1] + u[1] * 0.3,
+                -(x[0].sin() * 9.81) - x[1] * 0.1 + u[0] * u[1].cos(),
+            ])
         }
     }
 
@@ -1215,9 +1337,19 @@ mod tests {
 
     impl Cost<2, 2> for Quartic {
         type Weights = f64;
-        fn stage<D: Number>(&self, j: usize, t: f64, x: &SVector<D, 2>, u: &SVector<D, 2>, w: &f64) -> D {
+        fn stage<D: Number>(
+            &self,
+            j: usize,
+            t: f64,
+            x: &SVector<D, 2>,
+            u: &SVector<D, 2>,
+            w: &f64,
+        ) -> D {
             let e = x[0] - (t * 0.5).sin();
-            e * e * e * e * *w + x[1] * x[1] * (0.1 * j as f64) + u[0] * u[1] * 0.05 + (u[0] * x[0]).sin() * 0.2
+            e * e * e * e * *w
+                + x[1] * x[1] * (0.1 * j as f64)
+                + u[0] * u[1] * 0.05
+                + (u[0] * x[0]).sin() * 0.2
         }
         fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 2>, _w: &f64) -> D {
             x[0].cos() * x[1] * 3.0
@@ -1230,7 +1362,14 @@ mod tests {
         fn count(&self) -> usize {
             2
         }
-        fn evaluate<D: Number>(&self, _j: usize, t: f64, x: &SVector<D, 2>, u: &SVector<D, 2>, out: &mut [D]) {
+        fn evaluate<D: Number>(
+            &self,
+            _j: usize,
+            t: f64,
+            x: &SVector<D, 2>,
+            u: &SVector<D, 2>,
+            out: &mut [D],
+        ) {
             out[0] = x[0] * x[0] + x[1] * x[1] - 4.0 + t;
             out[1] = u[0] * x[1] - 1.0;
         }
@@ -1243,20 +1382,38 @@ mod tests {
             let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
             let ub = Bounds::<2>::unbounded();
             let xb = Bounds::<2>::unbounded();
-            let mut ss = SingleShooting::<2, 2>::new(&settings, &ub, &xb, 2, 0, SVector::from([0.3, -0.2]));
+            let mut ss =
+                SingleShooting::<2, 2>::new(&settings, &ub, &xb, 2, 0, SVector::from([0.3, -0.2]));
             for (k, v) in ss.u.iter_mut().enumerate() {
                 *v = 0.3 - 0.17 * k as f64;
             }
             let x0 = SVector::from([0.4, -0.3]);
             assert!(ss.rollout(&model, &x0, false));
             assert!(ss.linearize(&model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2));
-            let general = (ss.grad.clone(), ss.hess.clone(), ss.sens.clone(), ss.g_jac.clone(), ss.g_val.clone());
-            assert!(ss.linearize_direct::<4, _, _, _>(&model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2));
-            let direct = (ss.grad.clone(), ss.hess.clone(), ss.sens.clone(), ss.g_jac.clone(), ss.g_val.clone());
+            let general = (
+                ss.grad.clone(),
+                ss.hess.clone(),
+                ss.sens.clone(),
+                ss.g_jac.clone(),
+                ss.g_val.clone(),
+            );
+            assert!(ss.linearize_direct::<4, _, _, _>(
+                &model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2
+            ));
+            let direct = (
+                ss.grad.clone(),
+                ss.hess.clone(),
+                ss.sens.clone(),
+                ss.g_jac.clone(),
+                ss.g_val.clone(),
+            );
             let close = |a: &[f64], b: &[f64], what: &str| {
                 assert_eq!(a.len(), b.len());
                 for (x, y) in a.iter().zip(b) {
-                    assert!((x - y).abs() <= 1e-10 * (1.0 + x.abs()), "{what}: {x} vs {y} (np {np}, nc {nc})");
+                    assert!(
+                        (x - y).abs() <= 1e-10 * (1.0 + x.abs()),
+                        "{what}: {x} vs {y} (np {np}, nc {nc})"
+                    );
                 }
             };
             close(&general.0, &direct.0, "gradient");
