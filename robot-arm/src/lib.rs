@@ -1,1 +1,83 @@
-//! The servo arm (written in its own issue).
+//! The 4-DOF redundant servo arm of Jasour & Farrokhi ("Path Tracking and
+//! Obstacle Avoidance for Redundant Robotic Arms Using Fuzzy NMPC"), as the
+//! first instance of the `nmpc-core` framework.
+//!
+//! SI units inside (m, kg, s, rad, V); degrees only at the edges (scenario
+//! files), and always labelled.
+//!
+//! ```
+//! use nmpc_core::{Cost, Model};
+//! use robot_arm::{CostWeights, Scenario, end_effector, min_clearance};
+//!
+//! let scenario = Scenario::from_str(
+//!     r#"
+//!     name = "demo"
+//!     [controller]
+//!     q = 10.0
+//!     r = 0.8
+//!     [path]
+//!     kind = "polyline"
+//!     closed = true
+//!     points = [[0.6, -0.3, 0.2], [0.6, 0.3, 0.2], [0.6, 0.3, 0.6], [0.6, -0.3, 0.6]]
+//!     speed = 0.04
+//!     [[obstacles]]
+//!     center = [0.45, 0.0, 0.1]
+//!     radius = 0.05
+//!     "#,
+//!     "demo.toml",
+//! )?;
+//!
+//! // The start pose puts the end-effector on the path's first corner.
+//! let x0 = scenario.initial_state();
+//! let q0 = x0.fixed_rows::<4>(0).into_owned();
+//! let tip = end_effector(&scenario.robot, &q0);
+//! assert!((tip - scenario.path.start()).norm() < 1e-9);
+//!
+//! // Predict one sample with 24 V on every motor, and evaluate the paper's
+//! // cost and the clearance there.
+//! let model = scenario.model()?;
+//! let x1 = model.predict(&x0, &nalgebra::SVector::<f64, 4>::repeat(24.0));
+//! let cost = scenario.cost()?;
+//! let j = cost.stage(1, 0.5, &x1, &nalgebra::SVector::zeros(), &CostWeights { q: 10.0, r: 0.8 });
+//! let q1 = x1.fixed_rows::<4>(0).into_owned();
+//! let clearance = min_clearance(&scenario.robot, &q1, &scenario.obstacles, 0.5).unwrap();
+//! assert!(j > 0.0 && clearance.distance > 0.0);
+//! # Ok::<(), robot_arm::Error>(())
+//! ```
+//!
+//! The pieces:
+//! - [`ArmParams`]: every physical parameter, spec defaults, validation.
+//! - [`kinematics`]: joint positions, end-effector (Eq. 1), link segments,
+//!   the start pose's inverse kinematics ([`start_pose`]).
+//! - [`dynamics`]: `M(q)`, its exact partials, `C`, `G`, friction, the motors,
+//!   [`ArmDynamics`] (an [`nmpc_core::Dynamics`]) and [`prediction_model`].
+//! - [`geometry`]: exact link-sphere distances, the clearance, its gradient and
+//!   rate.
+//! - [`path`]: polylines and circles with their time law.
+//! - [`ArmCost`]: the paper's normalised cost, an [`nmpc_core::Cost`].
+//! - [`ClearanceConstraint`], [`input_bounds`], [`state_bounds`].
+//! - [`Scenario`]: TOML scenario files (see `scenarios/README.md`).
+#![warn(missing_docs)]
+
+pub mod constraint;
+pub mod cost;
+pub mod dynamics;
+mod error;
+pub mod geometry;
+pub mod kinematics;
+pub mod params;
+pub mod path;
+pub mod scenario;
+
+#[cfg(test)]
+mod test_util;
+
+pub use constraint::{ClearanceConstraint, input_bounds, state_bounds};
+pub use cost::{ArmCost, CostWeights, DistanceRanges};
+pub use dynamics::{ArmDynamics, FrictionLaw, prediction_model};
+pub use error::Error;
+pub use geometry::{Clearance, Obstacle, clearance_gradient, clearance_rate, min_clearance};
+pub use kinematics::{Segment, end_effector, joint_positions, link_segments, start_pose};
+pub use params::{ArmParams, ParamOverrides};
+pub use path::{Circle, Path, Polyline};
+pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig};

@@ -1,0 +1,173 @@
+//! Constraints of the arm's control problem: the hard clearance constraint,
+//! and the voltage and joint-velocity bounds.
+
+use nalgebra::SVector;
+use nmpc_core::{Bounds, Constraint, Number};
+
+use crate::ArmParams;
+use crate::error::{Error, invalid};
+use crate::geometry::{Obstacle, pair_clearances};
+
+/// The optional hard clearance constraint `Do >= min_clearance` at every
+/// predicted step (spec section 5; off in the paper's reproduction).
+///
+/// One row per link and obstacle, `min_clearance - dist(link, obstacle) <= 0`,
+/// so that the minimum's kink never enters the problem: `4 * obstacles` rows,
+/// obstacle-major (row `4 k + i` is link `i + 1` against obstacle `k`). The
+/// column (link 1) does not move, so its rows are constant in `q`. Moving
+/// obstacles are taken where they are at the stage's time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClearanceConstraint {
+    params: ArmParams,
+    obstacles: Vec<Obstacle>,
+    min_clearance: f64,
+}
+
+impl ClearanceConstraint {
+    /// `Do >= min_clearance` (m) for the arm of `params` among `obstacles`.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when `min_clearance` is negative or not finite.
+    pub fn new(
+        params: ArmParams,
+        obstacles: Vec<Obstacle>,
+        min_clearance: f64,
+    ) -> Result<Self, Error> {
+        if !(min_clearance.is_finite() && min_clearance >= 0.0) {
+            return Err(invalid(
+                "min_clearance",
+                min_clearance,
+                "must be non-negative and finite",
+            ));
+        }
+        Ok(Self {
+            params,
+            obstacles,
+            min_clearance,
+        })
+    }
+
+    /// The minimum clearance, m.
+    pub fn min_clearance(&self) -> f64 {
+        self.min_clearance
+    }
+}
+
+impl Constraint<8, 4> for ClearanceConstraint {
+    fn count(&self) -> usize {
+        4 * self.obstacles.len()
+    }
+
+    fn evaluate<D: Number>(
+        &self,
+        _stage: usize,
+        t: f64,
+        x: &SVector<D, 8>,
+        _u: &SVector<D, 4>,
+        out: &mut [D],
+    ) {
+        let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
+        pair_clearances(&self.params, &q, &self.obstacles, t, out);
+        for v in out.iter_mut() {
+            *v = -*v + self.min_clearance;
+        }
+    }
+}
+
+/// `-V_limit <= V_i <= V_limit` (the paper's 24 V) on the four motor voltages.
+///
+/// # Errors
+/// [`Error::Core`] when the limit is NaN or negative.
+pub fn input_bounds(params: &ArmParams) -> Result<Bounds<4>, Error> {
+    Ok(Bounds::symmetric(
+        "input",
+        SVector::repeat(params.voltage_limit),
+    )?)
+}
+
+/// `-q'_limit <= q'_i <= q'_limit` (the paper's 400 deg/s, in rad/s) on the
+/// joint velocities; the joint angles are unbounded.
+///
+/// # Errors
+/// [`Error::Core`] when the limit is NaN or negative.
+pub fn state_bounds(params: &ArmParams) -> Result<Bounds<8>, Error> {
+    let limit = SVector::<f64, 8>::from_fn(|i, _| {
+        if i < 4 {
+            f64::INFINITY
+        } else {
+            params.velocity_limit
+        }
+    });
+    Ok(Bounds::symmetric("state", limit)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn clearance_rows_are_min_clearance_minus_distance() {
+        let p = ArmParams::default();
+        let ob = Obstacle::fixed(Vector3::new(0.0, 0.0, -0.1), 0.05).unwrap();
+        let c = ClearanceConstraint::new(p, vec![ob], 0.02).unwrap();
+        assert_eq!(Constraint::<8, 4>::count(&c), 4);
+        // q = 0: the arm lies along +x at z = 0; the obstacle sits on the column.
+        let x = SVector::<f64, 8>::zeros();
+        let mut out = [0.0; 4];
+        c.evaluate(1, 0.0, &x, &SVector::zeros(), &mut out);
+        let want = [
+            0.02 + 0.05,
+            0.02 - (0.1 - 0.05),
+            0.02 - ((0.5f64).hypot(0.1) - 0.05),
+            0.02 - ((0.9f64).hypot(0.1) - 0.05),
+        ];
+        for (g, w) in out.iter().zip(want) {
+            approx::assert_relative_eq!(*g, w, epsilon = 1e-14);
+        }
+        assert!(ClearanceConstraint::new(ArmParams::default(), vec![], -0.1).is_err());
+    }
+
+    #[test]
+    fn clearance_rows_derivatives_match_finite_differences() {
+        let p = ArmParams::default();
+        let obstacles = vec![
+            Obstacle::fixed(Vector3::new(0.45, 0.0, 0.1), 0.05).unwrap(),
+            Obstacle::moving(
+                Vector3::new(0.6, 0.4, 0.4),
+                0.05,
+                Vector3::new(0.0, -0.01, 0.0),
+            )
+            .unwrap(),
+        ];
+        let c = ClearanceConstraint::new(p, obstacles, 0.01).unwrap();
+        let mut seed = 59;
+        for _ in 0..10 {
+            let q = crate::test_util::random_q(&mut seed);
+            let x = SVector::<f64, 8>::from_fn(|i, _| if i < 4 { q[i] } else { 0.3 });
+            let g = |x: &SVector<f64, 8>| {
+                let mut out = [0.0; 8];
+                c.evaluate(3, 7.0, x, &SVector::zeros(), &mut out);
+                SVector::<f64, 8>::from(out)
+            };
+            let xd = nmpc_core::seed_vector(&x);
+            let mut out = [num_dual::DualSVec64::<8>::from(0.0); 8];
+            c.evaluate(3, 7.0, &xd, &SVector::zeros(), &mut out);
+            let jac = nmpc_core::jacobian_rows(&SVector::<_, 8>::from(out));
+            let fd = crate::test_util::central_jacobian(g, &x, 1e-6);
+            approx::assert_relative_eq!(jac, fd, epsilon = 1e-7);
+        }
+    }
+
+    #[test]
+    fn bounds_from_the_parameters() {
+        let p = ArmParams::default();
+        let u = input_bounds(&p).unwrap();
+        assert_eq!(u.upper()[2], 24.0);
+        assert_eq!(u.lower()[0], -24.0);
+        let x = state_bounds(&p).unwrap();
+        assert_eq!(x.upper()[0], f64::INFINITY);
+        approx::assert_relative_eq!(x.upper()[5], 400f64.to_radians());
+        approx::assert_relative_eq!(x.lower()[7], -400f64.to_radians());
+    }
+}

@@ -1,0 +1,408 @@
+//! Rigid-body and DC-motor dynamics (spec sections 2 and 3).
+//!
+//! `M(q) q'' + C(q, q') + D(q') + G(q) = tau`, with the motors through their
+//! gears in the spec's recommended symmetric form
+//!
+//! ```text
+//! (diag(Jm / r^2) + M(q)) q'' = diag(KT / (Ra r)) V - diag((Bm + KE KT / Ra) / r^2) q' - C - G - D
+//! ```
+//!
+//! `C` comes from `M` by the Christoffel symbols, with the partial derivatives
+//! `dM/dq_k` written out analytically ([`mass_matrix_partials`]) so that they
+//! stay exact for any [`Number`] (the tests check them against central finite
+//! differences and against nested dual numbers).
+
+use nalgebra::{SMatrix, SVector};
+use nmpc_core::{Dynamics, Number};
+
+use crate::ArmParams;
+
+/// A 4x4 matrix over `D`.
+pub type Matrix4<D> = SMatrix<D, 4, 4>;
+/// A 4-vector over `D`.
+pub type Vector4<D> = SVector<D, 4>;
+
+fn zero<D: Number>() -> D {
+    D::from(0.0)
+}
+
+/// Sines and cosines that `M` and its partials need.
+struct Trig<D> {
+    s: [D; 3],       // sin(phi2), sin(phi3), sin(phi4): absolute pitch angles
+    c: [D; 3],       // cos of the same
+    s3: D,           // sin q3
+    c3: D,           // cos q3
+    s4: D,           // sin q4
+    c4: D,           // cos q4
+    s34: D,          // sin(q3 + q4)
+    c34: D,          // cos(q3 + q4)
+    r: [D; 3],       // radial distance of each rod's start from the yaw axis
+    dr: [[D; 3]; 3], // dr[i][k]: d r_i / d q_{k+2}
+}
+
+fn trig<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Trig<D> {
+    let [_, l2, l3, _] = params.link_lengths;
+    let phi = [q[1], q[1] + q[2], q[1] + q[2] + q[3]];
+    let (s2, c2) = phi[0].sin_cos();
+    let (s23, c23) = phi[1].sin_cos();
+    let (s234, c234) = phi[2].sin_cos();
+    let (s3, c3) = q[2].sin_cos();
+    let (s4, c4) = q[3].sin_cos();
+    let (s34, c34) = (q[2] + q[3]).sin_cos();
+    let z = zero::<D>();
+    Trig {
+        s: [s2, s23, s234],
+        c: [c2, c23, c234],
+        s3,
+        c3,
+        s4,
+        c4,
+        s34,
+        c34,
+        r: [z, c2 * l2, c2 * l2 + c23 * l3],
+        dr: [
+            [z, z, z],
+            [-s2 * l2, z, z],
+            [-s2 * l2 - s23 * l3, -s23 * l3, z],
+        ],
+    }
+}
+
+fn mass_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Matrix4<D> {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let [_, m2, m3, m4] = params.link_masses;
+    let l = [l2, l3, l4];
+    let m = [m2, m3, m4];
+    let mut m11 = D::from(params.base_inertia);
+    for i in 0..3 {
+        let (r, c) = (t.r[i], t.c[i]);
+        m11 += (r * r + r * c * l[i] + c * c * (l[i] * l[i] / 3.0)) * m[i];
+    }
+    let m22 = D::from(
+        m2 * l2 * l2 / 3.0
+            + m3 * (l2 * l2 + l3 * l3 / 3.0)
+            + m4 * (l2 * l2 + l3 * l3 + l4 * l4 / 3.0),
+    ) + t.c3 * (m3 * l2 * l3 + 2.0 * m4 * l2 * l3)
+        + t.c34 * (m4 * l2 * l4)
+        + t.c4 * (m4 * l3 * l4);
+    let m23 = D::from(m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0))
+        + t.c3 * (m3 * l2 * l3 / 2.0 + m4 * l2 * l3)
+        + t.c34 * (m4 * l2 * l4 / 2.0)
+        + t.c4 * (m4 * l3 * l4);
+    let m24 =
+        D::from(m4 * l4 * l4 / 3.0) + t.c34 * (m4 * l2 * l4 / 2.0) + t.c4 * (m4 * l3 * l4 / 2.0);
+    let m33 = D::from(m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0)) + t.c4 * (m4 * l3 * l4);
+    let m34 = D::from(m4 * l4 * l4 / 3.0) + t.c4 * (m4 * l3 * l4 / 2.0);
+    let m44 = D::from(m4 * l4 * l4 / 3.0);
+    let z = zero::<D>();
+    Matrix4::new(
+        m11, z, z, z, //
+        z, m22, m23, m24, //
+        z, m23, m33, m34, //
+        z, m24, m34, m44,
+    )
+}
+
+/// The rigid-body inertia matrix `M(q)` of spec section 2 (kg m^2), without
+/// the motors' reflected inertia.
+pub fn mass_matrix<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Matrix4<D> {
+    mass_from_trig(params, &trig(params, q))
+}
+
+/// `M(q)` and its exact partial derivatives `dM/dq_k`, `k = 1..4` (index
+/// `k - 1`; `dM/dq1 = 0` since nothing depends on the yaw angle).
+pub fn mass_matrix_partials<D: Number>(
+    params: &ArmParams,
+    q: &Vector4<D>,
+) -> (Matrix4<D>, [Matrix4<D>; 4]) {
+    let t = trig(params, q);
+    let mass = mass_from_trig(params, &t);
+    let [_, l2, l3, l4] = params.link_lengths;
+    let [_, m2, m3, m4] = params.link_masses;
+    let l = [l2, l3, l4];
+    let m = [m2, m3, m4];
+    let mut d = [Matrix4::<D>::zeros(); 4];
+    // M11 = J1 + sum_i m_i (r_i^2 + r_i l_i cos phi_i + l_i^2 cos^2 phi_i / 3);
+    // phi_i depends on q2..q_i, r_i on q2..q_{i-1}.
+    for k in 0..3 {
+        let mut dm11 = zero::<D>();
+        for i in 0..3 {
+            let (r, c, s) = (t.r[i], t.c[i], t.s[i]);
+            let dr = t.dr[i][k];
+            let dc = if k <= i { -s } else { zero::<D>() };
+            dm11 +=
+                (r * dr * 2.0 + dr * c * l[i] + r * dc * l[i] + c * dc * (2.0 * l[i] * l[i] / 3.0))
+                    * m[i];
+        }
+        d[k + 1][(0, 0)] = dm11;
+    }
+    let set_sym = |mat: &mut Matrix4<D>, i: usize, j: usize, v: D| {
+        mat[(i, j)] = v;
+        mat[(j, i)] = v;
+    };
+    // d/dq3: c3 -> -s3, c34 -> -s34.
+    let d3 = &mut d[2];
+    set_sym(
+        d3,
+        1,
+        1,
+        -(t.s3 * (m3 * l2 * l3 + 2.0 * m4 * l2 * l3) + t.s34 * (m4 * l2 * l4)),
+    );
+    set_sym(
+        d3,
+        1,
+        2,
+        -(t.s3 * (m3 * l2 * l3 / 2.0 + m4 * l2 * l3) + t.s34 * (m4 * l2 * l4 / 2.0)),
+    );
+    set_sym(d3, 1, 3, -(t.s34 * (m4 * l2 * l4 / 2.0)));
+    // d/dq4: c34 -> -s34, c4 -> -s4.
+    let d4 = &mut d[3];
+    set_sym(d4, 1, 1, -(t.s34 * (m4 * l2 * l4) + t.s4 * (m4 * l3 * l4)));
+    set_sym(
+        d4,
+        1,
+        2,
+        -(t.s34 * (m4 * l2 * l4 / 2.0) + t.s4 * (m4 * l3 * l4)),
+    );
+    set_sym(
+        d4,
+        1,
+        3,
+        -(t.s34 * (m4 * l2 * l4 / 2.0) + t.s4 * (m4 * l3 * l4 / 2.0)),
+    );
+    set_sym(d4, 2, 2, -(t.s4 * (m4 * l3 * l4)));
+    set_sym(d4, 2, 3, -(t.s4 * (m4 * l3 * l4 / 2.0)));
+    (mass, d)
+}
+
+/// The gravity torques `G(q) = dV/dq` of spec section 2, N m.
+pub fn gravity<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Vector4<D> {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let [_, m2, m3, m4] = params.link_masses;
+    let g = params.gravity;
+    let c2 = q[1].cos();
+    let c23 = (q[1] + q[2]).cos();
+    let c234 = (q[1] + q[2] + q[3]).cos();
+    let g4 = c234 * (g * m4 * l4 / 2.0);
+    let g3 = c23 * (g * (m3 * l3 / 2.0 + m4 * l3)) + g4;
+    let g2 = c2 * (g * (m2 * l2 / 2.0 + m3 * l2 + m4 * l2)) + g3;
+    Vector4::new(zero(), g2, g3, g4)
+}
+
+/// The potential energy `V = sum_i m_i g z_ci` of links 2-4 (J; the column's
+/// is constant and left out).
+pub fn potential_energy<D: Number>(params: &ArmParams, q: &Vector4<D>) -> D {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let [_, m2, m3, m4] = params.link_masses;
+    let g = params.gravity;
+    let z2 = q[1].sin() * l2;
+    let z3 = (q[1] + q[2]).sin() * l3;
+    let z4 = (q[1] + q[2] + q[3]).sin() * l4;
+    (z2 * (m2 / 2.0) + (z2 + z3 * 0.5) * m3 + (z2 + z3 + z4 * 0.5) * m4) * g
+}
+
+/// The kinetic energy `q'^T M(q) q' / 2` of the links (J), without the motors.
+pub fn kinetic_energy<D: Number>(params: &ArmParams, q: &Vector4<D>, qd: &Vector4<D>) -> D {
+    let m = mass_matrix(params, q);
+    (m * qd).dot(qd) * 0.5
+}
+
+/// The Christoffel matrix `C(q, q')` with `C_ij = sum_k Gamma_ijk q'_k`, so that
+/// the centrifugal and Coriolis torques are `C(q, q') q'` and
+/// `dM/dt - 2 C(q, q')` is skew-symmetric.
+pub fn coriolis_matrix<D: Number>(
+    params: &ArmParams,
+    q: &Vector4<D>,
+    qd: &Vector4<D>,
+) -> Matrix4<D> {
+    let (_, dm) = mass_matrix_partials(params, q);
+    Matrix4::from_fn(|i, j| {
+        let mut v = zero::<D>();
+        for k in 0..4 {
+            // Gamma_ijk = (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) / 2
+            v += (dm[k][(i, j)] + dm[j][(i, k)] - dm[i][(j, k)]) * qd[k] * 0.5;
+        }
+        v
+    })
+}
+
+/// The centrifugal and Coriolis torques `C_i = sum_{j,k} Gamma_ijk q'_j q'_k`,
+/// N m, computed as `dM/dt q' - (1/2) d(q'^T M q')/dq` (the same sum,
+/// regrouped).
+pub fn coriolis<D: Number>(params: &ArmParams, q: &Vector4<D>, qd: &Vector4<D>) -> Vector4<D> {
+    let (_, dm) = mass_matrix_partials(params, q);
+    coriolis_from_partials(&dm, qd)
+}
+
+fn coriolis_from_partials<D: Number>(dm: &[Matrix4<D>; 4], qd: &Vector4<D>) -> Vector4<D> {
+    let mut m_dot = Matrix4::<D>::zeros();
+    for k in 1..4 {
+        m_dot += dm[k] * qd[k];
+    }
+    let first = m_dot * qd;
+    Vector4::from_fn(|i, _| first[i] - (dm[i] * qd).dot(qd) * 0.5)
+}
+
+/// How Coulomb friction's sign is computed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FrictionLaw {
+    /// `Dd tanh(q' / eps)`, smooth, for the prediction model (derivatives exist).
+    #[default]
+    Smooth,
+    /// `Dd sgn(q')`, exact, with `sgn(0) = 0`, for a simulated plant.
+    Sign,
+}
+
+/// The joint friction torques `D_i = Dv q'_i + Dd sgn(q'_i)` (paper Eq. 6), N m.
+pub fn friction<D: Number>(params: &ArmParams, qd: &Vector4<D>, law: FrictionLaw) -> Vector4<D> {
+    qd.map(|v| {
+        let sign = match law {
+            FrictionLaw::Smooth => (v / params.friction_smoothing).tanh(),
+            FrictionLaw::Sign => {
+                let re = v.re();
+                D::from(if re > 0.0 {
+                    1.0
+                } else if re < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                })
+            }
+        };
+        v * params.viscous_friction + sign * params.coulomb_friction
+    })
+}
+
+/// Solves `A x = b` for a symmetric positive definite `A` by Cholesky, over any
+/// [`Number`]. A matrix that is not positive definite gives NaN entries.
+pub fn solve_spd<D: Number, const N: usize>(
+    a: &SMatrix<D, N, N>,
+    b: &SVector<D, N>,
+) -> SVector<D, N> {
+    let mut l = SMatrix::<D, N, N>::zeros();
+    for j in 0..N {
+        let mut diag = a[(j, j)];
+        for k in 0..j {
+            diag -= l[(j, k)] * l[(j, k)];
+        }
+        let ljj = diag.sqrt();
+        l[(j, j)] = ljj;
+        for i in j + 1..N {
+            let mut v = a[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = v / ljj;
+        }
+    }
+    // L y = b, then L^T x = y.
+    let mut y = *b;
+    for i in 0..N {
+        for k in 0..i {
+            let t = l[(i, k)] * y[k];
+            y[i] -= t;
+        }
+        y[i] /= l[(i, i)];
+    }
+    let mut x = y;
+    for i in (0..N).rev() {
+        for k in i + 1..N {
+            let t = l[(k, i)] * x[k];
+            x[i] -= t;
+        }
+        x[i] /= l[(i, i)];
+    }
+    x
+}
+
+/// The arm with its motors as continuous dynamics `x' = f(x, u)`: state
+/// `x = [q1..q4, q'1..q'4]` (rad, rad/s), input `u = [V1..V4]` (V).
+///
+/// The same type serves the prediction model ([`ArmDynamics::model`], smooth
+/// friction) and the simulated plant ([`ArmDynamics::plant`], exact sign
+/// friction, possibly other parameters: model mismatch).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArmDynamics {
+    /// The physical parameters.
+    pub params: ArmParams,
+    /// How Coulomb friction's sign is computed.
+    pub friction: FrictionLaw,
+}
+
+impl ArmDynamics {
+    /// The prediction model's dynamics: smooth friction.
+    pub fn model(params: ArmParams) -> Self {
+        Self {
+            params,
+            friction: FrictionLaw::Smooth,
+        }
+    }
+
+    /// A simulated plant's dynamics: exact sign friction.
+    pub fn plant(params: ArmParams) -> Self {
+        Self {
+            params,
+            friction: FrictionLaw::Sign,
+        }
+    }
+
+    /// The joint accelerations `q''` (rad/s^2) at joint angles `q`, velocities
+    /// `qd` and voltages `v`.
+    pub fn accelerations<D: Number>(
+        &self,
+        q: &Vector4<D>,
+        qd: &Vector4<D>,
+        v: &Vector4<D>,
+    ) -> Vector4<D> {
+        let p = &self.params;
+        let (mass, dm) = mass_matrix_partials(p, q);
+        let c = coriolis_from_partials(&dm, qd);
+        let g = gravity(p, q);
+        let f = friction(p, qd, self.friction);
+        let jr = p.reflected_inertia();
+        let br = p.reflected_damping();
+        let kv = p.voltage_gain();
+        let mut a = mass;
+        for i in 0..4 {
+            a[(i, i)] += jr[i];
+        }
+        let rhs = Vector4::from_fn(|i, _| v[i] * kv[i] - qd[i] * br[i] - c[i] - g[i] - f[i]);
+        solve_spd(&a, &rhs)
+    }
+
+    /// `x' = [q', q'']`, the same as [`Dynamics::derivative`], as an inherent
+    /// generic function.
+    pub fn ode<D: Number>(&self, x: &SVector<D, 8>, u: &SVector<D, 4>) -> SVector<D, 8> {
+        let q = Vector4::from_fn(|i, _| x[i]);
+        let qd = Vector4::from_fn(|i, _| x[i + 4]);
+        let qdd = self.accelerations(&q, &qd, u);
+        SVector::<D, 8>::from_fn(|i, _| if i < 4 { qd[i] } else { qdd[i - 4] })
+    }
+}
+
+impl Dynamics<8, 4> for ArmDynamics {
+    fn derivative<D: Number>(&self, x: &SVector<D, 8>, u: &SVector<D, 4>) -> SVector<D, 8> {
+        self.ode(x, u)
+    }
+}
+
+/// The prediction model of the spec: [`ArmDynamics::model`] discretised over
+/// `sample_time` seconds by RK4 with `substeps` steps (the spec's default is 5).
+///
+/// # Errors
+/// [`nmpc_core::Error::InvalidSetting`] for a non-positive sampling time or
+/// zero substeps.
+pub fn prediction_model(
+    params: ArmParams,
+    sample_time: f64,
+    substeps: usize,
+) -> Result<nmpc_core::Discretized<ArmDynamics>, nmpc_core::Error> {
+    nmpc_core::Discretized::new(
+        ArmDynamics::model(params),
+        nmpc_core::Integrator::Rk4 { substeps },
+        sample_time,
+    )
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,80 @@
+//! The crate's error type.
+
+/// Everything that can go wrong in this crate: invalid parameters, unreachable
+/// points, malformed scenario files.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A parameter, path or obstacle value is out of its domain.
+    #[error("invalid `{field}` = {value}: {reason}")]
+    Invalid {
+        /// The field's name (with an index where it is an array, `gear_ratio[2]`).
+        field: String,
+        /// The value given, as text.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// A point the end-effector cannot reach (inverse kinematics, paths).
+    #[error(
+        "point ({:.4}, {:.4}, {:.4}) m is out of reach: it is {distance:.4} m from the shoulder, \
+         the pose family reaches [{min_reach:.4}, {max_reach:.4}] m",
+        point[0], point[1], point[2]
+    )]
+    OutOfReach {
+        /// The point, in metres.
+        point: [f64; 3],
+        /// Its distance from the shoulder (the axis of joint 2), in metres.
+        distance: f64,
+        /// The smallest reachable distance, in metres.
+        min_reach: f64,
+        /// The largest reachable distance, in metres.
+        max_reach: f64,
+    },
+    /// A scenario file could not be read.
+    #[error("{file}: cannot read the scenario: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// What the operating system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A scenario file is not valid TOML or does not fit the scenario's schema
+    /// (unknown key, wrong type, missing field). The message has the line and
+    /// column.
+    #[error("{file}: {source}")]
+    Parse {
+        /// The file (or the name given to [`crate::Scenario::from_str`]).
+        file: String,
+        /// The TOML error, with its location.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A scenario file parses but describes something impossible or
+    /// meaningless.
+    #[error("{file}: `{field}`: {problem}")]
+    Scenario {
+        /// The file (or the name given to [`crate::Scenario::from_str`]).
+        file: String,
+        /// The field, as a TOML path (`obstacles[1].radius`).
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// An error from nmpc-core (for example invalid bounds or settings).
+    #[error(transparent)]
+    Core(#[from] nmpc_core::Error),
+}
+
+pub(crate) fn invalid(
+    field: impl Into<String>,
+    value: impl ToString,
+    reason: impl Into<String>,
+) -> Error {
+    Error::Invalid {
+        field: field.into(),
+        value: value.to_string(),
+        reason: reason.into(),
+    }
+}

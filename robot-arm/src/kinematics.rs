@@ -1,0 +1,238 @@
+//! Forward kinematics (spec section 1) and the inverse kinematics of the
+//! start pose.
+//!
+//! Every function is generic over [`Number`], so that the same code gives
+//! positions (`f64`) and their exact derivatives (dual numbers).
+
+use nalgebra::{SVector, Vector3};
+use nmpc_core::Number;
+
+use crate::ArmParams;
+use crate::error::Error;
+
+/// A straight segment between two points: one link of the arm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment<D: Number> {
+    /// The segment's first point.
+    pub start: Vector3<D>,
+    /// The segment's last point.
+    pub end: Vector3<D>,
+}
+
+/// The joints' positions `P0..P4` (m): the column's foot `P0 = (0, 0, -l1)`,
+/// the shoulder `P1 = 0`, the elbow `P2`, the wrist `P3` and the tip `P4`
+/// (the end-effector).
+pub fn joint_positions<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> [Vector3<D>; 5] {
+    let [l1, l2, l3, l4] = params.link_lengths;
+    let (s1, c1) = q[0].sin_cos();
+    let phi2 = q[1];
+    let phi3 = phi2 + q[2];
+    let phi4 = phi3 + q[3];
+    let along = |phi: D, l: f64| {
+        let (s, c) = phi.sin_cos();
+        Vector3::new(c1 * c * l, s1 * c * l, s * l)
+    };
+    let zero = D::from(0.0);
+    let p0 = Vector3::new(zero, zero, D::from(-l1));
+    let p1 = Vector3::new(zero, zero, zero);
+    let p2 = p1 + along(phi2, l2);
+    let p3 = p2 + along(phi3, l3);
+    let p4 = p3 + along(phi4, l4);
+    [p0, p1, p2, p3, p4]
+}
+
+/// The end-effector position `p = (c1 rho, s1 rho, h)` of the paper's Eq. 1, m.
+pub fn end_effector<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> Vector3<D> {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let (s1, c1) = q[0].sin_cos();
+    let (s2, c2) = q[1].sin_cos();
+    let (s23, c23) = (q[1] + q[2]).sin_cos();
+    let (s234, c234) = (q[1] + q[2] + q[3]).sin_cos();
+    let rho = c2 * l2 + c23 * l3 + c234 * l4;
+    let h = s2 * l2 + s23 * l3 + s234 * l4;
+    Vector3::new(c1 * rho, s1 * rho, h)
+}
+
+/// The four links as segments: link 1 the column `P0-P1`, then `P1-P2`,
+/// `P2-P3`, `P3-P4`.
+pub fn link_segments<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> [Segment<D>; 4] {
+    let p = joint_positions(params, q);
+    std::array::from_fn(|i| Segment {
+        start: p[i],
+        end: p[i + 1],
+    })
+}
+
+/// `|l2 + l3 e^{i b} + l4 e^{2 i b}|`: the shoulder-to-tip distance when the
+/// elbow and the wrist are both bent by `b`.
+fn bent_reach(l: [f64; 3], b: f64) -> (f64, f64) {
+    let re = l[0] + l[1] * b.cos() + l[2] * (2.0 * b).cos();
+    let im = l[1] * b.sin() + l[2] * (2.0 * b).sin();
+    (re.hypot(im), im.atan2(re))
+}
+
+/// The inverse kinematics of the start pose: the end-effector on `target`,
+/// elbow up, with equal elbow and wrist bends `q3 = q4 <= 0` (the spec's
+/// section 8 pose). Returns `q` in radians.
+///
+/// `q1 = atan2(y, x)` points the arm's plane at the target (0 on the yaw
+/// axis). In that plane the shoulder-to-tip distance depends on the common
+/// bend `b = q3 = q4` alone, `f(b) = |l2 + l3 e^{ib} + l4 e^{2ib}|`, which
+/// increases on `[b*, 0]` with `cos b* = -(l2 l3 + l3 l4) / (4 l2 l4)` (or
+/// `b* = -pi`); `b` is found there by bisection, and `q2` turns the bent chain
+/// onto the target. A negative bend keeps the elbow above the shoulder-target
+/// line: elbow up.
+///
+/// # Errors
+/// [`Error::OutOfReach`] when the target's distance from the shoulder lies
+/// outside `[f(b*), f(0)]`, or is not finite.
+pub fn start_pose(params: &ArmParams, target: &Vector3<f64>) -> Result<SVector<f64, 4>, Error> {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let l = [l2, l3, l4];
+    let rho = target.x.hypot(target.y);
+    let distance = rho.hypot(target.z);
+    let k = (l2 * l3 + l3 * l4) / (4.0 * l2 * l4);
+    let b_min = if k >= 1.0 {
+        -std::f64::consts::PI
+    } else {
+        -(-k).acos()
+    };
+    let max_reach = bent_reach(l, 0.0).0;
+    let min_reach = bent_reach(l, b_min).0;
+    if !(distance.is_finite() && distance <= max_reach && distance >= min_reach) {
+        return Err(Error::OutOfReach {
+            point: [target.x, target.y, target.z],
+            distance,
+            min_reach,
+            max_reach,
+        });
+    }
+    let (mut lo, mut hi) = (b_min, 0.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if bent_reach(l, mid).0 < distance {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= f64::EPSILON {
+            break;
+        }
+    }
+    let b = 0.5 * (lo + hi);
+    let (_, chain_angle) = bent_reach(l, b);
+    let q1 = if rho > 0.0 {
+        target.y.atan2(target.x)
+    } else {
+        0.0
+    };
+    let q2 = target.z.atan2(rho) - chain_angle;
+    Ok(SVector::<f64, 4>::new(q1, q2, b, b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::{central_jacobian, random_q};
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn forward_kinematics_matches_eq_1_and_segments_meet() {
+        let p = ArmParams::default();
+        let [_, l2, l3, l4] = p.link_lengths;
+        let mut seed = 7;
+        for _ in 0..50 {
+            let q = random_q(&mut seed);
+            let (c1, s1) = (q[0].cos(), q[0].sin());
+            let a2 = q[1];
+            let a3 = q[1] + q[2];
+            let a4 = q[1] + q[2] + q[3];
+            let rho = l2 * a2.cos() + l3 * a3.cos() + l4 * a4.cos();
+            let h = l2 * a2.sin() + l3 * a3.sin() + l4 * a4.sin();
+            let eq1 = Vector3::new(c1 * rho, s1 * rho, h);
+            let ee = end_effector(&p, &q);
+            let joints = joint_positions(&p, &q);
+            assert_relative_eq!(ee, eq1, epsilon = 1e-14);
+            assert_relative_eq!(joints[4], eq1, epsilon = 1e-14);
+            let segs = link_segments(&p, &q);
+            assert_eq!(segs[0].start, Vector3::new(0.0, 0.0, -0.3));
+            assert_eq!(segs[0].end, Vector3::zeros());
+            for i in 0..3 {
+                assert_eq!(segs[i].end, segs[i + 1].start);
+            }
+            for (i, s) in segs.iter().enumerate() {
+                assert_relative_eq!((s.end - s.start).norm(), p.link_lengths[i], epsilon = 1e-14);
+            }
+            assert_relative_eq!(segs[3].end, eq1, epsilon = 1e-14);
+        }
+    }
+
+    #[test]
+    fn kinematics_derivatives_match_finite_differences() {
+        let p = ArmParams::default();
+        let mut seed = 13;
+        for _ in 0..20 {
+            let q = random_q(&mut seed);
+            let (_, jac): (Vector3<f64>, nalgebra::SMatrix<f64, 3, 4>) =
+                num_dual::jacobian(|q| end_effector(&p, &q), &q);
+            let fd = central_jacobian(|q| end_effector(&p, q), &q, 1e-6);
+            assert_relative_eq!(jac, fd, epsilon = 1e-8);
+            for joint in 2..5 {
+                let (_, jac): (Vector3<f64>, nalgebra::SMatrix<f64, 3, 4>) =
+                    num_dual::jacobian(|q| joint_positions(&p, &q)[joint], &q);
+                let fd = central_jacobian(|q| joint_positions(&p, q)[joint], &q, 1e-6);
+                assert_relative_eq!(jac, fd, epsilon = 1e-8);
+            }
+        }
+    }
+
+    #[test]
+    fn start_pose_is_the_spec_pose() {
+        // Spec section 8: the rectangle's first corner.
+        let p = ArmParams::default();
+        let target = Vector3::new(0.6, -0.3, 0.2);
+        let q = start_pose(&p, &target).unwrap();
+        let deg = q.map(f64::to_degrees);
+        let want = [-26.5651, 70.9795, -69.9466, -69.9466];
+        for i in 0..4 {
+            assert!(
+                (deg[i] - want[i]).abs() < 1e-4,
+                "q{} = {} deg, spec {}",
+                i + 1,
+                deg[i],
+                want[i]
+            );
+        }
+        let elbow = joint_positions(&p, &q)[2];
+        assert!((elbow.z - 0.473).abs() < 5e-4, "elbow z = {}", elbow.z);
+        assert_relative_eq!(end_effector(&p, &q), target, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn start_pose_reaches_points_of_the_workspace() {
+        let p = ArmParams::default();
+        for target in [
+            Vector3::new(0.6, 0.3, 0.6),
+            Vector3::new(-0.2, 0.1, -0.5),
+            Vector3::new(0.0, 0.0, 1.1),
+            Vector3::new(1.2, 0.0, 0.0),
+        ] {
+            let q = start_pose(&p, &target).unwrap();
+            assert_relative_eq!(end_effector(&p, &q), target, epsilon = 1e-9);
+            assert!(q[2] <= 0.0 && q[2] == q[3]);
+        }
+    }
+
+    #[test]
+    fn start_pose_out_of_reach_is_a_clear_error() {
+        let p = ArmParams::default();
+        let err = start_pose(&p, &Vector3::new(1.0, 0.0, 1.0)).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("out of reach") && msg.contains("1.4142"),
+            "{msg}"
+        );
+        // Too close to the shoulder for equal bends.
+        assert!(start_pose(&p, &Vector3::new(0.05, 0.0, 0.0)).is_err());
+    }
+}

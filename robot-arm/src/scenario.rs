@@ -1,0 +1,656 @@
+//! Scenario files (TOML): the task, the controller's configuration, the
+//! simulation, and the robot's (and plant's) parameters.
+//!
+//! Every field is documented, with its default, in `scenarios/README.md`.
+//! Loading validates everything and refuses a malformed or impossible
+//! scenario with a message that names the file, the field and the problem.
+
+use nalgebra::{SVector, Vector3};
+use serde::Deserialize;
+
+use crate::constraint::{ClearanceConstraint, input_bounds, state_bounds};
+use crate::cost::{ArmCost, CostWeights, DistanceRanges};
+use crate::dynamics::{ArmDynamics, prediction_model};
+use crate::error::Error;
+use crate::geometry::{Obstacle, sphere_clearance};
+use crate::kinematics::{link_segments, start_pose};
+use crate::params::{ArmParams, ParamOverrides};
+use crate::path::{Circle, Path, Polyline};
+
+/// Which weight scheduler a scenario asks for.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SchedulerKind {
+    /// Fixed weights `q`, `r` from the file.
+    #[default]
+    Fixed,
+    /// The fuzzy system of spec section 6.
+    Fuzzy,
+}
+
+impl std::fmt::Display for SchedulerKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SchedulerKind::Fixed => "fixed",
+            SchedulerKind::Fuzzy => "fuzzy",
+        })
+    }
+}
+
+/// The controller's part of a scenario (`[controller]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerConfig {
+    /// The sampling time `T`, s (default 0.5).
+    pub sample_time: f64,
+    /// The prediction horizon `Np`, in samples (default 5).
+    pub prediction_horizon: usize,
+    /// The control horizon `Nc <= Np`, in samples (default 1).
+    pub control_horizon: usize,
+    /// RK4 steps per sample in the prediction model (default 5).
+    pub prediction_substeps: usize,
+    /// Fixed or fuzzy weights (default fixed).
+    pub scheduler: SchedulerKind,
+    /// The fixed weights `Q`, `R` (default 10, 0.8); used when the scheduler
+    /// is fixed.
+    pub weights: CostWeights,
+    /// The hard clearance constraint's minimum clearance, m, or `None` (the
+    /// default, the paper's reproduction).
+    pub clearance_constraint: Option<f64>,
+    /// The cost's normalisation ranges (default [0, 2.4] and [0, 1.2] m).
+    pub ranges: DistanceRanges,
+    /// The smoothing length of the tracking distance, m (default 0.001).
+    pub tracking_smoothing: f64,
+}
+
+/// The closed-loop simulation's part of a scenario (`[simulation]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimulationConfig {
+    /// The simulated time, s (default: the path's duration plus 5 s).
+    pub duration: f64,
+    /// RK4 steps per sample in the simulated plant (default 50).
+    pub plant_substeps: usize,
+}
+
+/// A validated scenario, in SI units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The scenario's name.
+    pub name: String,
+    /// Where it was loaded from (the file, or the name given to
+    /// [`Scenario::from_str`]).
+    pub source: String,
+    /// The controller's configuration.
+    pub controller: ControllerConfig,
+    /// The reference path.
+    pub path: Path,
+    /// The obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// The start pose, rad (given, or by [`start_pose`] onto the path's start);
+    /// the arm starts at rest.
+    pub start_q: SVector<f64, 4>,
+    /// The simulation's configuration.
+    pub simulation: SimulationConfig,
+    /// The prediction model's parameters: the defaults with `[robot]` applied.
+    pub robot: ArmParams,
+    /// The simulated plant's parameters: `robot` with `[plant]` applied.
+    pub plant: ArmParams,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawScenario {
+    name: String,
+    #[serde(default)]
+    controller: RawController,
+    path: RawPath,
+    #[serde(default)]
+    obstacles: Vec<RawObstacle>,
+    #[serde(default)]
+    start: RawStart,
+    #[serde(default)]
+    simulation: RawSimulation,
+    #[serde(default)]
+    robot: ParamOverrides,
+    #[serde(default)]
+    plant: ParamOverrides,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawClearance {
+    Switch(bool),
+    Minimum(f64),
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawController {
+    sample_time: Option<f64>,
+    prediction_horizon: Option<usize>,
+    control_horizon: Option<usize>,
+    prediction_substeps: Option<usize>,
+    scheduler: Option<SchedulerKind>,
+    q: Option<f64>,
+    r: Option<f64>,
+    clearance_constraint: Option<RawClearance>,
+    path_distance_range: Option<[f64; 2]>,
+    obstacle_distance_range: Option<[f64; 2]>,
+    tracking_smoothing: Option<f64>,
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum PathKind {
+    Polyline,
+    Circle,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPath {
+    kind: PathKind,
+    speed: f64,
+    closed: Option<bool>,
+    points: Option<Vec<[f64; 3]>>,
+    #[serde(alias = "center")]
+    centre: Option<[f64; 3]>,
+    radius: Option<f64>,
+    normal: Option<[f64; 3]>,
+    start_angle_deg: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawObstacle {
+    #[serde(alias = "centre")]
+    center: [f64; 3],
+    radius: f64,
+    velocity: Option<[f64; 3]>,
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStart {
+    q_deg: Option<[f64; 4]>,
+}
+
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSimulation {
+    duration: Option<f64>,
+    plant_substeps: Option<usize>,
+}
+
+/// Builds scenario errors for one file.
+struct Checker<'a> {
+    file: &'a str,
+}
+
+impl Checker<'_> {
+    fn err(&self, field: impl Into<String>, problem: impl Into<String>) -> Error {
+        Error::Scenario {
+            file: self.file.to_string(),
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+
+    /// Re-homes an [`Error::Invalid`] of a lower layer under a TOML prefix.
+    fn rebase(&self, prefix: &str, e: Error) -> Error {
+        match e {
+            Error::Invalid {
+                field,
+                value,
+                reason,
+            } => {
+                if field == "velocity_limit" {
+                    let deg = value
+                        .parse::<f64>()
+                        .map(f64::to_degrees)
+                        .unwrap_or(f64::NAN);
+                    self.err(
+                        format!("{prefix}velocity_limit_deg_s"),
+                        format!("{deg}: {reason}"),
+                    )
+                } else {
+                    self.err(format!("{prefix}{field}"), format!("{value}: {reason}"))
+                }
+            }
+            Error::OutOfReach { .. } => self.err(prefix.trim_end_matches('.'), e.to_string()),
+            other => self.err(prefix.trim_end_matches('.'), other.to_string()),
+        }
+    }
+
+    fn positive(&self, field: &str, v: f64) -> Result<f64, Error> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("{v}: must be positive and finite")))
+        }
+    }
+
+    fn non_negative(&self, field: &str, v: f64) -> Result<f64, Error> {
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(self.err(field, format!("{v}: must be non-negative and finite")))
+        }
+    }
+
+    fn finite3(&self, field: &str, v: [f64; 3]) -> Result<Vector3<f64>, Error> {
+        if v.iter().all(|x| x.is_finite()) {
+            Ok(Vector3::from(v))
+        } else {
+            Err(self.err(field, format!("{v:?}: must be finite")))
+        }
+    }
+
+    fn unused(&self, field: &str, given: bool, kind: &str) -> Result<(), Error> {
+        if given {
+            Err(self.err(
+                field,
+                format!("is not used by a path of kind \"{kind}\"; remove it"),
+            ))
+        } else {
+            Ok(())
+        }
+    }
+}
+
+fn fmt3(p: &Vector3<f64>) -> String {
+    format!("({:.4}, {:.4}, {:.4})", p.x, p.y, p.z)
+}
+
+impl Scenario {
+    /// Loads and validates a scenario file.
+    ///
+    /// # Errors
+    /// [`Error::Io`] when the file cannot be read; otherwise as
+    /// [`Scenario::from_str`], with the file's path in the message.
+    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_str(&text, &file)
+    }
+
+    /// Parses and validates a scenario from TOML text; `file` names it in
+    /// messages.
+    ///
+    /// # Errors
+    /// [`Error::Parse`] for invalid TOML, an unknown key, a wrong type or a
+    /// missing field (with line and column); [`Error::Scenario`] naming the
+    /// field for a value out of its domain: a non-positive sampling time,
+    /// radius, speed or duration, horizons that are zero or with `Nc > Np`,
+    /// an invalid robot or plant parameter, a path point out of the arm's
+    /// reach, a start pose that cannot be computed, or an obstacle that
+    /// intersects the arm at the start pose.
+    pub fn from_str(text: &str, file: &str) -> Result<Self, Error> {
+        let raw: RawScenario = toml::from_str(text).map_err(|source| Error::Parse {
+            file: file.to_string(),
+            source,
+        })?;
+        let ck = Checker { file };
+        if raw.name.trim().is_empty() {
+            return Err(ck.err("name", "must not be empty"));
+        }
+        let controller = Self::controller(&ck, &raw.controller)?;
+        let robot = raw.robot.apply(&ArmParams::default());
+        robot.validate().map_err(|e| ck.rebase("robot.", e))?;
+        let plant = raw.plant.apply(&robot);
+        plant.validate().map_err(|e| ck.rebase("plant.", e))?;
+        let path = Self::path(&ck, &raw.path, &robot)?;
+        let obstacles = raw
+            .obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                let field = format!("obstacles[{i}]");
+                let center = ck.finite3(&format!("{field}.center"), o.center)?;
+                if o.radius < 0.0 {
+                    return Err(ck.err(
+                        format!("{field}.radius"),
+                        format!("{}: negative radius", o.radius),
+                    ));
+                }
+                ck.positive(&format!("{field}.radius"), o.radius)?;
+                let velocity =
+                    ck.finite3(&format!("{field}.velocity"), o.velocity.unwrap_or([0.0; 3]))?;
+                Obstacle::moving(center, o.radius, velocity)
+                    .map_err(|e| ck.rebase(&format!("{field}."), e))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let start_q = match raw.start.q_deg {
+            Some(q) => {
+                if !q.iter().all(|v| v.is_finite()) {
+                    return Err(ck.err("start.q_deg", format!("{q:?}: must be finite")));
+                }
+                SVector::<f64, 4>::from(q).map(f64::to_radians)
+            }
+            None => {
+                let field = match raw.path.kind {
+                    PathKind::Polyline => "path.points[0]",
+                    PathKind::Circle => "path",
+                };
+                start_pose(&robot, &path.start()).map_err(|e| {
+                    ck.err(field, format!("no start pose (elbow up, q3 = q4) puts the end-effector on the path's start: {e}"))
+                })?
+            }
+        };
+        let segments = link_segments(&robot, &start_q);
+        for (k, o) in obstacles.iter().enumerate() {
+            for (i, s) in segments.iter().enumerate() {
+                let d = sphere_clearance(s, &o.center, o.radius);
+                if d <= 0.0 {
+                    return Err(ck.err(
+                        format!("obstacles[{k}]"),
+                        format!(
+                            "the obstacle at {} (radius {} m) intersects link {} of the arm at the start pose \
+                             (clearance {d:.4} m)",
+                            fmt3(&o.center),
+                            o.radius,
+                            i + 1
+                        ),
+                    ));
+                }
+            }
+        }
+        let simulation = SimulationConfig {
+            duration: match raw.simulation.duration {
+                Some(d) => ck.positive("simulation.duration", d)?,
+                None => path.duration() + 5.0,
+            },
+            plant_substeps: match raw.simulation.plant_substeps {
+                Some(0) => {
+                    return Err(ck.err(
+                        "simulation.plant_substeps",
+                        "0: at least one step per sample",
+                    ));
+                }
+                Some(n) => n,
+                None => 50,
+            },
+        };
+        if simulation.duration < controller.sample_time {
+            return Err(ck.err(
+                "simulation.duration",
+                format!(
+                    "{} s: shorter than one sample (controller.sample_time = {} s)",
+                    simulation.duration, controller.sample_time
+                ),
+            ));
+        }
+        Ok(Self {
+            name: raw.name,
+            source: file.to_string(),
+            controller,
+            path,
+            obstacles,
+            start_q,
+            simulation,
+            robot,
+            plant,
+        })
+    }
+
+    fn controller(ck: &Checker<'_>, c: &RawController) -> Result<ControllerConfig, Error> {
+        let sample_time = ck.positive("controller.sample_time", c.sample_time.unwrap_or(0.5))?;
+        let prediction_horizon = c.prediction_horizon.unwrap_or(5);
+        if prediction_horizon == 0 {
+            return Err(ck.err("controller.prediction_horizon", "0: must be at least 1"));
+        }
+        let control_horizon = c.control_horizon.unwrap_or(1);
+        if control_horizon == 0 {
+            return Err(ck.err("controller.control_horizon", "0: must be at least 1"));
+        }
+        if control_horizon > prediction_horizon {
+            return Err(ck.err(
+                "controller.control_horizon",
+                format!(
+                    "{control_horizon}: cannot exceed the prediction horizon \
+                     (controller.prediction_horizon = {prediction_horizon})"
+                ),
+            ));
+        }
+        let prediction_substeps = c.prediction_substeps.unwrap_or(5);
+        if prediction_substeps == 0 {
+            return Err(ck.err(
+                "controller.prediction_substeps",
+                "0: at least one step per sample",
+            ));
+        }
+        let q = ck.non_negative("controller.q", c.q.unwrap_or(10.0))?;
+        let r = ck.non_negative("controller.r", c.r.unwrap_or(0.8))?;
+        let clearance_constraint = match c.clearance_constraint {
+            None | Some(RawClearance::Switch(false)) => None,
+            Some(RawClearance::Switch(true)) => {
+                return Err(ck.err(
+                    "controller.clearance_constraint",
+                    "true: give the minimum clearance in m (for example 0.01), or false",
+                ));
+            }
+            Some(RawClearance::Minimum(d)) => {
+                Some(ck.non_negative("controller.clearance_constraint", d)?)
+            }
+        };
+        let defaults = DistanceRanges::default();
+        let ranges = DistanceRanges {
+            path: c.path_distance_range.unwrap_or(defaults.path),
+            obstacle: c.obstacle_distance_range.unwrap_or(defaults.obstacle),
+        };
+        ranges.validate().map_err(|e| ck.rebase("controller.", e))?;
+        let tracking_smoothing = ck.non_negative(
+            "controller.tracking_smoothing",
+            c.tracking_smoothing.unwrap_or(1e-3),
+        )?;
+        Ok(ControllerConfig {
+            sample_time,
+            prediction_horizon,
+            control_horizon,
+            prediction_substeps,
+            scheduler: c.scheduler.unwrap_or_default(),
+            weights: CostWeights { q, r },
+            clearance_constraint,
+            ranges,
+            tracking_smoothing,
+        })
+    }
+
+    fn path(ck: &Checker<'_>, p: &RawPath, robot: &ArmParams) -> Result<Path, Error> {
+        ck.positive("path.speed", p.speed)?;
+        let reach = robot.reach();
+        let [_, l2, l3, l4] = robot.link_lengths;
+        // The closest any pose brings the tip to the shoulder.
+        let inner = (2.0 * l2.max(l3).max(l4) - reach).max(0.0);
+        let shoulder = Vector3::zeros();
+        match p.kind {
+            PathKind::Polyline => {
+                ck.unused("path.centre", p.centre.is_some(), "polyline")?;
+                ck.unused("path.radius", p.radius.is_some(), "polyline")?;
+                ck.unused("path.normal", p.normal.is_some(), "polyline")?;
+                ck.unused(
+                    "path.start_angle_deg",
+                    p.start_angle_deg.is_some(),
+                    "polyline",
+                )?;
+                let raw = p
+                    .points
+                    .as_ref()
+                    .ok_or_else(|| ck.err("path.points", "missing: a polyline needs its points"))?;
+                let points = raw
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| ck.finite3(&format!("path.points[{i}]"), *v))
+                    .collect::<Result<Vec<_>, _>>()?;
+                for (i, pt) in points.iter().enumerate() {
+                    let d = pt.norm();
+                    if d > reach {
+                        return Err(ck.err(
+                            format!("path.points[{i}]"),
+                            format!("{} is out of reach: {d:.4} m from the shoulder, the arm reaches {reach:.4} m", fmt3(pt)),
+                        ));
+                    }
+                }
+                let closed = p.closed.unwrap_or(false);
+                let n = points.len();
+                if inner > 0.0 && n >= 2 {
+                    let edges = if closed { n } else { n - 1 };
+                    for i in 0..edges {
+                        let seg = crate::kinematics::Segment {
+                            start: points[i],
+                            end: points[(i + 1) % n],
+                        };
+                        let d = crate::geometry::point_segment_distance(&seg, &shoulder);
+                        if d < inner {
+                            return Err(ck.err(
+                                format!("path.points[{i}]"),
+                                format!(
+                                    "the edge from this point passes {d:.4} m from the shoulder, closer than \
+                                     the arm can fold ({inner:.4} m)"
+                                ),
+                            ));
+                        }
+                    }
+                }
+                Polyline::new(points, closed, p.speed)
+                    .map(Path::Polyline)
+                    .map_err(|e| ck.rebase("path.", e))
+            }
+            PathKind::Circle => {
+                ck.unused("path.points", p.points.is_some(), "circle")?;
+                ck.unused("path.closed", p.closed.is_some(), "circle")?;
+                let centre = ck.finite3(
+                    "path.centre",
+                    p.centre.ok_or_else(|| {
+                        ck.err("path.centre", "missing: a circle needs its centre")
+                    })?,
+                )?;
+                let radius = p
+                    .radius
+                    .ok_or_else(|| ck.err("path.radius", "missing: a circle needs its radius"))?;
+                if radius < 0.0 {
+                    return Err(ck.err("path.radius", format!("{radius}: negative radius")));
+                }
+                let normal = ck.finite3(
+                    "path.normal",
+                    p.normal.ok_or_else(|| {
+                        ck.err(
+                            "path.normal",
+                            "missing: a circle needs the normal of its plane",
+                        )
+                    })?,
+                )?;
+                let angle = p.start_angle_deg.unwrap_or(0.0).to_radians();
+                let circle = Circle::new(centre, radius, normal, angle, p.speed)
+                    .map_err(|e| ck.rebase("path.", e))?;
+                let (near, far) = circle.distance_range_from(&shoulder);
+                if far > reach {
+                    return Err(ck.err(
+                        "path",
+                        format!(
+                            "the circle is out of reach: its farthest point is {far:.4} m from the shoulder, \
+                             the arm reaches {reach:.4} m"
+                        ),
+                    ));
+                }
+                if near < inner {
+                    return Err(ck.err(
+                        "path",
+                        format!("the circle passes {near:.4} m from the shoulder, closer than the arm can fold ({inner:.4} m)"),
+                    ));
+                }
+                Ok(Path::Circle(circle))
+            }
+        }
+    }
+
+    /// The cost of this scenario for the prediction model's arm.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when the ranges or the smoothing length were changed
+    /// to invalid values after loading.
+    pub fn cost(&self) -> Result<ArmCost, Error> {
+        ArmCost::new(
+            self.robot.clone(),
+            self.path.clone(),
+            self.obstacles.clone(),
+        )
+        .with_ranges(self.controller.ranges)?
+        .with_tracking_smoothing(self.controller.tracking_smoothing)
+    }
+
+    /// The prediction model: the robot's dynamics with smooth friction,
+    /// discretised by RK4 with `prediction_substeps` steps per sample.
+    ///
+    /// # Errors
+    /// [`Error::Core`] (cannot happen for a validated scenario).
+    pub fn model(&self) -> Result<nmpc_core::Discretized<ArmDynamics>, Error> {
+        Ok(prediction_model(
+            self.robot.clone(),
+            self.controller.sample_time,
+            self.controller.prediction_substeps,
+        )?)
+    }
+
+    /// The simulated plant's continuous dynamics: the plant's parameters with
+    /// exact sign friction (integrate with `simulation.plant_substeps` RK4
+    /// steps per sample).
+    pub fn plant_dynamics(&self) -> ArmDynamics {
+        ArmDynamics::plant(self.plant.clone())
+    }
+
+    /// The hard clearance constraint, when the scenario asks for one.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] when the minimum clearance was changed to a negative
+    /// value after loading.
+    pub fn clearance_constraint(&self) -> Result<Option<ClearanceConstraint>, Error> {
+        self.controller
+            .clearance_constraint
+            .map(|d| ClearanceConstraint::new(self.robot.clone(), self.obstacles.clone(), d))
+            .transpose()
+    }
+
+    /// The voltage bounds of the model's motors.
+    ///
+    /// # Errors
+    /// As [`input_bounds`] (cannot happen for a validated scenario).
+    pub fn input_bounds(&self) -> Result<nmpc_core::Bounds<4>, Error> {
+        input_bounds(&self.robot)
+    }
+
+    /// The joint-velocity bounds of the model.
+    ///
+    /// # Errors
+    /// As [`state_bounds`] (cannot happen for a validated scenario).
+    pub fn state_bounds(&self) -> Result<nmpc_core::Bounds<8>, Error> {
+        state_bounds(&self.robot)
+    }
+
+    /// The controller settings with this scenario's horizons (other settings
+    /// at their defaults).
+    pub fn settings(&self) -> nmpc_core::Settings {
+        nmpc_core::Settings::with_horizons(
+            self.controller.prediction_horizon,
+            self.controller.control_horizon,
+        )
+    }
+
+    /// The initial state: the start pose at rest.
+    pub fn initial_state(&self) -> SVector<f64, 8> {
+        SVector::from_fn(|i, _| if i < 4 { self.start_q[i] } else { 0.0 })
+    }
+
+    /// The number of control steps: `duration / sample_time`, rounded up
+    /// (110 for the spec's 55 s at 0.5 s).
+    pub fn steps(&self) -> usize {
+        let n = self.simulation.duration / self.controller.sample_time;
+        (n - 1e-9).ceil().max(1.0) as usize
+    }
+}
+
+#[cfg(test)]
+mod tests;
