@@ -386,6 +386,33 @@ impl Dynamics<8, 4> for ArmDynamics {
     }
 }
 
+/// The prediction model: the arm's dynamics discretised over one sample by
+/// RK4 with `substeps` steps, derived with `#[derive(Model)]` (one-pass exact
+/// Jacobians over the 12 state and input directions).
+#[derive(Clone, Debug, PartialEq, nmpc_core::Model)]
+#[model(
+    states = 8,
+    inputs = 4,
+    dynamics = ode,
+    integrator = rk4,
+    substeps = self.substeps,
+    sample_time = self.sample_time
+)]
+pub struct ServoArm {
+    /// The continuous dynamics (smooth friction for the prediction).
+    pub dynamics: ArmDynamics,
+    /// The sampling time `T`, s.
+    pub sample_time: f64,
+    /// RK4 steps per sample.
+    pub substeps: usize,
+}
+
+impl ServoArm {
+    fn ode<D: Number>(&self, x: &SVector<D, 8>, u: &SVector<D, 4>) -> SVector<D, 8> {
+        self.dynamics.ode(x, u)
+    }
+}
+
 /// The prediction model of the spec: [`ArmDynamics::model`] discretised over
 /// `sample_time` seconds by RK4 with `substeps` steps (the spec's default is 5).
 ///
@@ -396,12 +423,21 @@ pub fn prediction_model(
     params: ArmParams,
     sample_time: f64,
     substeps: usize,
-) -> Result<nmpc_core::Discretized<ArmDynamics>, nmpc_core::Error> {
-    nmpc_core::Discretized::new(
-        ArmDynamics::model(params),
-        nmpc_core::Integrator::Rk4 { substeps },
+) -> Result<ServoArm, nmpc_core::Error> {
+    // The same checks as any discretisation.
+    nmpc_core::Integrator::Rk4 { substeps }.validate()?;
+    if !(sample_time.is_finite() && sample_time > 0.0) {
+        return Err(nmpc_core::Error::InvalidSetting {
+            name: "sample_time",
+            value: sample_time.to_string(),
+            reason: "the sampling time must be positive and finite",
+        });
+    }
+    Ok(ServoArm {
+        dynamics: ArmDynamics::model(params),
         sample_time,
-    )
+        substeps,
+    })
 }
 
 #[cfg(test)]

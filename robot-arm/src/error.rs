@@ -65,6 +65,12 @@ pub enum Error {
     /// An error from nmpc-core (for example invalid bounds or settings).
     #[error(transparent)]
     Core(#[from] nmpc_core::Error),
+    /// The fuzzy weight scheduler could not be built.
+    #[error("fuzzy scheduler: {0}")]
+    Fuzzy(#[from] fuzzy::Error),
+    /// Writing the report failed.
+    #[error("writing the report: {0}")]
+    Report(#[from] std::io::Error),
 }
 
 pub(crate) fn invalid(

@@ -67,17 +67,23 @@ pub mod geometry;
 pub mod kinematics;
 pub mod params;
 pub mod path;
+pub mod report;
+pub mod run;
 pub mod scenario;
 
 #[cfg(test)]
 mod test_util;
 
 pub use constraint::{ClearanceConstraint, input_bounds, state_bounds};
+/// The prediction model of the arm: its dynamics discretised over one sample.
+pub type ArmModel = ServoArm;
+
 pub use cost::{ArmCost, CostWeights, DistanceRanges};
-pub use dynamics::{ArmDynamics, FrictionLaw, prediction_model};
+pub use dynamics::{ArmDynamics, FrictionLaw, ServoArm, prediction_model};
 pub use error::Error;
 pub use geometry::{Clearance, Obstacle, clearance_gradient, clearance_rate, min_clearance};
 pub use kinematics::{Segment, end_effector, joint_positions, link_segments, start_pose};
 pub use params::{ArmParams, ParamOverrides};
 pub use path::{Circle, Path, Polyline};
+pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, run_scenario};
 pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig};

@@ -587,7 +587,7 @@ impl Scenario {
     ///
     /// # Errors
     /// [`Error::Core`] (cannot happen for a validated scenario).
-    pub fn model(&self) -> Result<nmpc_core::Discretized<ArmDynamics>, Error> {
+    pub fn model(&self) -> Result<crate::dynamics::ServoArm, Error> {
         Ok(prediction_model(
             self.robot.clone(),
             self.controller.sample_time,

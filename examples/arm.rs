@@ -1,0 +1,129 @@
+//! The main job: the servo arm of Jasour & Farrokhi tracking a path among
+//! obstacles, with fixed and with fuzzy-tuned weights.
+//!
+//! With no arguments, runs both paper scenarios with both schedulers, prints
+//! a comparison table and writes a report (CSV traces, SVG plots,
+//! `summary.json`, `index.html`) to `out/`. `--help` lists the options.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, ValueEnum};
+use robot_arm::report::{self, RunSummary, RunTrace};
+use robot_arm::{Scenario, SchedulerKind, run_scenario};
+
+/// Path tracking and obstacle avoidance of a 4-DOF redundant servo arm by
+/// (fuzzy) NMPC.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None)]
+struct Args {
+    /// Scenario files (TOML, see scenarios/README.md); default: the paper's
+    /// two scenarios, scenarios/obstacles-near-path.toml and
+    /// scenarios/obstacle-on-path.toml.
+    #[arg(long = "scenario", value_name = "FILE", num_args = 1..)]
+    scenarios: Vec<PathBuf>,
+
+    /// Run only this scheduler (overrides the files); default: both.
+    #[arg(long, value_enum)]
+    scheduler: Option<Scheduler>,
+
+    /// Directory of the report (created if missing).
+    #[arg(long, value_name = "DIR", default_value = "out")]
+    out: PathBuf,
+
+    /// Also write the summary JSON here.
+    #[arg(long, value_name = "FILE")]
+    summary_json: Option<PathBuf>,
+
+    /// Also write the trace CSV here (only with exactly one run).
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
+
+    /// No progress output (the table is still printed).
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Scheduler {
+    /// Fixed weights Q, R from the scenario file.
+    Fixed,
+    /// The fuzzy system of the paper (spec section 6).
+    Fuzzy,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
+    let started = Instant::now();
+    let files: Vec<PathBuf> = if args.scenarios.is_empty() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        vec![
+            dir.join("obstacles-near-path.toml"),
+            dir.join("obstacle-on-path.toml"),
+        ]
+    } else {
+        args.scenarios.clone()
+    };
+    let scenarios = files
+        .iter()
+        .map(Scenario::load)
+        .collect::<Result<Vec<_>, _>>()?;
+    let kinds: Vec<SchedulerKind> = match args.scheduler {
+        Some(Scheduler::Fixed) => vec![SchedulerKind::Fixed],
+        Some(Scheduler::Fuzzy) => vec![SchedulerKind::Fuzzy],
+        None => vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy],
+    };
+    let runs = scenarios.len() * kinds.len();
+    if args.trace.is_some() && runs != 1 {
+        return Err(format!(
+            "--trace writes one run's trace, but {runs} runs were asked for: give one --scenario and one --scheduler"
+        )
+        .into());
+    }
+    let mut traces: Vec<RunTrace> = Vec::with_capacity(runs);
+    for scenario in &scenarios {
+        for &kind in &kinds {
+            let label = format!("{} / {kind}", scenario.name);
+            let trace = run_scenario(scenario, kind, |done, all| {
+                if !args.quiet && (done % 10 == 0 || done == all) {
+                    eprint!("\r{label:<40} step {done:>4}/{all}");
+                    let _ = std::io::stderr().flush();
+                }
+            })?;
+            if !args.quiet {
+                eprintln!();
+            }
+            traces.push(trace);
+        }
+    }
+    let files = report::write_report(&args.out, &traces)?;
+    let summaries: Vec<RunSummary> = files.summaries();
+    if let Some(path) = &args.summary_json {
+        report::write_summary_json(path, &summaries)?;
+    }
+    if let Some(path) = &args.trace {
+        report::write_trace_csv(path, &traces[0])?;
+    }
+    println!("{}", report::format_table(&summaries));
+    if !args.quiet {
+        println!(
+            "report: {} ({} runs in {:.2} s)",
+            files.index_html.display(),
+            runs,
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}

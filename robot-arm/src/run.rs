@@ -1,0 +1,226 @@
+//! Closed-loop runs of a scenario: the controller of the paper on the
+//! simulated arm, recorded step by step for reports and checks.
+
+use nalgebra::{SVector, Vector3};
+use nmpc_core::simulate::{IntegratedPlant, Plant};
+use nmpc_core::{
+    Constraint, Controller, Number, SchedulerContext, SchedulerError, Status, WeightScheduler,
+};
+
+use crate::report::{ObstacleTrace, RunTrace, TraceRow};
+use crate::scenario::SchedulerKind;
+use crate::{
+    ArmParams, ClearanceConstraint, CostWeights, Error, Obstacle, Scenario, clearance_rate,
+    end_effector, min_clearance,
+};
+
+/// The weights of the paper's cost, chosen once per control step: fixed, or
+/// by the fuzzy system of spec section 6 from the measured clearance and its
+/// exact rate (the clearance's gradient along the joint velocities, plus the
+/// obstacles' own motion).
+pub struct ArmScheduler {
+    kind: SchedulerKind,
+    fixed: CostWeights,
+    fuzzy: Option<fuzzy::arm::ArmWeights>,
+    robot: ArmParams,
+    obstacles: Vec<Obstacle>,
+}
+
+impl ArmScheduler {
+    /// A scheduler of the given kind for the scenario's robot and obstacles.
+    ///
+    /// # Errors
+    /// [`Error::Fuzzy`] when the fuzzy system cannot be built.
+    pub fn new(scenario: &Scenario, kind: SchedulerKind) -> Result<Self, Error> {
+        let fuzzy = match kind {
+            SchedulerKind::Fixed => None,
+            SchedulerKind::Fuzzy => Some(fuzzy::arm::ArmWeights::new()?),
+        };
+        Ok(Self {
+            kind,
+            fixed: scenario.controller.weights,
+            fuzzy,
+            robot: scenario.robot.clone(),
+            obstacles: scenario.obstacles.clone(),
+        })
+    }
+
+    /// The scheduler's kind.
+    pub fn kind(&self) -> SchedulerKind {
+        self.kind
+    }
+}
+
+impl WeightScheduler<8, 4> for ArmScheduler {
+    type Weights = CostWeights;
+
+    fn weights(&mut self, ctx: &SchedulerContext<'_, 8, 4>) -> Result<CostWeights, SchedulerError> {
+        let Some(fuzzy) = self.fuzzy.as_mut() else {
+            return Ok(self.fixed);
+        };
+        let q = ctx.state.fixed_rows::<4>(0).into_owned();
+        let qd = ctx.state.fixed_rows::<4>(4).into_owned();
+        // Without obstacles the arm is always outside every boundary region.
+        let (distance, rate) = clearance_rate(&self.robot, &q, &qd, &self.obstacles, ctx.time)
+            .map_or((f64::INFINITY, 0.0), |(c, rate)| (c.distance, rate));
+        let (wq, wr) = fuzzy.weights(distance, rate)?;
+        Ok(CostWeights { q: wq, r: wr })
+    }
+}
+
+/// The scenario's optional hard clearance constraint as one constraint type.
+#[derive(Clone, Debug)]
+pub struct OptionalClearance(pub Option<ClearanceConstraint>);
+
+impl Constraint<8, 4> for OptionalClearance {
+    fn count(&self) -> usize {
+        self.0.as_ref().map_or(0, |c| c.count())
+    }
+
+    fn evaluate<D: Number>(
+        &self,
+        stage: usize,
+        t: f64,
+        x: &SVector<D, 8>,
+        u: &SVector<D, 4>,
+        out: &mut [D],
+    ) {
+        if let Some(c) = &self.0 {
+            c.evaluate(stage, t, x, u, out);
+        }
+    }
+}
+
+/// The controller of a scenario, as [`build_controller`] makes it.
+pub type ArmController =
+    Controller<8, 4, crate::ArmModel, crate::ArmCost, ArmScheduler, OptionalClearance>;
+
+/// The scenario's controller with the given scheduler.
+///
+/// # Errors
+/// Whatever building the model, the cost, the bounds or the controller
+/// refuses.
+pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmController, Error> {
+    let controller = Controller::builder(
+        scenario.model()?,
+        scenario.cost()?,
+        ArmScheduler::new(scenario, kind)?,
+    )
+    .settings(scenario.settings())
+    .input_bounds(scenario.input_bounds()?)
+    .state_bounds(scenario.state_bounds()?)
+    .constraints(OptionalClearance(scenario.clearance_constraint()?))
+    .build()?;
+    Ok(controller)
+}
+
+/// Runs the scenario's closed loop with the given scheduler: `steps()`
+/// control steps on the simulated plant (its own parameters, exact sign
+/// friction, RK4 with `plant_substeps` steps per sample). `progress` is called
+/// after each step with (steps done, steps in all).
+///
+/// # Errors
+/// [`Error::Core`] when the controller or the plant fails (NaN state, a
+/// failing scheduler), and the errors of [`build_controller`].
+pub fn run_scenario(
+    scenario: &Scenario,
+    kind: SchedulerKind,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<RunTrace, Error> {
+    let mut controller = build_controller(scenario, kind)?;
+    let mut plant = IntegratedPlant::new(
+        scenario.plant_dynamics(),
+        scenario.simulation.plant_substeps,
+    )?;
+    let dt = scenario.controller.sample_time;
+    let steps = scenario.steps();
+    let mut x = scenario.initial_state();
+    let mut rows = Vec::with_capacity(steps);
+    let mut fallbacks = 0;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let step = controller.step(t, &x)?;
+        let report = step.report;
+        let input = step.input;
+        let weights = *step.weights;
+        if report.fallback {
+            fallbacks += 1;
+        }
+        rows.push(trace_row(scenario, t, &x, &input, &weights, &report));
+        x = plant.advance(t, &x, &input, dt);
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Core(nmpc_core::Error::NonFinite {
+                what: "plant state",
+                index: i,
+                value: x[i],
+            }));
+        }
+        progress(k + 1, steps);
+    }
+    Ok(RunTrace {
+        scenario: scenario.name.clone(),
+        scheduler: kind.to_string(),
+        sample_time: dt,
+        path: sample_path(scenario),
+        obstacles: scenario
+            .obstacles
+            .iter()
+            .map(|o| ObstacleTrace {
+                center: o.center.into(),
+                radius: o.radius,
+                velocity: o.velocity.into(),
+            })
+            .collect(),
+        rows,
+        fallbacks,
+    })
+}
+
+fn trace_row(
+    scenario: &Scenario,
+    t: f64,
+    x: &SVector<f64, 8>,
+    v: &SVector<f64, 4>,
+    w: &CostWeights,
+    report: &nmpc_core::Report,
+) -> TraceRow {
+    let q = x.fixed_rows::<4>(0).into_owned();
+    let ee = end_effector(&scenario.plant, &q);
+    let reference = scenario.path.reference(t);
+    let clearance = min_clearance(&scenario.plant, &q, &scenario.obstacles, t)
+        .map_or(f64::INFINITY, |c| c.distance);
+    TraceRow {
+        t,
+        q: q.into(),
+        qd: x.fixed_rows::<4>(4).into_owned().into(),
+        v: (*v).into(),
+        ee: ee.into(),
+        reference: reference.into(),
+        tracking_error: (ee - reference).norm(),
+        clearance,
+        weight_q: w.q,
+        weight_r: w.r,
+        objective: report.objective,
+        sqp_iterations: report.sqp_iterations,
+        solve_us: report.solve_time.as_secs_f64() * 1e6,
+        status: status_name(&report.status).to_string(),
+    }
+}
+
+fn status_name(status: &Status) -> &'static str {
+    status.as_str()
+}
+
+/// The path sampled densely enough to draw (every 5 mm of arc, at least 200
+/// points).
+fn sample_path(scenario: &Scenario) -> Vec<[f64; 3]> {
+    let path = &scenario.path;
+    let n = ((path.length() / 0.005).ceil() as usize).max(200);
+    let duration = path.duration();
+    (0..=n)
+        .map(|i| {
+            let p: Vector3<f64> = path.reference(duration * i as f64 / n as f64);
+            p.into()
+        })
+        .collect()
+}
