@@ -1,1 +1,83 @@
-//! fuzzy
+//! Fuzzy inference: Mamdani and Takagi-Sugeno systems, with exact centroids,
+//! IEC 61131-7 FCL files, and (feature `nmpc`) a weight scheduler for nmpc-core.
+//!
+//! ```
+//! use fuzzy::{Engine, fcl};
+//!
+//! let system = fcl::load(r#"
+//! FUNCTION_BLOCK tipper
+//! VAR_INPUT  service : REAL; END_VAR
+//! VAR_OUTPUT tip : REAL; END_VAR
+//! FUZZIFY service
+//!   RANGE := (0 .. 10);
+//!   TERM poor := (0, 1) (5, 0);
+//!   TERM good := (5, 0) (10, 1);
+//! END_FUZZIFY
+//! DEFUZZIFY tip
+//!   RANGE := (0 .. 30);
+//!   TERM cheap := trian 0 5 10;
+//!   TERM generous := trian 20 25 30;
+//!   METHOD : COG;
+//!   DEFAULT := 15;
+//! END_DEFUZZIFY
+//! RULEBLOCK rules
+//!   AND : MIN; ACT : MIN; ACCU : MAX;
+//!   RULE 1 : IF service IS poor THEN tip IS cheap;
+//!   RULE 2 : IF service IS good THEN tip IS generous;
+//! END_RULEBLOCK
+//! END_FUNCTION_BLOCK
+//! "#)?;
+//! let mut engine = Engine::new(system)?;
+//! // service 0: only `cheap` fires, fully: the centroid of the triangle (0, 5, 10) is 5.
+//! assert!((engine.evaluate(&[0.0])?[0] - 5.0).abs() < 1e-12);
+//! // service 5: no rule fires, so the output takes its DEFAULT.
+//! assert_eq!(engine.evaluate(&[5.0])?[0], 15.0);
+//! // which rules fired, and how strongly
+//! engine.evaluate(&[2.5])?;
+//! assert_eq!(engine.fired_rules().collect::<Vec<_>>(), vec![(0, 0.5)]);
+//! # Ok::<(), fuzzy::Error>(())
+//! ```
+//!
+//! # Overview
+//!
+//! - [`Shape`] and [`Term`]: membership functions (triangle, trapezoid,
+//!   Gaussian, two-sided Gaussian, bell, sigmoid and its difference and
+//!   product, S/Z/Pi, ramp, rectangle, cosine, concave, spike, points) and
+//!   Takagi-Sugeno terms (constant, linear, function), validated when built.
+//! - [`InputVariable`], [`OutputVariable`] (defuzzifier, aggregation,
+//!   [`NoFire`] policy), [`RuleBlock`] (AND, OR, implication), [`System`].
+//! - Rules as text ([`rule`]), with hedges ([`Hedge`]), AND / OR / NOT and parentheses.
+//! - [`Engine`]: evaluation without allocation; reports rule strengths.
+//!   [`Integration::Exact`] (default) computes centroids and bisectors of
+//!   piecewise-linear sets in closed form and of curved ones by adaptive
+//!   quadrature; [`Integration::Sampled`] reproduces fuzzylite.
+//! - [`fcl`]: read and write FCL.
+//! - [`arm`]: the robot arm's weight-tuning rule base.
+//! - `scheduler` (feature `nmpc`): `FuzzyScheduler`, an nmpc-core `WeightScheduler`.
+
+#![warn(missing_docs)]
+
+pub mod arm;
+mod defuzz;
+mod engine;
+mod error;
+pub mod expr;
+pub mod fcl;
+pub mod norm;
+pub mod rule;
+#[cfg(feature = "nmpc")]
+pub mod scheduler;
+mod system;
+mod term;
+mod variable;
+
+pub use engine::{ConsequentHedges, Engine, Integration};
+pub use error::{Error, Result};
+pub use expr::Expression;
+pub use norm::{Hedge, SNorm, TNorm};
+pub use rule::{Antecedent, Conclusion, Rule};
+#[cfg(feature = "nmpc")]
+pub use scheduler::FuzzyScheduler;
+pub use system::{RuleBlock, System};
+pub use term::{Shape, Term};
+pub use variable::{Defuzzifier, InputVariable, NoFire, OutputVariable};

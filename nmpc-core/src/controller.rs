@@ -115,6 +115,7 @@ where
             &self.state_bounds,
             self.constraints.count(),
             self.cost.residual_count(),
+            self.cost.max_term_count(),
             self.input_bounds.clamp(&self.initial_input),
         );
         Ok(Controller {

@@ -33,6 +33,32 @@ pub trait Cost<const NX: usize, const NU: usize> {
         D::from(0.0)
     }
 
+    /// The number of terms of the stage's max part (see [`Cost::max_terms`]);
+    /// zero when the stage cost is smooth. Constant for the cost's life.
+    fn max_term_count(&self) -> usize {
+        0
+    }
+
+    /// A non-smooth part of the stage cost, the largest of several smooth
+    /// terms: the stage's total cost is `stage(..) + max_k out[k]`.
+    ///
+    /// A minimum distance over several bodies has a kink where two bodies
+    /// are equally close; written as a max of smooth terms (for a decreasing
+    /// penalty `phi`, `phi(min_i d_i) = max_i phi(d_i)`), the solver lifts it
+    /// into an epigraph variable with one linearised row per term, so every
+    /// term is its own piece of the QP instead of a kink in the gradient. The
+    /// Hessian model takes the curvature of the currently largest term.
+    fn max_terms<D: Number>(
+        &self,
+        _stage: usize,
+        _t: f64,
+        _x: &SVector<D, NX>,
+        _u: &SVector<D, NU>,
+        _weights: &Self::Weights,
+        _out: &mut [D],
+    ) {
+    }
+
     /// The number of residuals of the least-squares form (see
     /// [`Cost::residuals`]); zero when the cost has none.
     fn residual_count(&self) -> usize {

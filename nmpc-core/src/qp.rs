@@ -100,6 +100,12 @@ impl QpSolver {
             verbose: false,
             presolve_enable: false,
             max_iter: 100,
+            // SQP steps near a solution are tiny: the QP must be solved to
+            // a finer accuracy than its defaults, or the step's rounding
+            // spoils the line search.
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
             ..DefaultSettings::default()
         };
         Self {

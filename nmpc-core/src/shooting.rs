@@ -41,8 +41,13 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     g_slack: Option<usize>,
     x_slack: Option<usize>,
     nvar: usize,
+    /// Terms of the cost's max part per stage, and the first epigraph variable.
+    nh: usize,
+    tau: Option<usize>,
+    n_slack: usize,
     row_g: usize,
     row_x: usize,
+    row_h: usize,
     row_s: usize,
 
     u: Vec<f64>,
@@ -62,6 +67,11 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     work: Vec<f64>,
     g_val: Vec<f64>,
     g_jac: Vec<f64>,
+    h_val: Vec<f64>,
+    h_jac: Vec<f64>,
+    hf: Vec<f64>,
+    hx: Vec<DualSVec64<NX>>,
+    hu: Vec<DualSVec64<NU>>,
     gx: Vec<DualSVec64<NX>>,
     gu: Vec<DualSVec64<NU>>,
     gf: Vec<f64>,
@@ -73,6 +83,8 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
     direct_g: Option<Box<dyn Any + Send>>,
     direct_r: Option<Box<dyn Any + Send>>,
+    direct_h: Option<Box<dyn Any + Send>>,
+    direct_h2: Option<Box<dyn Any + Send>>,
     pred_x: Vec<SVector<f64, NX>>,
     pred_u: Vec<SVector<f64, NU>>,
     has_prediction: bool,
@@ -95,6 +107,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         state_bounds: &Bounds<NX>,
         ng: usize,
         nr: usize,
+        nh: usize,
         initial_input: SVector<f64, NU>,
     ) -> Self {
         let np = settings.prediction_horizon;
@@ -141,10 +154,18 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             _ => None,
         };
+        let n_slack = nvar - nuf;
+        let tau = if nh > 0 {
+            nvar += np;
+            Some(nvar - np)
+        } else {
+            None
+        };
         let row_g = input_rows.len();
         let row_x = row_g + np * ng;
-        let row_s = row_x + np * state_rows.len();
-        let m = row_s + (nvar - nuf);
+        let row_h = row_x + np * state_rows.len();
+        let row_s = row_h + np * nh;
+        let m = row_s + n_slack;
 
         let ncols = |j: usize| j.min(nc) * NU;
         let ir = input_rows.clone();
@@ -155,9 +176,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             } else if row < row_x {
                 let j = (row - row_g) / ng + 1;
                 col < ncols(j) || g_slack.is_some_and(|s| col == s + j - 1)
-            } else if row < row_s {
+            } else if row < row_h {
                 let j = (row - row_x) / sr_len + 1;
                 col < ncols(j) || x_slack.is_some_and(|s| col == s + j - 1)
+            } else if row < row_s {
+                let j = (row - row_h) / nh + 1;
+                col < ncols(j) || tau.is_some_and(|s| col == s + j - 1)
             } else {
                 col == nuf + (row - row_s)
             }
@@ -179,8 +203,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             g_slack,
             x_slack,
             nvar,
+            nh,
+            tau,
+            n_slack,
             row_g,
             row_x,
+            row_h,
             row_s,
             u_trial: u.clone(),
             u,
@@ -198,6 +226,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             work: vec![0.0; 2 * nuf * nuf + nuf],
             g_val: vec![0.0; np * ng],
             g_jac: vec![0.0; np * ng * nuf],
+            h_val: vec![0.0; np * nh],
+            h_jac: vec![0.0; np * nh * nuf],
+            hf: vec![0.0; nh],
+            hx: vec![DualSVec64::from(0.0); nh],
+            hu: vec![DualSVec64::from(0.0); nh],
             gx: vec![DualSVec64::from(0.0); ng],
             gu: vec![DualSVec64::from(0.0); ng],
             gf: vec![0.0; ng],
@@ -208,6 +241,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             solver,
             direct_g: None,
             direct_r: None,
+            direct_h: None,
+            direct_h2: None,
             pred_x: vec![SVector::zeros(); np],
             pred_u: vec![SVector::zeros(); np],
             has_prediction: false,
@@ -296,6 +331,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             if j == self.np {
                 objective += cost.terminal(t, x, w);
+            }
+            if self.nh > 0 {
+                cost.max_terms(j, t, x, u, w, &mut self.hf);
+                objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             }
             if self.ng > 0 {
                 constraints.evaluate(j, t, x, u, &mut self.gf);
@@ -478,13 +517,21 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 report.status = Status::NonFiniteModel;
                 break;
             }
-            self.hessian_model(settings, iter);
+            // The QP's rows first: the BFGS update needs the new constraint
+            // Jacobian with the old multipliers.
             self.build_qp(settings, input_bounds, state_bounds, g_pen, x_pen);
-            if let Err(why) = self.solver.solve(&self.qp) {
+            self.hessian_model(settings, iter);
+            self.fill_qp_hessian();
+            if self.unconstrained_step_is_feasible() {
+                // The Newton step satisfies every linearised row: it is the
+                // QP's exact solution (all multipliers and slacks zero), so
+                // the interior-point solve is not needed.
+            } else if let Err(why) = self.solver.solve(&self.qp) {
                 report.status = Status::QpFailed(why);
                 break;
+            } else {
+                report.qp_iterations += self.solver.iterations as usize;
             }
-            report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(g_hard, x_hard);
             if settings.hessian == HessianApproximation::DampedBfgs {
                 self.store_lagrangian_gradient();
@@ -499,16 +546,33 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
 
             // Directional derivative of the L1 merit along the QP step.
-            let d = &self.solver.x;
-            let mut slope: f64 = self.grad.iter().zip(d).map(|(g, d)| g * d).sum();
-            let slack_sum = |s: Option<usize>| -> f64 {
-                s.map_or(0.0, |s0| {
-                    d[s0..s0 + self.np].iter().map(|v| v.max(0.0)).sum()
-                })
-            };
-            slope += g_pen * (slack_sum(self.g_slack) - merit.g_violation);
-            slope += x_pen * (slack_sum(self.x_slack) - merit.x_violation);
+            // The violation terms use the linearised constraints at the step
+            // (not the QP's slack variables, which an interior-point method
+            // leaves slightly positive and would spoil the slope near a
+            // solution).
+            let slope = self
+                .grad
+                .iter()
+                .zip(&self.solver.x)
+                .map(|(g, d)| g * d)
+                .sum::<f64>()
+                + self.linearised_max_change()
+                + g_pen * (self.linearised_violation(self.row_g, self.ng) - merit.g_violation)
+                + x_pen
+                    * (self.linearised_violation(self.row_x, self.state_rows.len())
+                        - merit.x_violation);
             let phi0 = Self::merit_value(&merit, g_pen, x_pen);
+            if std::env::var_os("NMPC_TRACE").is_some() {
+                eprintln!(
+                    "iter {iter} phi0 {phi0:.12e} slope {slope:.3e} kkt {:.3e} d {:?} u {:?} grad {:?} xviol {:.3e} lin {:.3e}",
+                    report.kkt_residual,
+                    &self.solver.x[..self.nuf.min(8)],
+                    &self.u[..self.nuf.min(8)],
+                    &self.grad[..self.nuf.min(8)],
+                    merit.x_violation,
+                    self.linearised_violation(self.row_x, self.state_rows.len())
+                );
+            }
 
             let mut alpha = 1.0;
             let mut accepted = None;
@@ -521,8 +585,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 if self.rollout(model, x0, true) {
                     let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
+                    // A rounding allowance: near a solution the promised
+                    // decrease falls below the merit's own rounding.
+                    let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
                     if phi.is_finite()
-                        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0)
+                        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
                             || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
                     {
                         accepted = Some(m);
@@ -586,6 +653,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         x0: &SVector<f64, NX>,
         mut report: Report,
     ) -> Report {
+        if std::env::var_os("NMPC_TRACE").is_some() {
+            eprintln!("END {:?} kkt {:.3e}", report.status, report.kkt_residual);
+        }
         let finite = self.rollout(model, x0, false);
         let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         report.objective = if finite { m.objective } else { f64::NAN };
@@ -717,6 +787,42 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 return false;
             }
         }
+        // The max part's rows (first order only on this path: its curvature
+        // is left to the regularisation).
+        if self.nh > 0 {
+            let nh = self.nh;
+            for j in 1..=np {
+                let t = t0 + j as f64 * dt;
+                let xd = seed_vector(&self.xs[j]);
+                let ud = self.us[j - 1].map(DualSVec64::<NX>::from);
+                cost.max_terms(j, t, &xd, &ud, w, &mut self.hx);
+                let xf = self.xs[j].map(DualSVec64::<NU>::from);
+                let uf = seed_vector(&self.us[j - 1]);
+                cost.max_terms(j, t, &xf, &uf, w, &mut self.hu);
+                let off = self.block(j - 1) * NU;
+                let ncol = j.min(self.nc) * NU;
+                let s = &self.sens[(j - 1) * stride..j * stride];
+                for k in 0..nh {
+                    let row = (j - 1) * nh + k;
+                    self.h_val[row] = self.hx[k].re;
+                    let jac = &mut self.h_jac[row * nuf..(row + 1) * nuf];
+                    jac.fill(0.0);
+                    if let Derivative(Some(e)) = &self.hx[k].eps {
+                        for c in 0..ncol {
+                            jac[c] = (0..NX).map(|i| e[i] * s[c * NX + i]).sum();
+                        }
+                    }
+                    if let Derivative(Some(e)) = &self.hu[k].eps {
+                        for l in 0..NU {
+                            jac[off + l] += e[l];
+                        }
+                    }
+                }
+            }
+            if !self.h_val.iter().chain(&self.h_jac).all(|v| v.is_finite()) {
+                return false;
+            }
+        }
         true
     }
 
@@ -750,6 +856,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let zero = DualSVec64::<N>::from(0.0);
         let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
         let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
+        let mut hbuf = take_buffer(&mut self.direct_h, self.nh, zero);
+        let mut h2buf = take_buffer(&mut self.direct_h2, self.nh, Dual2SVec64::<N>::from(0.0));
         let ok = self.direct_pass::<N, M, C, G>(
             model,
             cost,
@@ -758,11 +866,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             gauss_newton,
             t0,
             dt,
-            &mut gbuf,
-            &mut rbuf,
+            &mut DirectBuffers {
+                g: &mut gbuf,
+                r: &mut rbuf,
+                h: &mut hbuf,
+                h2: &mut h2buf,
+            },
         );
         put_buffer(&mut self.direct_g, gbuf);
         put_buffer(&mut self.direct_r, rbuf);
+        put_buffer(&mut self.direct_h, hbuf);
+        put_buffer(&mut self.direct_h2, h2buf);
         ok
     }
 
@@ -776,9 +890,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         gauss_newton: bool,
         t0: f64,
         dt: f64,
-        gbuf: &mut [DualSVec64<N>],
-        rbuf: &mut [DualSVec64<N>],
+        bufs: &mut DirectBuffers<'_, N>,
     ) -> bool {
+        let DirectBuffers {
+            g: gbuf,
+            r: rbuf,
+            h: hbuf,
+            h2: h2buf,
+        } = bufs;
         let (np, nuf) = (self.np, self.nuf);
         let stride = NX * nuf;
         let mut x: SVector<DualSVec64<N>, NX> = self.xs[0].map(DualSVec64::<N>::from);
@@ -849,12 +968,41 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     }
                 }
             }
+            if self.nh > 0 {
+                let nh = self.nh;
+                cost.max_terms(j, t, &x, &u, w, hbuf);
+                let mut top = 0;
+                for k in 0..nh {
+                    let row = (j - 1) * nh + k;
+                    self.h_val[row] = hbuf[k].re;
+                    if hbuf[k].re > hbuf[top].re {
+                        top = k;
+                    }
+                    let jac = &mut self.h_jac[row * nuf..(row + 1) * nuf];
+                    match &hbuf[k].eps.0 {
+                        Some(e) => jac.copy_from_slice(&e.as_slice()[..nuf]),
+                        None => jac.fill(0.0),
+                    }
+                }
+                // The curvature of the largest term (its gradient enters
+                // through the epigraph rows, not the objective).
+                cost.max_terms(j, t, &to_second_order(&x), &to_second_order(&u), w, h2buf);
+                if let Some(h) = &h2buf[top].v2.0 {
+                    for c2 in 0..nuf {
+                        for c1 in 0..nuf {
+                            self.hess[c2 * nuf + c1] += h[(c1, c2)];
+                        }
+                    }
+                }
+            }
         }
         self.grad
             .iter()
             .chain(&self.hess)
             .chain(&self.g_val)
             .chain(&self.g_jac)
+            .chain(&self.h_val)
+            .chain(&self.h_jac)
             .all(|v| v.is_finite())
     }
 
@@ -1041,9 +1189,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Powell-damped BFGS update of `bfgs` with `s = u - u_prev` and
     /// `y = grad L(u) - grad L(u_prev)`, both with the last QP's multipliers
-    /// (the rows of `qp.a` still hold the previous linearisation's constraint
-    /// Jacobian, which is the consistent choice for the old point; the new
-    /// gradient of the cost enters through `grad`).
+    /// (`qp.a` already holds the new point's constraint Jacobian; the old
+    /// point's Lagrangian gradient was stored after the last QP).
     fn bfgs_update(&mut self) {
         let n = self.nuf;
         let m = self.qp.m;
@@ -1086,6 +1233,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
     }
 
+    /// Copies the (positive definite) Hessian model into the QP.
+    fn fill_qp_hessian(&mut self) {
+        let (nuf, n) = (self.nuf, self.nvar);
+        for c in 0..nuf {
+            self.qp.h[c * n..c * n + nuf].copy_from_slice(&self.hess[c * nuf..(c + 1) * nuf]);
+        }
+    }
+
     fn build_qp(
         &mut self,
         settings: &Settings,
@@ -1095,19 +1250,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         x_pen: f64,
     ) {
         let (nuf, np, ng) = (self.nuf, self.np, self.ng);
-        let n = self.nvar;
         let qp = &mut self.qp;
-        for c in 0..nuf {
-            for r in 0..nuf {
-                qp.h[c * n + r] = self.hess[c * nuf + r];
-            }
-            qp.q[c] = self.grad[c];
-        }
+        qp.q[..nuf].copy_from_slice(&self.grad);
+        // Slack variables enter scaled by their penalty (the QP's variable is
+        // `penalty * s`, priced 1), so that a large penalty does not dominate
+        // the QP's data and with it the interior point's relative accuracy.
         if let Some(s0) = self.g_slack {
-            qp.q[s0..s0 + np].fill(g_pen);
+            qp.q[s0..s0 + np].fill(1.0);
         }
         if let Some(s0) = self.x_slack {
-            qp.q[s0..s0 + np].fill(x_pen);
+            qp.q[s0..s0 + np].fill(1.0);
         }
         let _ = settings;
         qp.a.fill(0.0);
@@ -1129,7 +1281,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     *qp.a_mut(row, c) = self.g_jac[src * nuf + c];
                 }
                 if let Some(s0) = self.g_slack {
-                    *qp.a_mut(row, s0 + j - 1) = -1.0;
+                    *qp.a_mut(row, s0 + j - 1) = -1.0 / g_pen;
                 }
                 qp.b[row] = -self.g_val[src];
             }
@@ -1146,7 +1298,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     *qp.a_mut(row, c) = sign * s[c * NX + i];
                 }
                 if let Some(s0) = self.x_slack {
-                    *qp.a_mut(row, s0 + j - 1) = -1.0;
+                    *qp.a_mut(row, s0 + j - 1) = -1.0 / x_pen;
                 }
                 qp.b[row] = if br.upper {
                     state_bounds.upper()[i] - self.xs[j][i]
@@ -1155,7 +1307,22 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 };
             }
         }
-        for k in 0..(n - nuf) {
+        if let Some(t0) = self.tau {
+            let nh = self.nh;
+            qp.q[t0..t0 + np].fill(1.0);
+            for j in 1..=np {
+                for k in 0..nh {
+                    let row = self.row_h + (j - 1) * nh + k;
+                    let src = (j - 1) * nh + k;
+                    for c in 0..nuf {
+                        *qp.a_mut(row, c) = self.h_jac[src * nuf + c];
+                    }
+                    *qp.a_mut(row, t0 + j - 1) = -1.0;
+                    qp.b[row] = -self.h_val[src];
+                }
+            }
+        }
+        for k in 0..self.n_slack {
             let row = self.row_s + k;
             *qp.a_mut(row, nuf + k) = -1.0;
             qp.b[row] = 0.0;
@@ -1176,7 +1343,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             res = res.max(v.abs());
         }
         // Row slack at (d = 0, s = current violation): b - A (0, s).
-        for row in 0..self.row_s {
+        for j in 0..self.np {
+            let top = self.stage_max(j);
+            for k in 0..self.nh {
+                let row = self.row_h + j * self.nh + k;
+                // At d = 0 the epigraph variable sits on the largest term.
+                res = res.max(z[row] * (self.qp.b[row] + top).max(0.0));
+            }
+        }
+        for row in 0..self.row_h {
             let hard_row =
                 row < self.row_g || (row < self.row_x && g_hard) || (row >= self.row_x && x_hard);
             let mut slack = self.qp.b[row];
@@ -1190,6 +1365,100 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
         res
+    }
+
+    /// Solves `H d = -g` by Cholesky and, when `d` (with zero slacks)
+    /// satisfies every row of the QP, stores it as the QP's solution with zero
+    /// multipliers. `H` is positive definite here (clipped eigenvalues).
+    fn unconstrained_step_is_feasible(&mut self) -> bool {
+        let n = self.nuf;
+        let (l, rest) = self.work.split_at_mut(n * n);
+        l.copy_from_slice(&self.hess);
+        if !crate::qp::cholesky_in_place(l, n) {
+            return false;
+        }
+        let d = &mut rest[..n];
+        for (di, gi) in d.iter_mut().zip(&self.grad) {
+            *di = -gi;
+        }
+        crate::qp::cholesky_solve(l, n, d);
+        let m = self.qp.m;
+        for row in 0..self.row_h {
+            let mut v = 0.0;
+            for c in 0..n {
+                v += self.qp.a[c * m + row] * d[c];
+            }
+            let b = self.qp.b[row];
+            if !(v <= b + 1e-12 * (1.0 + b.abs())) {
+                return false;
+            }
+        }
+        // A max part that does not depend on the inputs (for example with a
+        // zero weight) leaves the Newton step optimal, its epigraph variables
+        // on the largest terms.
+        if self.h_jac.iter().any(|&v| v != 0.0) {
+            return false;
+        }
+        self.solver.x[..n].copy_from_slice(d);
+        self.solver.x[n..].fill(0.0);
+        if let Some(t0) = self.tau {
+            for j in 0..self.np {
+                self.solver.x[t0 + j] = self.stage_max(j);
+            }
+        }
+        self.solver.z.fill(0.0);
+        true
+    }
+
+    /// The largest term of stage `j + 1`'s max part at the linearisation point.
+    fn stage_max(&self, j: usize) -> f64 {
+        self.h_val[j * self.nh..(j + 1) * self.nh]
+            .iter()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// The change of the max part predicted by its linearisation along the
+    /// QP's step: `sum_j max_k (h_jk + G_jk d) - max_k h_jk`.
+    fn linearised_max_change(&self) -> f64 {
+        let (nuf, nh) = (self.nuf, self.nh);
+        let d = &self.solver.x;
+        let mut total = 0.0;
+        for j in 0..self.np {
+            let mut top = f64::NEG_INFINITY;
+            for k in 0..nh {
+                let src = j * nh + k;
+                let mut v = self.h_val[src];
+                for c in 0..nuf {
+                    v += self.h_jac[src * nuf + c] * d[c];
+                }
+                top = top.max(v);
+            }
+            if nh > 0 {
+                total += top - self.stage_max(j);
+            }
+        }
+        total
+    }
+
+    /// The sum over stages of the largest violation, at the QP's step, of a
+    /// group's linearised rows (input increments only, no slack).
+    fn linearised_violation(&self, first_row: usize, rows_per_stage: usize) -> f64 {
+        let (nuf, m) = (self.nuf, self.qp.m);
+        let d = &self.solver.x;
+        let mut total = 0.0;
+        for j in 0..self.np {
+            let mut worst: f64 = 0.0;
+            for row in first_row + j * rows_per_stage..first_row + (j + 1) * rows_per_stage {
+                let mut v = -self.qp.b[row];
+                for c in 0..nuf {
+                    v += self.qp.a[c * m + row] * d[c];
+                }
+                worst = worst.max(v);
+            }
+            total += worst;
+        }
+        total
     }
 
     /// The largest per-stage sum of multipliers of a row group.
@@ -1254,6 +1523,14 @@ fn to_second_order<const N: usize, const R: usize>(
             Derivative::none(),
         )
     })
+}
+
+/// Typed scratch of the few-inputs path.
+struct DirectBuffers<'a, const N: usize> {
+    g: &'a mut [DualSVec64<N>],
+    r: &'a mut [DualSVec64<N>],
+    h: &'a mut [DualSVec64<N>],
+    h2: &'a mut [Dual2SVec64<N>],
 }
 
 /// Takes a typed buffer of `len` values out of an untyped slot (allocating
@@ -1382,8 +1659,15 @@ mod tests {
             let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
             let ub = Bounds::<2>::unbounded();
             let xb = Bounds::<2>::unbounded();
-            let mut ss =
-                SingleShooting::<2, 2>::new(&settings, &ub, &xb, 2, 0, SVector::from([0.3, -0.2]));
+            let mut ss = SingleShooting::<2, 2>::new(
+                &settings,
+                &ub,
+                &xb,
+                2,
+                0,
+                0,
+                SVector::from([0.3, -0.2]),
+            );
             for (k, v) in ss.u.iter_mut().enumerate() {
                 *v = 0.3 - 0.17 * k as f64;
             }

@@ -12,7 +12,9 @@ mod common;
 
 use common::{Linear, quadratic_form, transpose_times};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
-use nmpc_core::{Controller, Cost, Fixed, HessianApproximation, IterationMode, Number, Settings, Status};
+use nmpc_core::{
+    Controller, Cost, Fixed, HessianApproximation, IterationMode, Number, Settings, Status,
+};
 
 /// A fixed, open-loop unstable 3-state, 2-input system (eigenvalues of `A`
 /// outside the unit circle), sampled at 0.1 s.
@@ -51,7 +53,14 @@ impl Quadratic {
 impl Cost<3, 2> for Quadratic {
     type Weights = ();
 
-    fn stage<D: Number>(&self, _j: usize, _t: f64, x: &SVector<D, 3>, u: &SVector<D, 2>, _w: &()) -> D {
+    fn stage<D: Number>(
+        &self,
+        _j: usize,
+        _t: f64,
+        x: &SVector<D, 3>,
+        u: &SVector<D, 2>,
+        _w: &(),
+    ) -> D {
         quadratic_form(&self.q, x) + quadratic_form(&self.r, u)
     }
 
@@ -125,7 +134,9 @@ fn condensed_least_squares(np: usize, nc: usize, x0: &Vector3<f64>) -> DVector<f
         // x_j = A^j x0 + sum_{i<j} A^(j-1-i) B u_i
         let mut ai = DMatrix::<f64>::identity(nx, nx);
         for i in (0..j).rev() {
-            gamma.view_mut(((j - 1) * nx, i * nu), (nx, nu)).copy_from(&(&ai * &b));
+            gamma
+                .view_mut(((j - 1) * nx, i * nu), (nx, nu))
+                .copy_from(&(&ai * &b));
             ai = &ai * &a;
         }
         power = &a * &power;
@@ -139,7 +150,10 @@ fn condensed_least_squares(np: usize, nc: usize, x0: &Vector3<f64>) -> DVector<f
         }
     }
     let lq_t = DMatrix::from_column_slice(nx, nx, c.lq.transpose().as_slice());
-    let lqp = (c.q + c.p).cholesky().expect("Q + P is positive definite").l();
+    let lqp = (c.q + c.p)
+        .cholesky()
+        .expect("Q + P is positive definite")
+        .l();
     let lqp_t = DMatrix::from_column_slice(nx, nx, lqp.transpose().as_slice());
     let lr_t = DMatrix::from_column_slice(nu, nu, c.lr.transpose().as_slice());
     let mut wx = DMatrix::<f64>::zeros(np * nx, np * nx);
@@ -157,15 +171,14 @@ fn condensed_least_squares(np: usize, nc: usize, x0: &Vector3<f64>) -> DVector<f
     let bottom = &wu * &e;
     let mut lhs = DMatrix::<f64>::zeros(top.nrows() + bottom.nrows(), nc * nu);
     lhs.view_mut((0, 0), top.shape()).copy_from(&top);
-    lhs.view_mut((top.nrows(), 0), bottom.shape()).copy_from(&bottom);
+    lhs.view_mut((top.nrows(), 0), bottom.shape())
+        .copy_from(&bottom);
     let mut rhs = DVector::<f64>::zeros(lhs.nrows());
     rhs.rows_mut(0, np * nx).copy_from(&(-(&wx * &phi * &x0)));
     lhs.svd(true, true).solve(&rhs, 1e-14).expect("SVD solve")
 }
 
-fn controller(
-    settings: Settings,
-) -> Controller<3, 2, Linear<3, 2>, Quadratic, Fixed<()>> {
+fn controller(settings: Settings) -> Controller<3, 2, Linear<3, 2>, Quadratic, Fixed<()>> {
     Controller::builder(plant(), Quadratic::new(), Fixed(()))
         .settings(settings)
         .build()
@@ -222,8 +235,8 @@ fn whole_plan_is_the_time_varying_lqr_feedback_along_the_prediction() {
     let mut ctrl = controller(Settings::with_horizons(np, np));
     let step = ctrl.step(0.0, &x0).expect("step");
     let mut x = x0;
-    for k in 0..np {
-        let want = -gains[k] * x;
+    for (k, gain) in gains.iter().enumerate() {
+        let want = -gain * x;
         let got = step.predicted_inputs[k];
         assert!(
             (got - want).norm() < REL_TOL * want.norm().max(1e-3),
@@ -231,7 +244,10 @@ fn whole_plan_is_the_time_varying_lqr_feedback_along_the_prediction() {
         );
         x = sys.a * x + sys.b * want;
         let xs = step.predicted_states[k];
-        assert!((xs - x).norm() < 1e-8 * x.norm().max(1.0), "k = {k}: {xs:?} vs {x:?}");
+        assert!(
+            (xs - x).norm() < 1e-8 * x.norm().max(1.0),
+            "k = {k}: {xs:?} vs {x:?}"
+        );
     }
 }
 
@@ -245,7 +261,11 @@ fn receding_horizon_with_warm_start_keeps_giving_the_riccati_feedback() {
     for k in 0..15 {
         let step = ctrl.step(k as f64 * 0.1, &x).expect("step");
         let want = -gains[0] * x;
-        assert!(rel_err(&step.input, &want) < REL_TOL, "step {k}: {:?} vs {want:?}", step.input);
+        assert!(
+            rel_err(&step.input, &want) < REL_TOL,
+            "step {k}: {:?} vs {want:?}",
+            step.input
+        );
         x = sys.a * x + sys.b * step.input;
     }
 }
@@ -295,11 +315,19 @@ fn gauss_newton_reaches_the_riccati_solution() {
         let mut ctrl = controller(settings);
         let step = ctrl.step(0.0, &x0).expect("step");
         let want = -gains[0] * x0;
-        assert!(rel_err(&step.input, &want) < REL_TOL, "{:?} vs {want:?}", step.input);
+        assert!(
+            rel_err(&step.input, &want) < REL_TOL,
+            "{:?} vs {want:?}",
+            step.input
+        );
         assert!(step.report.status.is_converged(), "{}", step.report.status);
         // Linear-quadratic: the Gauss-Newton model is exact, one step solves it
         // and the second only confirms.
-        assert!(step.report.sqp_iterations <= 2, "{} iterations", step.report.sqp_iterations);
+        assert!(
+            step.report.sqp_iterations <= 2,
+            "{} iterations",
+            step.report.sqp_iterations
+        );
         let j_star = x0.dot(&(p0 * x0));
         assert!((step.report.objective - j_star).abs() < REL_TOL * j_star);
     }
@@ -367,10 +395,17 @@ fn real_time_iteration_at_a_fixed_state_gives_the_sqp_solution() {
         let step = ctrl.step(0.0, &x0).expect("step");
         assert_eq!(step.report.sqp_iterations, 1);
         assert!(
-            matches!(step.report.status, Status::RealTimeIteration | Status::Converged),
+            matches!(
+                step.report.status,
+                Status::RealTimeIteration | Status::Converged
+            ),
             "{}",
             step.report.status
         );
-        assert!(rel_err(&step.input, &want) < REL_TOL, "step {k}: {:?} vs {want:?}", step.input);
+        assert!(
+            rel_err(&step.input, &want) < REL_TOL,
+            "step {k}: {:?} vs {want:?}",
+            step.input
+        );
     }
 }

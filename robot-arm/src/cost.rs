@@ -5,7 +5,7 @@ use nmpc_core::{Cost, Number};
 
 use crate::ArmParams;
 use crate::error::{Error, invalid};
-use crate::geometry::{Obstacle, min_clearance};
+use crate::geometry::{Obstacle, min_clearance, pair_clearances};
 use crate::kinematics::end_effector;
 use crate::path::Path;
 
@@ -85,9 +85,13 @@ impl DistanceRanges {
 /// the smoothed one differs from it by less than `delta` and has the same
 /// minimiser. `delta = 0` gives the paper's exact distance.
 ///
-/// The clearance uses the hard minimum over links and obstacles, which has a
-/// kink where the closest pair changes; [`crate::ClearanceConstraint`] avoids
-/// it by one row per pair.
+/// The clearance is the minimum over links and obstacles, which has a kink
+/// where the closest pair changes. Since the obstacle term is decreasing in
+/// the distance, `R phi(min_i d_i) = max_i R phi(d_i)`: by default
+/// ([`ObstacleTerm::Epigraph`]) the cost hands the solver one smooth term per
+/// link-obstacle pair as its max part ([`Cost::max_terms`]), which the SQP
+/// lifts into an epigraph variable, so the kink never enters a gradient. The
+/// objective is the same function either way.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ArmCost {
     params: ArmParams,
@@ -95,6 +99,17 @@ pub struct ArmCost {
     obstacles: Vec<Obstacle>,
     ranges: DistanceRanges,
     tracking_smoothing: f64,
+    obstacle_term: ObstacleTerm,
+}
+
+/// How the obstacle term reaches the solver.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ObstacleTerm {
+    /// One term per link-obstacle pair, in the cost's max part (epigraph).
+    #[default]
+    Epigraph,
+    /// The minimum distance inside the smooth stage cost (kinks included).
+    Min,
 }
 
 impl ArmCost {
@@ -107,7 +122,20 @@ impl ArmCost {
             obstacles,
             ranges: DistanceRanges::default(),
             tracking_smoothing: 1e-3,
+            obstacle_term: ObstacleTerm::default(),
         }
+    }
+
+    /// Another formulation of the obstacle term (the objective is the same).
+    pub fn with_obstacle_term(mut self, term: ObstacleTerm) -> Self {
+        self.obstacle_term = term;
+        self
+    }
+
+    /// `R` times the normalised obstacle penalty of a clearance `d`.
+    fn obstacle_penalty<D: Number>(&self, d: D, r: f64) -> D {
+        let [o_lo, o_hi] = self.ranges.obstacle;
+        ((-d).exp() - (-o_hi).exp()) * (r / ((-o_lo).exp() - (-o_hi).exp()))
     }
 
     /// Other normalisation ranges.
@@ -201,14 +229,41 @@ impl Cost<8, 4> for ArmCost {
         let [p_lo, p_hi] = self.ranges.path;
         let dp = self.tracking_distance(t, &q);
         let mut cost = (dp.exp() - p_lo.exp()) * (weights.q / (p_hi.exp() - p_lo.exp()));
-        if weights.r != 0.0
+        if self.obstacle_term == ObstacleTerm::Min
+            && weights.r != 0.0
             && let Some(c) = min_clearance(&self.params, &q, &self.obstacles, t)
         {
-            let [o_lo, o_hi] = self.ranges.obstacle;
-            cost += ((-c.distance).exp() - (-o_hi).exp())
-                * (weights.r / ((-o_lo).exp() - (-o_hi).exp()));
+            cost += self.obstacle_penalty(c.distance, weights.r);
         }
         cost
+    }
+
+    fn max_term_count(&self) -> usize {
+        match self.obstacle_term {
+            ObstacleTerm::Epigraph => 4 * self.obstacles.len(),
+            ObstacleTerm::Min => 0,
+        }
+    }
+
+    fn max_terms<D: Number>(
+        &self,
+        _stage: usize,
+        t: f64,
+        x: &SVector<D, 8>,
+        _u: &SVector<D, 4>,
+        weights: &CostWeights,
+        out: &mut [D],
+    ) {
+        if weights.r == 0.0 {
+            // No obstacle term at all (spec section 5): constant zero terms.
+            out.fill(D::from(0.0));
+            return;
+        }
+        let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
+        pair_clearances(&self.params, &q, &self.obstacles, t, out);
+        for v in out.iter_mut() {
+            *v = self.obstacle_penalty(*v, weights.r);
+        }
     }
 }
 

@@ -78,7 +78,7 @@ pub use constraint::{ClearanceConstraint, input_bounds, state_bounds};
 /// The prediction model of the arm: its dynamics discretised over one sample.
 pub type ArmModel = ServoArm;
 
-pub use cost::{ArmCost, CostWeights, DistanceRanges};
+pub use cost::{ArmCost, CostWeights, DistanceRanges, ObstacleTerm};
 pub use dynamics::{ArmDynamics, FrictionLaw, ServoArm, prediction_model};
 pub use error::Error;
 pub use geometry::{Clearance, Obstacle, clearance_gradient, clearance_rate, min_clearance};

@@ -633,10 +633,20 @@ impl Scenario {
     /// The controller settings with this scenario's horizons (other settings
     /// at their defaults).
     pub fn settings(&self) -> nmpc_core::Settings {
-        nmpc_core::Settings::with_horizons(
+        let mut s = nmpc_core::Settings::with_horizons(
             self.controller.prediction_horizon,
             self.controller.control_horizon,
-        )
+        );
+        if let Ok(h) = std::env::var("ARM_HESSIAN") {
+            s.hessian = match h.as_str() {
+                "bfgs" => nmpc_core::HessianApproximation::DampedBfgs,
+                _ => nmpc_core::HessianApproximation::Exact,
+            };
+        }
+        if let Ok(v) = std::env::var("ARM_REG") {
+            s.regularization = v.parse().unwrap();
+        }
+        s
     }
 
     /// The initial state: the start pose at rest.

@@ -107,7 +107,10 @@ pub fn quadratic_form<D: Number, const N: usize>(m: &SMatrix<f64, N, N>, v: &SVe
 }
 
 /// `L' v` for a constant matrix `L`, with a vector of any number type.
-pub fn transpose_times<D: Number, const N: usize>(l: &SMatrix<f64, N, N>, v: &SVector<D, N>) -> SVector<D, N> {
+pub fn transpose_times<D: Number, const N: usize>(
+    l: &SMatrix<f64, N, N>,
+    v: &SVector<D, N>,
+) -> SVector<D, N> {
     SVector::from_fn(|r, _| {
         let mut s = D::from(0.0);
         for k in 0..N {

@@ -1,0 +1,89 @@
+//! The crate's error type.
+
+/// Everything that can go wrong when building, loading or evaluating a fuzzy system.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A membership function's parameters do not describe a valid shape
+    /// (for example a triangle with `a > b`).
+    #[error("invalid membership function `{shape}`: {reason}")]
+    InvalidShape {
+        /// The shape's name, as in FCL (`Triangle`, `Gaussian`, ...).
+        shape: &'static str,
+        /// What is wrong with its parameters.
+        reason: String,
+    },
+    /// A variable's range, a term or an operator setting is invalid.
+    #[error("invalid variable `{variable}`: {reason}")]
+    InvalidVariable {
+        /// The variable's name.
+        variable: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A rule's text could not be parsed, or it names something unknown.
+    #[error("rule {rule}, column {column}: {message}")]
+    Rule {
+        /// The rule's number (1-based, counted over all rule blocks in order).
+        rule: usize,
+        /// The column (1-based, in characters) of the offending word within the rule's text.
+        column: usize,
+        /// What was expected and what was found; names the unknown word.
+        message: String,
+    },
+    /// A `Function` term's expression could not be parsed.
+    #[error("expression `{expression}`, column {column}: {message}")]
+    Expression {
+        /// The expression's text.
+        expression: String,
+        /// The column (1-based) of the offending token.
+        column: usize,
+        /// What was expected and what was found.
+        message: String,
+    },
+    /// An FCL file could not be read.
+    #[error("FCL line {line}, column {column}: {message}")]
+    Fcl {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column (in characters).
+        column: usize,
+        /// What was expected and what was found.
+        message: String,
+    },
+    /// A system is inconsistent as a whole (for example a Mamdani defuzzifier
+    /// on an output with Takagi-Sugeno terms).
+    #[error("invalid system: {0}")]
+    InvalidSystem(String),
+    /// The number of input values given to [`crate::Engine::evaluate`] is wrong.
+    #[error("expected {expected} input values, got {got}")]
+    InputCount {
+        /// The number of input variables.
+        expected: usize,
+        /// The number of values given.
+        got: usize,
+    },
+    /// An input value is NaN.
+    #[error("input `{variable}` is NaN")]
+    NanInput {
+        /// The input variable's name.
+        variable: String,
+    },
+    /// No rule fired for an output whose policy is [`crate::NoFire::Error`].
+    #[error("no rule fired for output `{output}`")]
+    NoRuleFired {
+        /// The output variable's name.
+        output: String,
+    },
+    /// A name (variable, term) was not found.
+    #[error("unknown {kind} `{name}`")]
+    Unknown {
+        /// What kind of thing was looked up (`input variable`, `output variable`, `term`).
+        kind: &'static str,
+        /// The name that was looked up.
+        name: String,
+    },
+}
+
+/// The crate's result type.
+pub type Result<T, E = Error> = core::result::Result<T, E>;
