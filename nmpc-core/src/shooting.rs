@@ -562,17 +562,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     * (self.linearised_violation(self.row_x, self.state_rows.len())
                         - merit.x_violation);
             let phi0 = Self::merit_value(&merit, g_pen, x_pen);
-            if std::env::var_os("NMPC_TRACE").is_some() {
-                eprintln!(
-                    "iter {iter} phi0 {phi0:.12e} slope {slope:.3e} kkt {:.3e} d {:?} u {:?} grad {:?} xviol {:.3e} lin {:.3e}",
-                    report.kkt_residual,
-                    &self.solver.x[..self.nuf.min(8)],
-                    &self.u[..self.nuf.min(8)],
-                    &self.grad[..self.nuf.min(8)],
-                    merit.x_violation,
-                    self.linearised_violation(self.row_x, self.state_rows.len())
-                );
-            }
 
             let mut alpha = 1.0;
             let mut accepted = None;
@@ -653,9 +642,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         x0: &SVector<f64, NX>,
         mut report: Report,
     ) -> Report {
-        if std::env::var_os("NMPC_TRACE").is_some() {
-            eprintln!("END {:?} kkt {:.3e}", report.status, report.kkt_residual);
-        }
         let finite = self.rollout(model, x0, false);
         let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         report.objective = if finite { m.objective } else { f64::NAN };

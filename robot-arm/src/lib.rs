@@ -86,4 +86,4 @@ pub use kinematics::{Segment, end_effector, joint_positions, link_segments, star
 pub use params::{ArmParams, ParamOverrides};
 pub use path::{Circle, Path, Polyline};
 pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, run_scenario};
-pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig};
+pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig, SolverConfig};

@@ -60,6 +60,54 @@ pub struct ControllerConfig {
     pub ranges: DistanceRanges,
     /// The smoothing length of the tracking distance, m (default 0.001).
     pub tracking_smoothing: f64,
+    /// The SQP solver's settings (`hessian`, `iteration`, `max_iterations`,
+    /// `kkt_tolerance`, `regularization`; defaults: damped BFGS, full SQP,
+    /// 20, 1e-6, 1e-6).
+    pub solver: SolverConfig,
+}
+
+/// The solver's part of `[controller]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolverConfig {
+    /// The Hessian model (`hessian = "bfgs" | "exact"`).
+    pub hessian: nmpc_core::HessianApproximation,
+    /// Full SQP or one iteration per step (`iteration = "sqp" | "rti"`).
+    pub mode: nmpc_core::IterationMode,
+    /// The cap on SQP iterations per step.
+    pub max_iterations: usize,
+    /// The KKT tolerance.
+    pub kkt_tolerance: f64,
+    /// The Hessian's eigenvalue floor.
+    pub regularization: f64,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        Self {
+            // Measured on the paper's scenarios: the same closed loops as the
+            // exact (generalised Gauss-Newton) Hessian, with fewer steps at
+            // the iteration cap.
+            hessian: nmpc_core::HessianApproximation::DampedBfgs,
+            mode: nmpc_core::IterationMode::Sqp,
+            max_iterations: 20,
+            kkt_tolerance: 1e-6,
+            regularization: 1e-6,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum RawHessian {
+    Bfgs,
+    Exact,
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum RawIteration {
+    Sqp,
+    Rti,
 }
 
 /// The closed-loop simulation's part of a scenario (`[simulation]`).
@@ -136,6 +184,11 @@ struct RawController {
     path_distance_range: Option<[f64; 2]>,
     obstacle_distance_range: Option<[f64; 2]>,
     tracking_smoothing: Option<f64>,
+    hessian: Option<RawHessian>,
+    iteration: Option<RawIteration>,
+    max_iterations: Option<usize>,
+    kkt_tolerance: Option<f64>,
+    regularization: Option<f64>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -446,7 +499,36 @@ impl Scenario {
             "controller.tracking_smoothing",
             c.tracking_smoothing.unwrap_or(1e-3),
         )?;
+        let d = SolverConfig::default();
+        let max_iterations = c.max_iterations.unwrap_or(d.max_iterations);
+        if max_iterations == 0 {
+            return Err(ck.err("controller.max_iterations", "0: at least one SQP iteration"));
+        }
+        let kkt_tolerance = ck.positive(
+            "controller.kkt_tolerance",
+            c.kkt_tolerance.unwrap_or(d.kkt_tolerance),
+        )?;
+        let regularization = ck.positive(
+            "controller.regularization",
+            c.regularization.unwrap_or(d.regularization),
+        )?;
+        let solver = SolverConfig {
+            hessian: match c.hessian {
+                None => d.hessian,
+                Some(RawHessian::Bfgs) => nmpc_core::HessianApproximation::DampedBfgs,
+                Some(RawHessian::Exact) => nmpc_core::HessianApproximation::Exact,
+            },
+            mode: match c.iteration {
+                None => d.mode,
+                Some(RawIteration::Sqp) => nmpc_core::IterationMode::Sqp,
+                Some(RawIteration::Rti) => nmpc_core::IterationMode::RealTimeIteration,
+            },
+            max_iterations,
+            kkt_tolerance,
+            regularization,
+        };
         Ok(ControllerConfig {
+            solver,
             sample_time,
             prediction_horizon,
             control_horizon,
@@ -637,15 +719,11 @@ impl Scenario {
             self.controller.prediction_horizon,
             self.controller.control_horizon,
         );
-        if let Ok(h) = std::env::var("ARM_HESSIAN") {
-            s.hessian = match h.as_str() {
-                "bfgs" => nmpc_core::HessianApproximation::DampedBfgs,
-                _ => nmpc_core::HessianApproximation::Exact,
-            };
-        }
-        if let Ok(v) = std::env::var("ARM_REG") {
-            s.regularization = v.parse().unwrap();
-        }
+        s.hessian = self.controller.solver.hessian;
+        s.mode = self.controller.solver.mode;
+        s.max_iterations = self.controller.solver.max_iterations;
+        s.kkt_tolerance = self.controller.solver.kkt_tolerance;
+        s.regularization = self.controller.solver.regularization;
         s
     }
 
