@@ -13,7 +13,9 @@ use robot_arm::report::{RunSummary, RunTrace};
 use robot_arm::{Scenario, SchedulerKind, run_scenario};
 
 fn scenario(name: &str) -> Scenario {
-    let file: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios").join(name);
+    let file: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name);
     Scenario::load(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()))
 }
 
@@ -60,11 +62,18 @@ fn weights_are_exactly_ten_and_zero_outside_the_boundary_region() {
             // trace's clearance is the one the scheduler measured.
             if row.clearance >= 0.2 {
                 outside += 1;
-                assert_eq!((row.weight_q, row.weight_r), (10.0, 0.0), "{name} at t = {}", row.t);
+                assert_eq!(
+                    (row.weight_q, row.weight_r),
+                    (10.0, 0.0),
+                    "{name} at t = {}",
+                    row.t
+                );
             } else {
                 inside += 1;
                 assert!(
-                    (5.0..10.0).contains(&row.weight_q) && row.weight_r > 0.0 && row.weight_r <= 5.0,
+                    (5.0..10.0).contains(&row.weight_q)
+                        && row.weight_r > 0.0
+                        && row.weight_r <= 5.0,
                     "{name} at t = {}: Q = {}, R = {} inside the region",
                     row.t,
                     row.weight_q,
@@ -73,6 +82,9 @@ fn weights_are_exactly_ten_and_zero_outside_the_boundary_region() {
             }
         }
         // Both regimes occur, so the check is not vacuous.
-        assert!(outside > 0 && inside > 0, "{name}: {outside} steps outside, {inside} inside");
+        assert!(
+            outside > 0 && inside > 0,
+            "{name}: {outside} steps outside, {inside} inside"
+        );
     }
 }
