@@ -1,7 +1,8 @@
 //! A user-written `WeightScheduler`: a planar robot (double integrator)
-//! drives to a target; near the target the scheduler raises the weight on
-//! speed so the robot arrives gently. The same run with fixed weights
-//! overshoots; the printed table shows the difference.
+//! drives 4 m to a target with a short horizon (0.8 s); within 2.5 m of the
+//! target the scheduler raises the weight on speed so the robot arrives
+//! gently. With fixed weights the short horizon sees the target too late and
+//! the robot overshoots; the printed table shows the difference.
 //!
 //! Run with `cargo run --release --example custom_scheduler`.
 
@@ -12,14 +13,18 @@ use nmpc_core::{
     WeightScheduler,
 };
 
-/// A point mass in the plane: state (x, y, vx, vy), input acceleration (ax, ay).
+/// A point mass in the plane with linear drag: state (x, y, vx, vy), input
+/// acceleration (ax, ay).
 #[derive(Clone, Copy, Debug, Model)]
 #[model(states = 4, inputs = 2, dynamics = ode, integrator = rk4, substeps = 2, sample_time = 0.1)]
-struct PointMass;
+struct PointMass {
+    /// Drag per unit mass, 1/s.
+    drag: f64,
+}
 
 impl PointMass {
     fn ode<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 2>) -> SVector<D, 4> {
-        SVector::from([x[2], x[3], u[0], u[1]])
+        SVector::from([x[2], x[3], u[0] - x[2] * self.drag, u[1] - x[3] * self.drag])
     }
 }
 
@@ -77,6 +82,8 @@ impl WeightScheduler<4, 2> for SlowNearTarget {
     }
 }
 
+const ROBOT: PointMass = PointMass { drag: 0.1 };
+
 struct Outcome {
     arrival_speed: f64,
     overshoot: f64,
@@ -88,11 +95,11 @@ fn run<S: WeightScheduler<4, 2, Weights = Weights>>(
     scheduler: S,
 ) -> Result<Outcome, Box<dyn std::error::Error>> {
     let target = [4.0, 0.0];
-    let mut controller = Controller::builder(PointMass, GoTo { target }, scheduler)
-        .settings(Settings::with_horizons(20, 5))
-        .input_bounds(Bounds::symmetric("input", SVector::from([2.0, 2.0]))?)
+    let mut controller = Controller::builder(ROBOT, GoTo { target }, scheduler)
+        .settings(Settings::with_horizons(8, 2))
+        .input_bounds(Bounds::symmetric("input", SVector::from([10.0, 10.0]))?)
         .build()?;
-    let mut plant = IntegratedPlant::new(PointMass, 10)?;
+    let mut plant = IntegratedPlant::new(ROBOT, 10)?;
     let log = run_closed_loop(
         &mut controller,
         &mut plant,
@@ -131,7 +138,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let fixed = run(Fixed(far))?;
     let scheduled = run(SlowNearTarget {
         target: [4.0, 0.0],
-        radius: 1.5,
+        radius: 2.5,
         far,
         near_speed: 2.0,
     })?;

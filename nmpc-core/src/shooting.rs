@@ -1375,7 +1375,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 v += self.qp.a[c * m + row] * d[c];
             }
             let b = self.qp.b[row];
-            if !(v <= b + 1e-12 * (1.0 + b.abs())) {
+            if v.is_nan() || v > b + 1e-12 * (1.0 + b.abs()) {
                 return false;
             }
         }
