@@ -322,7 +322,18 @@ mod tests {
         let w = CostWeights { q: 10.0, r: 1.3 };
         let want = 10.0 * (dp.exp() - 1.0) / (2.4f64.exp() - 1.0)
             + 1.3 * ((-d_o).exp() - (-1.2f64).exp()) / (1.0 - (-1.2f64).exp());
-        let got = cost.stage(1, t, &state(q), &SVector::zeros(), &w);
+        // The default formulation: the smooth stage plus the largest of the
+        // per-pair terms is the paper's cost.
+        let mut terms = [0.0; 8];
+        assert_eq!(cost.max_term_count(), 8);
+        cost.max_terms(1, t, &state(q), &SVector::zeros(), &w, &mut terms);
+        let got = cost.stage(1, t, &state(q), &SVector::zeros(), &w)
+            + terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        assert_relative_eq!(got, want, epsilon = 1e-14);
+        // The min formulation: the same value inside the stage cost.
+        let min_form = cost.clone().with_obstacle_term(ObstacleTerm::Min);
+        assert_eq!(min_form.max_term_count(), 0);
+        let got = min_form.stage(1, t, &state(q), &SVector::zeros(), &w);
         assert_relative_eq!(got, want, epsilon = 1e-14);
         // R = 0: the tracking term alone.
         let got0 = cost.stage(

@@ -1,0 +1,238 @@
+//! Solve-time benchmark of whole closed loops, machine-readable with `--json`
+//! (one JSON object per line) or as a table.
+//!
+//! Cases: the arm in the paper's configuration (Np 5, Nc 1) over the
+//! obstacles-near closed loop with full SQP and with real-time iteration; the
+//! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
+//! at Np = 20 and 50. Only single shooting exists so far, so every row's
+//! formulation is `single_shooting`.
+//!
+//! Run with `cargo run --release --example bench -- --json`.
+
+use std::path::Path;
+use std::time::Instant;
+
+use clap::Parser;
+use nmpc_core::nalgebra::SVector;
+use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
+use nmpc_core::{Bounds, Controller, Fixed, IterationMode, Report, Settings};
+use robot_arm::report::RunSummary;
+use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
+use serde_json::json;
+
+#[path = "support/cart_pole.rs"]
+mod cart_pole;
+use cart_pole::{CART_POLE, SwingUpCost};
+
+/// Closed-loop solve-time benchmark.
+#[derive(Parser, Debug)]
+#[command(about, long_about = None)]
+struct Args {
+    /// One JSON object per line instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+struct Row {
+    case: String,
+    prediction_horizon: usize,
+    control_horizon: usize,
+    states: usize,
+    inputs: usize,
+    reports: Vec<Report>,
+    objective_mean: f64,
+    tracking: Option<(f64, f64)>,
+}
+
+impl Row {
+    fn json(&self) -> serde_json::Value {
+        let s = summarize(&self.reports);
+        let mut v = json!({
+            "case": self.case,
+            "formulation": "single_shooting",
+            "prediction_horizon": self.prediction_horizon,
+            "control_horizon": self.control_horizon,
+            "states": self.states,
+            "inputs": self.inputs,
+            "steps": s.steps,
+            "median_step_us": s.solve_time_median.as_secs_f64() * 1e6,
+            "p95_step_us": s.solve_time_p95.as_secs_f64() * 1e6,
+            "sqp_iterations_mean": s.sqp_iterations_mean,
+            "objective_mean": self.objective_mean,
+        });
+        if let Some((rms, clearance)) = self.tracking {
+            v["rms_tracking_error_m"] = json!(rms);
+            v["min_clearance_m"] = json!(clearance);
+        }
+        v
+    }
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn obstacles_near() -> Result<Scenario, Box<dyn std::error::Error>> {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/obstacles-near-path.toml");
+    Ok(Scenario::load(file)?)
+}
+
+/// The paper's closed loop, 110 steps, fixed weights.
+fn arm_paper(mode: IterationMode, case: &str) -> Result<Row, Box<dyn std::error::Error>> {
+    let mut scenario = obstacles_near()?;
+    scenario.controller.solver.mode = mode;
+    let trace = run_scenario(&scenario, SchedulerKind::Fixed, |_, _| {})?;
+    let summary = RunSummary::from_trace(&trace);
+    // The trace keeps solve times in µs; rebuild reports for the statistics.
+    let reports = trace
+        .rows
+        .iter()
+        .map(|r| Report {
+            solve_time: std::time::Duration::from_secs_f64(r.solve_us * 1e-6),
+            sqp_iterations: r.sqp_iterations,
+            ..empty_report()
+        })
+        .collect();
+    Ok(Row {
+        case: case.into(),
+        prediction_horizon: scenario.controller.prediction_horizon,
+        control_horizon: scenario.controller.control_horizon,
+        states: 8,
+        inputs: 4,
+        reports,
+        objective_mean: mean(trace.rows.iter().map(|r| r.objective)),
+        tracking: Some((summary.rms_tracking_error_m, summary.min_clearance_m)),
+    })
+}
+
+fn empty_report() -> Report {
+    Report {
+        status: nmpc_core::Status::Converged,
+        sqp_iterations: 0,
+        qp_iterations: 0,
+        objective: f64::NAN,
+        kkt_residual: f64::NAN,
+        constraint_violation: 0.0,
+        solve_time: std::time::Duration::ZERO,
+        fallback: false,
+    }
+}
+
+/// The arm with Np = Nc = `horizon` on the obstacles-near scenario, `steps`
+/// closed-loop steps from the start pose (the plant is the spec's).
+fn arm_long(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Error>> {
+    let mut scenario = obstacles_near()?;
+    scenario.controller.prediction_horizon = horizon;
+    scenario.controller.control_horizon = horizon;
+    scenario.controller.solver.max_iterations = 10;
+    let mut controller = build_controller(&scenario, SchedulerKind::Fixed)?;
+    let mut plant = IntegratedPlant::new(
+        scenario.plant_dynamics(),
+        scenario.simulation.plant_substeps,
+    )?;
+    let log = run_closed_loop(
+        &mut controller,
+        &mut plant,
+        scenario.initial_state(),
+        0.0,
+        steps,
+        |_| {},
+    )?;
+    Ok(Row {
+        case: format!("arm_np{horizon}"),
+        prediction_horizon: horizon,
+        control_horizon: horizon,
+        states: 8,
+        inputs: 4,
+        objective_mean: mean(log.records.iter().map(|r| r.report.objective)),
+        reports: log.records.iter().map(|r| r.report).collect(),
+        tracking: None,
+    })
+}
+
+/// The cart-pole swing-up (as `examples/cart_pole.rs`), `steps` steps.
+fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Error>> {
+    let settings = Settings {
+        max_iterations: 30,
+        ..Settings::with_horizons(horizon, horizon)
+    };
+    let mut controller = Controller::builder(CART_POLE, SwingUpCost, Fixed(()))
+        .settings(settings)
+        .input_bounds(Bounds::symmetric("input", SVector::from([20.0]))?)
+        .initial_input(SVector::from([5.0]))
+        .build()?;
+    let mut plant = IntegratedPlant::new(CART_POLE, 20)?;
+    let log = run_closed_loop(
+        &mut controller,
+        &mut plant,
+        SVector::zeros(),
+        0.0,
+        steps,
+        |_| {},
+    )?;
+    Ok(Row {
+        case: format!("cart_pole_np{horizon}"),
+        prediction_horizon: horizon,
+        control_horizon: horizon,
+        states: 4,
+        inputs: 1,
+        objective_mean: mean(log.records.iter().map(|r| r.report.objective)),
+        reports: log.records.iter().map(|r| r.report).collect(),
+        tracking: None,
+    })
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let started = Instant::now();
+    let cases: Vec<Box<dyn Fn() -> Result<Row, Box<dyn std::error::Error>>>> = vec![
+        Box::new(|| arm_paper(IterationMode::Sqp, "arm_paper_sqp")),
+        Box::new(|| arm_paper(IterationMode::RealTimeIteration, "arm_paper_rti")),
+        Box::new(|| arm_long(10, 20)),
+        Box::new(|| arm_long(20, 10)),
+        Box::new(|| arm_long(40, 4)),
+        Box::new(|| arm_long(80, 2)),
+        Box::new(|| cart_pole(20, 120)),
+        Box::new(|| cart_pole(50, 40)),
+    ];
+    if !args.json {
+        println!(
+            "{:<16} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",
+            "case",
+            "Np",
+            "Nc",
+            "steps",
+            "median [µs]",
+            "p95 [µs]",
+            "SQP it",
+            "RMS [mm]",
+            "clear [mm]"
+        );
+    }
+    for case in cases {
+        let row = case()?;
+        let v = row.json();
+        if args.json {
+            println!("{v}");
+        } else {
+            let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "{:<16} {:>4} {:>4} {:>6} {:>14.0} {:>14.0} {:>9.2} {:>12.2} {:>10.1}",
+                row.case,
+                row.prediction_horizon,
+                row.control_horizon,
+                v["steps"],
+                f("median_step_us"),
+                f("p95_step_us"),
+                f("sqp_iterations_mean"),
+                f("rms_tracking_error_m") * 1e3,
+                f("min_clearance_m") * 1e3,
+            );
+        }
+    }
+    if !args.json {
+        println!("({:.1} s)", started.elapsed().as_secs_f64());
+    }
+    Ok(())
+}

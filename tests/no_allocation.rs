@@ -1,0 +1,85 @@
+//! A controller step allocates nothing once the controller is built and has
+//! taken its first step (which sizes the solver's typed scratch), counted by
+//! a global allocator that tallies every allocation made during the steps.
+//!
+//! One exception is outside this workspace: Clarabel 0.11 rebuilds the
+//! nested maps of its internal solve timers at every QP solve (about nine
+//! small blocks per solve, from `clarabel::timers`). The allocator tells
+//! those apart by their backtrace and the test reports them; every other
+//! allocation fails it.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use robot_arm::{Scenario, SchedulerKind, build_controller};
+
+struct Counting;
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static OURS: AtomicUsize = AtomicUsize::new(0);
+static CLARABEL_TIMERS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // Set while the allocator itself captures a backtrace (which allocates).
+    static INSIDE: Cell<bool> = const { Cell::new(false) };
+}
+
+fn record() {
+    if !COUNTING.load(Ordering::Relaxed) || INSIDE.with(|c| c.replace(true)) {
+        return;
+    }
+    let trace = std::backtrace::Backtrace::force_capture().to_string();
+    if trace.contains("clarabel::timers") {
+        CLARABEL_TIMERS.fetch_add(1, Ordering::Relaxed);
+    } else {
+        OURS.fetch_add(1, Ordering::Relaxed);
+        eprintln!("allocation during a step:\n{trace}");
+    }
+    INSIDE.with(|c| c.set(false));
+}
+
+// SAFETY: every call forwards to the system allocator unchanged.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        record();
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        record();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn arm_steps_allocate_nothing() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/obstacles-near-path.toml");
+    let scenario = Scenario::load(file).expect("the shipped scenario loads");
+    let x0 = scenario.initial_state();
+    for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
+        let mut controller = build_controller(&scenario, kind).expect("controller");
+        let _ = controller.step(0.0, &x0).expect("first step");
+        let mut qp_iterations = 0;
+        COUNTING.store(true, Ordering::Relaxed);
+        for k in 1..=5 {
+            let step = controller.step(0.5 * k as f64, &x0).expect("step");
+            qp_iterations += step.report.qp_iterations;
+        }
+        COUNTING.store(false, Ordering::Relaxed);
+        let ours = OURS.swap(0, Ordering::Relaxed);
+        let timers = CLARABEL_TIMERS.swap(0, Ordering::Relaxed);
+        eprintln!(
+            "{kind}: {ours} allocations of ours, {timers} of Clarabel's timers ({qp_iterations} interior-point iterations)"
+        );
+        assert_eq!(ours, 0, "{kind}: the steps allocated");
+    }
+}
