@@ -1,6 +1,73 @@
 //! Nonlinear model predictive control with exact derivatives.
 //!
-//! PLACEHOLDER: crate docs are written with the controller.
+//! Write the plant's dynamics once, generic over the number type
+//! ([`Number`]: `f64` or a dual number), and the same function serves the
+//! simulation and the solver's exact Jacobians and Hessians. An SQP solver
+//! on the Clarabel QP solver optimises the inputs over the horizon at every
+//! control step.
+//!
+//! ```
+//! use nmpc_core::nalgebra::SVector;
+//! use nmpc_core::{Bounds, Controller, Cost, Fixed, Model, Number, Settings};
+//!
+//! /// A pendulum driven by a torque; angle from hanging down.
+//! #[derive(Clone, Copy, Model)]
+//! #[model(states = 2, inputs = 1, dynamics = ode, integrator = rk4, substeps = 4, sample_time = 0.05)]
+//! struct Pendulum {
+//!     length: f64,
+//! }
+//!
+//! impl Pendulum {
+//!     fn ode<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+//!         SVector::from([x[1], -(x[0].sin() * (9.81 / self.length)) - x[1] * 0.1 + u[0]])
+//!     }
+//! }
+//!
+//! /// Drive the angle to a target; the weight on the torque is scheduled.
+//! struct Target(f64);
+//!
+//! impl Cost<2, 1> for Target {
+//!     type Weights = f64;
+//!     fn stage<D: Number>(&self, _j: usize, _t: f64, x: &SVector<D, 2>, u: &SVector<D, 1>, w: &f64) -> D {
+//!         let e = x[0] - self.0;
+//!         e * e + x[1] * x[1] * 0.01 + u[0] * u[0] * *w
+//!     }
+//! }
+//!
+//! let pendulum = Pendulum { length: 1.0 };
+//! let mut controller = Controller::builder(pendulum, Target(0.5), Fixed(1e-3))
+//!     .settings(Settings::with_horizons(20, 5))
+//!     .input_bounds(Bounds::symmetric("input", SVector::from([3.0]))?)
+//!     .build()?;
+//! let mut x = SVector::from([0.0, 0.0]);
+//! for k in 0..60 {
+//!     let step = controller.step(k as f64 * 0.05, &x)?;
+//!     assert!(step.input[0].abs() <= 3.0);
+//!     x = pendulum.predict(&x, &step.input);
+//! }
+//! assert!((x[0] - 0.5).abs() < 1e-2, "angle {}", x[0]);
+//! # Ok::<(), nmpc_core::Error>(())
+//! ```
+//!
+//! The pieces:
+//! - [`Model`]: the predictor `x(k+1) = F(x(k), u(k))` and its Jacobians,
+//!   usually derived (`#[derive(Model)]`, feature `derive`, on by default), or
+//!   [`Discretized`] from continuous [`Dynamics`] and an [`Integrator`].
+//! - [`Cost`]: stage and terminal costs with weights that a
+//!   [`WeightScheduler`] chooses once per step ([`Fixed`] for constants); a
+//!   least-squares form for Gauss-Newton and a max part for non-smooth terms.
+//! - [`Constraint`]: nonlinear stage constraints, hard or soft; simple
+//!   [`Bounds`] on inputs and states.
+//! - [`Controller`]: built by [`Controller::builder`], stepped by
+//!   [`Controller::step`]; [`Settings`] choose horizons, Hessian, iteration
+//!   mode and limits; every step returns a [`Report`] whose [`Status`] says
+//!   how the solve ended. A failed solve is not an error: the input is then
+//!   the shifted last plan, clamped to the bounds.
+//! - [`simulate`]: plants, closed loops and their statistics.
+//!
+//! The solver is condensed single shooting (the decision variables are the
+//! `Nc * nu` free inputs), globalised by a line search on an L1 merit
+//! function; see [`Settings`] and [`HessianApproximation`].
 #![warn(missing_docs)]
 
 mod constraint;

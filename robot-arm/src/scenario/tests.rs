@@ -228,6 +228,18 @@ fn nonsense_horizons_and_times_are_refused() {
         &["`controller.prediction_substeps`"],
     );
     assert_contains(
+        &with("[controller]\nmax_iterations = 0"),
+        &["`controller.max_iterations`"],
+    );
+    assert_contains(
+        &with("[controller]\nkkt_tolerance = 0.0"),
+        &["`controller.kkt_tolerance`", "positive"],
+    );
+    assert_contains(
+        &with("[controller]\nhessian = \"newton\""),
+        &["unknown variant", "newton"],
+    );
+    assert_contains(
         &with("[controller]\nq = -1"),
         &["`controller.q`", "non-negative"],
     );
@@ -351,6 +363,11 @@ clearance_constraint = 0.01
 path_distance_range = [0.0, 2.0]
 obstacle_distance_range = [0.0, 1.0]
 tracking_smoothing = 0.002
+hessian = "exact"
+iteration = "rti"
+max_iterations = 7
+kkt_tolerance = 1e-5
+regularization = 1e-7
 [path]
 kind = "polyline"
 closed = false
@@ -389,6 +406,16 @@ link_masses = [2.0, 1.6, 1.0, 0.5]
 fn every_field_loads_and_is_documented() {
     let s = Scenario::from_str(EVERY_FIELD, "every.toml").unwrap();
     assert_eq!(s.controller.prediction_horizon, 8);
+    assert_eq!(
+        s.controller.solver,
+        crate::SolverConfig {
+            hessian: nmpc_core::HessianApproximation::Exact,
+            mode: nmpc_core::IterationMode::RealTimeIteration,
+            max_iterations: 7,
+            kkt_tolerance: 1e-5,
+            regularization: 1e-7,
+        }
+    );
     assert_eq!(s.controller.ranges.obstacle, [0.0, 1.0]);
     assert_eq!(s.simulation.plant_substeps, 40);
     assert_eq!(s.robot.voltage_limit, 20.0);
