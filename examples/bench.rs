@@ -4,8 +4,8 @@
 //! Cases: the arm in the paper's configuration (Np 5, Nc 1) over the
 //! obstacles-near closed loop with full SQP and with real-time iteration; the
 //! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
-//! at Np = 20 and 50. Only single shooting exists so far, so every row's
-//! formulation is `single_shooting`.
+//! at Np = 20 and 50. The long horizons run with single and with multiple
+//! shooting.
 //!
 //! Run with `cargo run --release --example bench -- --json`.
 
@@ -15,7 +15,7 @@ use std::time::Instant;
 use clap::Parser;
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
-use nmpc_core::{Bounds, Controller, Fixed, IterationMode, Report, Settings};
+use nmpc_core::{Bounds, Controller, Fixed, Formulation, IterationMode, Report, Settings};
 use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
 use serde_json::json;
@@ -33,8 +33,11 @@ struct Args {
     json: bool,
 }
 
+type Case = Box<dyn Fn() -> Result<Row, Box<dyn std::error::Error>>>;
+
 struct Row {
     case: String,
+    formulation: Formulation,
     prediction_horizon: usize,
     control_horizon: usize,
     states: usize,
@@ -49,7 +52,10 @@ impl Row {
         let s = summarize(&self.reports);
         let mut v = json!({
             "case": self.case,
-            "formulation": "single_shooting",
+            "formulation": match self.formulation {
+                Formulation::MultipleShooting => "multiple_shooting",
+                _ => "single_shooting",
+            },
             "prediction_horizon": self.prediction_horizon,
             "control_horizon": self.control_horizon,
             "states": self.states,
@@ -96,6 +102,7 @@ fn arm_paper(mode: IterationMode, case: &str) -> Result<Row, Box<dyn std::error:
         .collect();
     Ok(Row {
         case: case.into(),
+        formulation: Formulation::SingleShooting,
         prediction_horizon: scenario.controller.prediction_horizon,
         control_horizon: scenario.controller.control_horizon,
         states: 8,
@@ -121,11 +128,16 @@ fn empty_report() -> Report {
 
 /// The arm with Np = Nc = `horizon` on the obstacles-near scenario, `steps`
 /// closed-loop steps from the start pose (the plant is the spec's).
-fn arm_long(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Error>> {
+fn arm_long(
+    horizon: usize,
+    steps: usize,
+    formulation: Formulation,
+) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     scenario.controller.prediction_horizon = horizon;
     scenario.controller.control_horizon = horizon;
     scenario.controller.solver.max_iterations = 10;
+    scenario.controller.solver.formulation = formulation;
     let mut controller = build_controller(&scenario, SchedulerKind::Fixed)?;
     let mut plant = IntegratedPlant::new(
         scenario.plant_dynamics(),
@@ -141,6 +153,7 @@ fn arm_long(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Err
     )?;
     Ok(Row {
         case: format!("arm_np{horizon}"),
+        formulation,
         prediction_horizon: horizon,
         control_horizon: horizon,
         states: 8,
@@ -173,6 +186,7 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
     )?;
     Ok(Row {
         case: format!("cart_pole_np{horizon}"),
+        formulation: Formulation::SingleShooting,
         prediction_horizon: horizon,
         control_horizon: horizon,
         states: 4,
@@ -186,20 +200,27 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let started = Instant::now();
-    let cases: Vec<Box<dyn Fn() -> Result<Row, Box<dyn std::error::Error>>>> = vec![
+    let ss = Formulation::SingleShooting;
+    let ms = Formulation::MultipleShooting;
+    let cases: Vec<Case> = vec![
         Box::new(|| arm_paper(IterationMode::Sqp, "arm_paper_sqp")),
         Box::new(|| arm_paper(IterationMode::RealTimeIteration, "arm_paper_rti")),
-        Box::new(|| arm_long(10, 20)),
-        Box::new(|| arm_long(20, 10)),
-        Box::new(|| arm_long(40, 4)),
-        Box::new(|| arm_long(80, 2)),
+        Box::new(move || arm_long(10, 20, ss)),
+        Box::new(move || arm_long(10, 20, ms)),
+        Box::new(move || arm_long(20, 10, ss)),
+        Box::new(move || arm_long(20, 10, ms)),
+        Box::new(move || arm_long(40, 4, ss)),
+        Box::new(move || arm_long(40, 10, ms)),
+        Box::new(move || arm_long(80, 2, ss)),
+        Box::new(move || arm_long(80, 10, ms)),
         Box::new(|| cart_pole(20, 120)),
         Box::new(|| cart_pole(50, 40)),
     ];
     if !args.json {
         println!(
-            "{:<16} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",
+            "{:<16} {:<17} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",
             "case",
+            "formulation",
             "Np",
             "Nc",
             "steps",
@@ -218,8 +239,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         } else {
             let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
             println!(
-                "{:<16} {:>4} {:>4} {:>6} {:>14.0} {:>14.0} {:>9.2} {:>12.2} {:>10.1}",
+                "{:<16} {:<17} {:>4} {:>4} {:>6} {:>14.0} {:>14.0} {:>9.2} {:>12.2} {:>10.1}",
                 row.case,
+                v["formulation"].as_str().unwrap_or(""),
                 row.prediction_horizon,
                 row.control_horizon,
                 v["steps"],

@@ -4,13 +4,83 @@ use std::time::Instant;
 
 use nalgebra::SVector;
 
+use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::SingleShooting;
 use crate::{
-    Bounds, Constraint, Cost, Error, HessianApproximation, Model, NoConstraints, Settings,
-    WeightScheduler,
+    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
+    Settings, WeightScheduler,
 };
+
+/// The formulation chosen in the settings.
+enum Shooting<const NX: usize, const NU: usize> {
+    Single(Box<SingleShooting<NX, NU>>),
+    Multiple(Box<MultipleShooting<NX, NU>>),
+}
+
+/// Calls the same method on whichever formulation is in use.
+macro_rules! each {
+    ($s:expr, $f:ident ( $($a:expr),* )) => {
+        match $s {
+            Shooting::Single(s) => s.$f($($a),*),
+            Shooting::Multiple(s) => s.$f($($a),*),
+        }
+    };
+}
+
+impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
+    fn last_prediction(&self) -> &[SVector<f64, NX>] {
+        each!(self, last_prediction())
+    }
+    fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        each!(self, predicted_states())
+    }
+    fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
+        each!(self, predicted_inputs())
+    }
+    fn first_input(&self) -> SVector<f64, NU> {
+        each!(self, first_input())
+    }
+    fn reset(&mut self, input: SVector<f64, NU>) {
+        each!(self, reset(input))
+    }
+    fn qp_pattern_sizes(&self) -> (usize, usize) {
+        each!(self, qp_pattern_sizes())
+    }
+    #[allow(clippy::too_many_arguments)]
+    fn solve<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        x0: &SVector<f64, NX>,
+        start: Instant,
+    ) -> Report {
+        each!(
+            self,
+            solve(
+                model,
+                cost,
+                constraints,
+                w,
+                settings,
+                input_bounds,
+                state_bounds,
+                t0,
+                dt,
+                x0,
+                start
+            )
+        )
+    }
+}
 
 /// Assembles a [`Controller`]: the model, the cost and the weight scheduler
 /// are required; settings, bounds and constraints are optional.
@@ -109,15 +179,26 @@ where
                 value: self.initial_input[i],
             });
         }
-        let shooting = SingleShooting::new(
-            &self.settings,
-            &self.input_bounds,
-            &self.state_bounds,
-            self.constraints.count(),
-            self.cost.residual_count(),
-            self.cost.max_term_count(),
-            self.input_bounds.clamp(&self.initial_input),
-        );
+        let u0 = self.input_bounds.clamp(&self.initial_input);
+        let shooting = match self.settings.formulation {
+            Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
+                &self.settings,
+                &self.input_bounds,
+                &self.state_bounds,
+                self.constraints.count(),
+                self.cost.residual_count(),
+                self.cost.max_term_count(),
+                u0,
+            ))),
+            Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
+                &self.settings,
+                &self.input_bounds,
+                &self.state_bounds,
+                self.constraints.count(),
+                self.cost.max_term_count(),
+                u0,
+            ))),
+        };
         Ok(Controller {
             model: self.model,
             cost: self.cost,
@@ -152,7 +233,7 @@ where
     settings: Settings,
     input_bounds: Bounds<NU>,
     state_bounds: Bounds<NX>,
-    shooting: SingleShooting<NX, NU>,
+    shooting: Shooting<NX, NU>,
     weights: Option<C::Weights>,
     step_count: usize,
     last_input: Option<SVector<f64, NU>>,

@@ -77,6 +77,7 @@ mod dense;
 mod error;
 mod integrator;
 mod model;
+mod multiple;
 mod number;
 mod qp;
 mod report;

@@ -270,3 +270,218 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, x: &mut [f64]) {
         x[i] = s / l[i * n + i];
     }
 }
+
+/// Records the structure of a sparse QP once, then takes its values in the
+/// same order at every iteration: one assembly routine serves both, so the
+/// pattern and the values cannot drift apart.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Assembler {
+    recording: bool,
+    entries: Vec<(usize, usize)>,
+    values: Vec<f64>,
+    next: usize,
+}
+
+impl Assembler {
+    /// Starts recording the structure.
+    pub fn recording() -> Self {
+        Self {
+            recording: true,
+            ..Self::default()
+        }
+    }
+
+    /// Ends recording; values are taken from now on.
+    pub fn finish_recording(&mut self) {
+        self.recording = false;
+        self.values = vec![0.0; self.entries.len()];
+    }
+
+    /// The recorded structure.
+    pub fn entries(&self) -> &[(usize, usize)] {
+        &self.entries
+    }
+
+    /// The values of the last round, in recording order.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Starts a new round of values.
+    pub fn begin(&mut self) {
+        self.next = 0;
+    }
+
+    /// The entry at `(row, col)`: recorded, or given its value.
+    #[inline]
+    pub fn put(&mut self, row: usize, col: usize, value: f64) {
+        if self.recording {
+            self.entries.push((row, col));
+        } else {
+            debug_assert_eq!(self.entries[self.next], (row, col));
+            self.values[self.next] = value;
+            self.next += 1;
+        }
+    }
+}
+
+/// A CSC matrix holding exactly the recorded entries, and for each recorded
+/// entry its position in the matrix's values.
+fn csc_from_entries(
+    rows: usize,
+    cols: usize,
+    entries: &[(usize, usize)],
+) -> (CscMatrix<f64>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..entries.len()).collect();
+    order.sort_by_key(|&k| (entries[k].1, entries[k].0));
+    let mut colptr = vec![0usize; cols + 1];
+    let mut rowval = Vec::with_capacity(entries.len());
+    let mut pos = vec![0usize; entries.len()];
+    for (p, &k) in order.iter().enumerate() {
+        let (r, c) = entries[k];
+        debug_assert!(r < rows && c < cols);
+        colptr[c + 1] += 1;
+        rowval.push(r);
+        pos[k] = p;
+    }
+    for c in 0..cols {
+        colptr[c + 1] += colptr[c];
+    }
+    let nzval = vec![0.0; rowval.len()];
+    (CscMatrix::new(rows, cols, colptr, rowval, nzval), pos)
+}
+
+/// A sparse QP `min 1/2 z'Pz + q'z  s.t.  A_eq z = b_eq, A_in z <= b_in`
+/// solved by Clarabel, its structure fixed at construction (the first `n_eq`
+/// rows are equalities).
+pub(crate) struct SparseQpSolver {
+    p: CscMatrix<f64>,
+    p_pos: Vec<usize>,
+    a: CscMatrix<f64>,
+    a_pos: Vec<usize>,
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+    /// Linear cost.
+    pub q: Vec<f64>,
+    /// Right-hand sides.
+    pub b: Vec<f64>,
+    /// The primal solution.
+    pub x: Vec<f64>,
+    /// The multipliers (free for equalities, non-negative for inequalities).
+    pub z: Vec<f64>,
+    /// Clarabel's iterations at the last solve.
+    pub iterations: u32,
+}
+
+impl SparseQpSolver {
+    /// `p_entries` (upper triangle) and `a_entries` are the recorded
+    /// structures of `P` and `A`.
+    pub fn new(
+        n: usize,
+        m: usize,
+        n_eq: usize,
+        p_entries: &[(usize, usize)],
+        a_entries: &[(usize, usize)],
+    ) -> Self {
+        let (p, p_pos) = csc_from_entries(n, n, p_entries);
+        let (a, a_pos) = csc_from_entries(m, n, a_entries);
+        let settings = DefaultSettings::<f64> {
+            verbose: false,
+            presolve_enable: false,
+            max_iter: 100,
+            tol_gap_abs: 1e-10,
+            tol_gap_rel: 1e-10,
+            tol_feas: 1e-10,
+            ..DefaultSettings::default()
+        };
+        let mut cones = Vec::new();
+        if n_eq > 0 {
+            cones.push(SupportedConeT::ZeroConeT(n_eq));
+        }
+        if m > n_eq {
+            cones.push(SupportedConeT::NonnegativeConeT(m - n_eq));
+        }
+        Self {
+            p,
+            p_pos,
+            a,
+            a_pos,
+            cones,
+            settings,
+            solver: None,
+            q: vec![0.0; n],
+            b: vec![0.0; m],
+            x: vec![0.0; n],
+            z: vec![0.0; m],
+            iterations: 0,
+        }
+    }
+
+    /// Solves with the values of `p_values` and `a_values` (in recording
+    /// order) and the current `q`, `b`.
+    pub fn solve(&mut self, p_values: &[f64], a_values: &[f64]) -> Result<(), QpFailure> {
+        if !(p_values
+            .iter()
+            .chain(a_values)
+            .chain(&self.q)
+            .chain(&self.b))
+        .all(|v| v.is_finite())
+        {
+            return Err(QpFailure::NonFiniteData);
+        }
+        for (v, &k) in p_values.iter().zip(&self.p_pos) {
+            self.p.nzval[k] = *v;
+        }
+        for (v, &k) in a_values.iter().zip(&self.a_pos) {
+            self.a.nzval[k] = *v;
+        }
+        let updated = match self.solver.as_mut() {
+            Some(s) => s
+                .update_P(&self.p.nzval)
+                .and_then(|_| s.update_A(&self.a.nzval))
+                .and_then(|_| s.update_q(&self.q))
+                .and_then(|_| s.update_b(&self.b))
+                .is_ok(),
+            None => false,
+        };
+        if !updated {
+            match DefaultSolver::new(
+                &self.p,
+                &self.q,
+                &self.a,
+                &self.b,
+                &self.cones,
+                self.settings.clone(),
+            ) {
+                Ok(s) => self.solver = Some(s),
+                Err(_) => return Err(QpFailure::Numerical),
+            }
+        }
+        let solver = self.solver.as_mut().expect("solver was just built");
+        solver.solve();
+        let sol = &solver.solution;
+        self.iterations = sol.iterations;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                self.x.copy_from_slice(&sol.x);
+                self.z.copy_from_slice(&sol.z);
+                if self.x.iter().chain(&self.z).all(|v| v.is_finite()) {
+                    Ok(())
+                } else {
+                    Err(QpFailure::Numerical)
+                }
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                Err(QpFailure::Infeasible)
+            }
+            SolverStatus::MaxIterations | SolverStatus::MaxTime => Err(QpFailure::NotConverged),
+            _ => Err(QpFailure::Numerical),
+        }
+    }
+
+    /// The number of structural non-zeros of `P` and `A`.
+    pub fn pattern_sizes(&self) -> (usize, usize) {
+        (self.p.nzval.len(), self.a.nzval.len())
+    }
+}

@@ -14,6 +14,13 @@ pub enum Formulation {
     /// free inputs; states are functions of them (the paper's formulation).
     #[default]
     SingleShooting,
+    /// Multiple shooting: the predicted states are decision variables too,
+    /// the dynamics are equality constraints of a sparse QP, and the cost of
+    /// an iteration grows linearly with the horizon. The Hessian is the exact
+    /// cost Hessian per stage (generalised Gauss-Newton), made positive
+    /// semi-definite per stage, plus the regularisation on the diagonal;
+    /// `HessianApproximation` is not used.
+    MultipleShooting,
 }
 
 /// The quadratic model of the cost that each SQP iteration minimises.

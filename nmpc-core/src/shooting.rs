@@ -1461,14 +1461,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 }
 
 /// The input-dependent part of a stage's second-order model.
-struct InputTerms<const NX: usize, const NU: usize> {
-    gu: SVector<f64, NU>,
-    huu: SMatrix<f64, NU, NU>,
-    hxu: SMatrix<f64, NX, NU>,
+pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
+    pub gu: SVector<f64, NU>,
+    pub huu: SMatrix<f64, NU, NU>,
+    pub hxu: SMatrix<f64, NX, NU>,
 }
 
 /// Value, gradient and Hessian of stage `j` in `x` (second-order duals).
-fn stage_second_order_x<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn stage_second_order_x<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     j: usize,
     t: f64,
@@ -1484,7 +1484,7 @@ fn stage_second_order_x<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     dual2_parts(&v)
 }
 
-fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     t: f64,
     x: &SVector<f64, NX>,
@@ -1551,7 +1551,7 @@ fn dual2_parts<const N: usize>(v: &Dual2SVec64<N>) -> (f64, SVector<f64, N>, SMa
 /// The stage's gradient in `u` and Hessian blocks `Huu`, `Hxu`, or `None`
 /// when the stage does not depend on `u` at all (detected structurally: the
 /// dual part stays empty).
-fn stage_input_terms<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn stage_input_terms<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     j: usize,
     t: f64,

@@ -79,6 +79,8 @@ pub struct SolverConfig {
     pub kkt_tolerance: f64,
     /// The Hessian's eigenvalue floor.
     pub regularization: f64,
+    /// Single or multiple shooting (`formulation = "single" | "multiple"`).
+    pub formulation: nmpc_core::Formulation,
 }
 
 impl Default for SolverConfig {
@@ -92,6 +94,7 @@ impl Default for SolverConfig {
             max_iterations: 20,
             kkt_tolerance: 1e-6,
             regularization: 1e-6,
+            formulation: nmpc_core::Formulation::SingleShooting,
         }
     }
 }
@@ -101,6 +104,13 @@ impl Default for SolverConfig {
 enum RawHessian {
     Bfgs,
     Exact,
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum RawFormulation {
+    Single,
+    Multiple,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -189,6 +199,7 @@ struct RawController {
     max_iterations: Option<usize>,
     kkt_tolerance: Option<f64>,
     regularization: Option<f64>,
+    formulation: Option<RawFormulation>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -526,6 +537,11 @@ impl Scenario {
             max_iterations,
             kkt_tolerance,
             regularization,
+            formulation: match c.formulation {
+                None => d.formulation,
+                Some(RawFormulation::Single) => nmpc_core::Formulation::SingleShooting,
+                Some(RawFormulation::Multiple) => nmpc_core::Formulation::MultipleShooting,
+            },
         };
         Ok(ControllerConfig {
             solver,
@@ -724,6 +740,7 @@ impl Scenario {
         s.max_iterations = self.controller.solver.max_iterations;
         s.kkt_tolerance = self.controller.solver.kkt_tolerance;
         s.regularization = self.controller.solver.regularization;
+        s.formulation = self.controller.solver.formulation;
         s
     }
 

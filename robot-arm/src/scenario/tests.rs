@@ -368,6 +368,7 @@ iteration = "rti"
 max_iterations = 7
 kkt_tolerance = 1e-5
 regularization = 1e-7
+formulation = "multiple"
 [path]
 kind = "polyline"
 closed = false
@@ -414,6 +415,7 @@ fn every_field_loads_and_is_documented() {
             max_iterations: 7,
             kkt_tolerance: 1e-5,
             regularization: 1e-7,
+            formulation: nmpc_core::Formulation::MultipleShooting,
         }
     );
     assert_eq!(s.controller.ranges.obstacle, [0.0, 1.0]);

@@ -1,0 +1,1004 @@
+//! Multiple shooting: the states `x_1..x_Np` are decision variables beside
+//! the `Nc * nu` free inputs, the dynamics are equality constraints, and each
+//! SQP iteration solves one sparse QP whose size, and whose factorisation's
+//! cost, grow linearly with the horizon.
+
+// Dense blocks over several parallel arrays read best with indices.
+#![allow(clippy::needless_range_loop)]
+
+use std::time::Instant;
+
+use nalgebra::{SMatrix, SVector};
+use num_dual::{Derivative, Dual2SVec64, DualSVec64};
+
+use crate::dense::clip_eigenvalues;
+use crate::model::seed_vector;
+use crate::qp::{Assembler, SparseQpSolver};
+use crate::report::{Report, Status};
+use crate::shooting::{stage_input_terms, stage_second_order_x, terminal_second_order};
+use crate::{Bounds, Constraint, Cost, IterationMode, Model, Settings, Softening};
+
+/// The QP's variable layout.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    np: usize,
+    nc: usize,
+    nuf: usize,
+    ng: usize,
+    nh: usize,
+    g_slack: Option<usize>,
+    x_slack: Option<usize>,
+    tau: Option<usize>,
+    n_slack: usize,
+}
+
+impl Layout {
+    fn x_col<const NX: usize>(&self, j: usize) -> usize {
+        self.nuf + (j - 1) * NX
+    }
+}
+
+pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
+    lay: Layout,
+    input_rows: Vec<(usize, bool)>,
+    state_rows: Vec<(usize, bool)>,
+    rows_eq: usize,
+    row_in: usize,
+    row_g: usize,
+    row_x: usize,
+    row_h: usize,
+    row_s: usize,
+
+    u: Vec<f64>,
+    u_trial: Vec<f64>,
+    xs: Vec<SVector<f64, NX>>,
+    xs_trial: Vec<SVector<f64, NX>>,
+    us: Vec<SVector<f64, NU>>,
+    a: Vec<SMatrix<f64, NX, NX>>,
+    b: Vec<SMatrix<f64, NX, NU>>,
+    defect: Vec<SVector<f64, NX>>,
+    /// Per stage: gradient and Hessian in `(x_j, u_{j-1})`, `NX + NU` square.
+    grad_x: Vec<SVector<f64, NX>>,
+    grad_u: Vec<f64>,
+    hess: Vec<f64>,
+    work: Vec<f64>,
+    g_val: Vec<f64>,
+    g_jx: Vec<SVector<f64, NX>>,
+    g_ju: Vec<SVector<f64, NU>>,
+    h_val: Vec<f64>,
+    h_jx: Vec<SVector<f64, NX>>,
+    h_ju: Vec<SVector<f64, NU>>,
+    h2: Vec<Dual2SVec64<NX>>,
+    gx: Vec<DualSVec64<NX>>,
+    gu: Vec<DualSVec64<NU>>,
+    gf: Vec<f64>,
+    hf: Vec<f64>,
+    p_asm: Assembler,
+    a_asm: Assembler,
+    solver: SparseQpSolver,
+    pred_x: Vec<SVector<f64, NX>>,
+    pred_u: Vec<SVector<f64, NU>>,
+    has_prediction: bool,
+    has_states: bool,
+    shift_pending: bool,
+    eq_pen: f64,
+    lag: Vec<f64>,
+    act: Vec<f64>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Merit {
+    objective: f64,
+    defect: f64,
+    g_violation: f64,
+    x_violation: f64,
+    max_violation: f64,
+}
+
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    pub fn new(
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        ng: usize,
+        nh: usize,
+        initial_input: SVector<f64, NU>,
+    ) -> Self {
+        let np = settings.prediction_horizon;
+        let nc = settings.control_horizon;
+        let nuf = nc * NU;
+        let mut input_rows = Vec::new();
+        for blk in 0..nc {
+            for i in 0..NU {
+                if input_bounds.lower()[i].is_finite() {
+                    input_rows.push((blk * NU + i, false));
+                }
+                if input_bounds.upper()[i].is_finite() {
+                    input_rows.push((blk * NU + i, true));
+                }
+            }
+        }
+        let mut state_rows = Vec::new();
+        for i in 0..NX {
+            if state_bounds.lower()[i].is_finite() {
+                state_rows.push((i, false));
+            }
+            if state_bounds.upper()[i].is_finite() {
+                state_rows.push((i, true));
+            }
+        }
+        let mut nvar = nuf + np * NX;
+        let g_slack = match settings.constraint_softening {
+            Softening::Soft { .. } if ng > 0 => {
+                nvar += np;
+                Some(nvar - np)
+            }
+            _ => None,
+        };
+        let x_slack = match settings.state_bound_softening {
+            Softening::Soft { .. } if !state_rows.is_empty() => {
+                nvar += np;
+                Some(nvar - np)
+            }
+            _ => None,
+        };
+        let n_slack = nvar - nuf - np * NX;
+        let tau = if nh > 0 {
+            nvar += np;
+            Some(nvar - np)
+        } else {
+            None
+        };
+        let lay = Layout {
+            np,
+            nc,
+            nuf,
+            ng,
+            nh,
+            g_slack,
+            x_slack,
+            tau,
+            n_slack,
+        };
+        let rows_eq = np * NX;
+        let row_in = rows_eq;
+        let row_g = row_in + input_rows.len();
+        let row_x = row_g + np * ng;
+        let row_h = row_x + np * state_rows.len();
+        let row_s = row_h + np * nh;
+        let m = row_s + n_slack;
+        let mut u = vec![0.0; nuf];
+        for blk in 0..nc {
+            u[blk * NU..(blk + 1) * NU].copy_from_slice(initial_input.as_slice());
+        }
+        let mut me = Self {
+            lay,
+            input_rows,
+            state_rows,
+            rows_eq,
+            row_in,
+            row_g,
+            row_x,
+            row_h,
+            row_s,
+            u_trial: u.clone(),
+            u,
+            xs: vec![SVector::zeros(); np + 1],
+            xs_trial: vec![SVector::zeros(); np + 1],
+            us: vec![SVector::zeros(); np],
+            a: vec![SMatrix::zeros(); np],
+            b: vec![SMatrix::zeros(); np],
+            defect: vec![SVector::zeros(); np + 1],
+            grad_x: vec![SVector::zeros(); np + 1],
+            grad_u: vec![0.0; nuf],
+            hess: vec![0.0; np * (NX + NU) * (NX + NU)],
+            work: vec![0.0; 2 * (NX + NU) * (NX + NU) + NX + NU],
+            g_val: vec![0.0; np * ng],
+            g_jx: vec![SVector::zeros(); np * ng],
+            g_ju: vec![SVector::zeros(); np * ng],
+            h_val: vec![0.0; np * nh],
+            h_jx: vec![SVector::zeros(); np * nh],
+            h_ju: vec![SVector::zeros(); np * nh],
+            h2: vec![Dual2SVec64::from(0.0); nh],
+            gx: vec![DualSVec64::from(0.0); ng.max(nh)],
+            gu: vec![DualSVec64::from(0.0); ng.max(nh)],
+            gf: vec![0.0; ng],
+            hf: vec![0.0; nh],
+            p_asm: Assembler::recording(),
+            a_asm: Assembler::recording(),
+            solver: SparseQpSolver::new(0, 0, 0, &[], &[]),
+            pred_x: vec![SVector::zeros(); np],
+            pred_u: vec![SVector::zeros(); np],
+            has_prediction: false,
+            has_states: false,
+            shift_pending: false,
+            eq_pen: 0.0,
+            lag: vec![0.0; nuf + np * NX],
+            act: vec![0.0; m],
+        };
+        // Record the structure with the assembly routines themselves.
+        me.assemble_p(1.0);
+        me.assemble_a(input_bounds, state_bounds, 1.0, 1.0);
+        me.p_asm.finish_recording();
+        me.a_asm.finish_recording();
+        me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
+        me
+    }
+
+    pub fn qp_pattern_sizes(&self) -> (usize, usize) {
+        self.solver.pattern_sizes()
+    }
+
+    pub fn last_prediction(&self) -> &[SVector<f64, NX>] {
+        if self.has_prediction {
+            &self.pred_x
+        } else {
+            &[]
+        }
+    }
+
+    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        &self.pred_x
+    }
+
+    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
+        &self.pred_u
+    }
+
+    pub fn first_input(&self) -> SVector<f64, NU> {
+        SVector::from_column_slice(&self.u[..NU])
+    }
+
+    pub fn reset(&mut self, input: SVector<f64, NU>) {
+        for blk in 0..self.lay.nc {
+            self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
+        }
+        self.has_prediction = false;
+        self.has_states = false;
+        self.shift_pending = false;
+    }
+
+    #[inline]
+    fn block(&self, i: usize) -> usize {
+        i.min(self.lay.nc - 1)
+    }
+
+    fn stage_input(u: &[f64], off: usize) -> SVector<f64, NU> {
+        SVector::from_column_slice(&u[off..off + NU])
+    }
+
+    /// The Hessian's structure and values: per stage the upper triangle of the
+    /// `(x_j, u_{j-1})` block (inputs shared by blocked stages accumulate in
+    /// the values), then a diagonal floor on every input and state.
+    fn assemble_p(&mut self, reg: f64) {
+        let lay = self.lay;
+        let k = NX + NU;
+        self.p_asm.begin();
+        // u-u blocks: one per input block, summed over the stages that use it.
+        for blk in 0..lay.nc {
+            for c in 0..NU {
+                for r in 0..=c {
+                    let mut v = 0.0;
+                    for j in 1..=lay.np {
+                        if self.block(j - 1) == blk {
+                            let h = &self.hess[(j - 1) * k * k..j * k * k];
+                            v += h[(NX + c) * k + NX + r];
+                        }
+                    }
+                    if r == c {
+                        v += reg;
+                    }
+                    self.p_asm.put(blk * NU + r, blk * NU + c, v);
+                }
+            }
+        }
+        for j in 1..=lay.np {
+            let h = &self.hess[(j - 1) * k * k..j * k * k];
+            let xc = lay.x_col::<NX>(j);
+            let uc = self.block(j - 1) * NU;
+            // u (rows, smaller columns) - x (columns) cross block.
+            for c in 0..NX {
+                for r in 0..NU {
+                    self.p_asm.put(uc + r, xc + c, h[c * k + NX + r]);
+                }
+            }
+            for c in 0..NX {
+                for r in 0..=c {
+                    let v = h[c * k + r] + if r == c { reg } else { 0.0 };
+                    self.p_asm.put(xc + r, xc + c, v);
+                }
+            }
+        }
+    }
+
+    /// The constraint matrix: dynamics, input box, nonlinear rows, state
+    /// bounds, max-term rows, slack signs.
+    fn assemble_a(&mut self, _ib: &Bounds<NU>, _xb: &Bounds<NX>, g_pen: f64, x_pen: f64) {
+        let lay = self.lay;
+        self.a_asm.begin();
+        // Column-major order is not needed: the solver sorts once.
+        for j in 1..=lay.np {
+            let row0 = (j - 1) * NX;
+            let xc = lay.x_col::<NX>(j);
+            let uc = self.block(j - 1) * NU;
+            for i in 0..NX {
+                self.a_asm.put(row0 + i, xc + i, 1.0);
+            }
+            if j >= 2 {
+                let xp = lay.x_col::<NX>(j - 1);
+                let a = self.a[j - 1];
+                for c in 0..NX {
+                    for r in 0..NX {
+                        self.a_asm.put(row0 + r, xp + c, -a[(r, c)]);
+                    }
+                }
+            }
+            let b = self.b[j - 1];
+            for c in 0..NU {
+                for r in 0..NX {
+                    self.a_asm.put(row0 + r, uc + c, -b[(r, c)]);
+                }
+            }
+        }
+        for (k, &(col, upper)) in self.input_rows.clone().iter().enumerate() {
+            self.a_asm
+                .put(self.row_in + k, col, if upper { 1.0 } else { -1.0 });
+        }
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            let uc = self.block(j - 1) * NU;
+            for r in 0..lay.ng {
+                let row = self.row_g + (j - 1) * lay.ng + r;
+                let src = (j - 1) * lay.ng + r;
+                for i in 0..NX {
+                    self.a_asm.put(row, xc + i, self.g_jx[src][i]);
+                }
+                for i in 0..NU {
+                    self.a_asm.put(row, uc + i, self.g_ju[src][i]);
+                }
+                if let Some(s0) = lay.g_slack {
+                    self.a_asm.put(row, s0 + j - 1, -1.0 / g_pen);
+                }
+            }
+        }
+        let nsr = self.state_rows.len();
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            for (k, &(i, upper)) in self.state_rows.clone().iter().enumerate() {
+                let row = self.row_x + (j - 1) * nsr + k;
+                self.a_asm.put(row, xc + i, if upper { 1.0 } else { -1.0 });
+                if let Some(s0) = lay.x_slack {
+                    self.a_asm.put(row, s0 + j - 1, -1.0 / x_pen);
+                }
+            }
+        }
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            let uc = self.block(j - 1) * NU;
+            for k in 0..lay.nh {
+                let row = self.row_h + (j - 1) * lay.nh + k;
+                let src = (j - 1) * lay.nh + k;
+                for i in 0..NX {
+                    self.a_asm.put(row, xc + i, self.h_jx[src][i]);
+                }
+                for i in 0..NU {
+                    self.a_asm.put(row, uc + i, self.h_ju[src][i]);
+                }
+                if let Some(t0) = lay.tau {
+                    self.a_asm.put(row, t0 + j - 1, -1.0);
+                }
+            }
+        }
+        for k in 0..lay.n_slack {
+            self.a_asm
+                .put(self.row_s + k, lay.nuf + lay.np * NX + k, -1.0);
+        }
+    }
+
+    /// Initial states: the plan simulated from `x0` (no defects).
+    fn rollout_into_states<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>) {
+        self.xs[0] = *x0;
+        for i in 0..self.lay.np {
+            let off = self.block(i) * NU;
+            let ui = Self::stage_input(&self.u, off);
+            self.xs[i + 1] = model.predict(&self.xs[i], &ui);
+        }
+    }
+
+    /// Objective, defects and violations at `(xs, u)` or the trial point.
+    #[allow(clippy::too_many_arguments)]
+    fn merit<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        trial: bool,
+    ) -> Merit {
+        let mut m = Merit {
+            objective: 0.0,
+            defect: 0.0,
+            g_violation: 0.0,
+            x_violation: 0.0,
+            max_violation: 0.0,
+        };
+        for j in 1..=self.lay.np {
+            let off = self.block(j - 1) * NU;
+            let (xs, u) = if trial {
+                (&self.xs_trial, &self.u_trial)
+            } else {
+                (&self.xs, &self.u)
+            };
+            let ui = Self::stage_input(u, off);
+            let (xp, xj) = (xs[j - 1], xs[j]);
+            let f = model.predict(&xp, &ui);
+            let d = f - xj;
+            if !trial {
+                self.defect[j] = d;
+                self.us[j - 1] = ui;
+            }
+            m.defect += d.iter().map(|v| v.abs()).sum::<f64>();
+            let t = t0 + j as f64 * dt;
+            m.objective += cost.stage(j, t, &xj, &ui, w);
+            if j == self.lay.np {
+                m.objective += cost.terminal(t, &xj, w);
+            }
+            if self.lay.nh > 0 {
+                cost.max_terms(j, t, &xj, &ui, w, &mut self.hf);
+                m.objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            }
+            if self.lay.ng > 0 {
+                constraints.evaluate(j, t, &xj, &ui, &mut self.gf);
+                let v = self.gf.iter().fold(0.0f64, |a, &g| a.max(g));
+                m.g_violation += v;
+                m.max_violation = m.max_violation.max(v);
+            }
+            let mut v: f64 = 0.0;
+            for &(i, upper) in &self.state_rows {
+                v = v.max(if upper {
+                    xj[i] - state_bounds.upper()[i]
+                } else {
+                    state_bounds.lower()[i] - xj[i]
+                });
+            }
+            m.x_violation += v;
+            m.max_violation = m.max_violation.max(v);
+        }
+        m
+    }
+
+    /// Jacobians of the dynamics, the stage-wise second-order cost models
+    /// (made positive semi-definite per stage), and the constraint rows.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        t0: f64,
+        dt: f64,
+    ) -> bool {
+        let lay = self.lay;
+        let k = NX + NU;
+        self.grad_u.fill(0.0);
+        for i in 0..lay.np {
+            let lin = model.linearize(&self.xs[i], &self.us[i]);
+            if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
+                return false;
+            }
+            self.a[i] = lin.a;
+            self.b[i] = lin.b;
+        }
+        for j in 1..=lay.np {
+            let t = t0 + j as f64 * dt;
+            let (x, u) = (self.xs[j], self.us[j - 1]);
+            let off = self.block(j - 1) * NU;
+            let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, w);
+            if j == lay.np {
+                let (_, tg, th) = terminal_second_order(cost, t, &x, w);
+                gx += tg;
+                hxx += th;
+            }
+            let h = &mut self.hess[(j - 1) * k * k..j * k * k];
+            h.fill(0.0);
+            for c in 0..NX {
+                for r in 0..NX {
+                    h[c * k + r] = hxx[(r, c)];
+                }
+            }
+            if let Some(ut) = stage_input_terms(cost, j, t, &x, &u, w) {
+                for l in 0..NU {
+                    self.grad_u[off + l] += ut.gu[l];
+                    for r in 0..NX {
+                        h[(NX + l) * k + r] = ut.hxu[(r, l)];
+                        h[r * k + NX + l] = ut.hxu[(r, l)];
+                    }
+                    for l2 in 0..NU {
+                        h[(NX + l2) * k + NX + l] = ut.huu[(l, l2)];
+                    }
+                }
+            }
+            self.grad_x[j] = gx;
+            // Constraint rows by first-order duals over x, then over u.
+            if lay.ng > 0 {
+                let ng = lay.ng;
+                constraints.evaluate(
+                    j,
+                    t,
+                    &seed_vector(&x),
+                    &u.map(DualSVec64::<NX>::from),
+                    &mut self.gx[..ng],
+                );
+                constraints.evaluate(
+                    j,
+                    t,
+                    &x.map(DualSVec64::<NU>::from),
+                    &seed_vector(&u),
+                    &mut self.gu[..ng],
+                );
+                for r in 0..ng {
+                    let src = (j - 1) * ng + r;
+                    self.g_val[src] = self.gx[r].re;
+                    self.g_jx[src] = self.gx[r].eps.0.unwrap_or_else(SVector::zeros);
+                    self.g_ju[src] = self.gu[r].eps.0.unwrap_or_else(SVector::zeros);
+                }
+            }
+            if lay.nh > 0 {
+                let nh = lay.nh;
+                cost.max_terms(
+                    j,
+                    t,
+                    &seed_vector(&x),
+                    &u.map(DualSVec64::<NX>::from),
+                    w,
+                    &mut self.gx[..nh],
+                );
+                cost.max_terms(
+                    j,
+                    t,
+                    &x.map(DualSVec64::<NU>::from),
+                    &seed_vector(&u),
+                    w,
+                    &mut self.gu[..nh],
+                );
+                let mut top = 0;
+                for r in 0..nh {
+                    let src = (j - 1) * nh + r;
+                    self.h_val[src] = self.gx[r].re;
+                    if self.gx[r].re > self.gx[top].re {
+                        top = r;
+                    }
+                    self.h_jx[src] = self.gx[r].eps.0.unwrap_or_else(SVector::zeros);
+                    self.h_ju[src] = self.gu[r].eps.0.unwrap_or_else(SVector::zeros);
+                }
+                // The state curvature of the largest term.
+                let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
+                    Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
+                });
+                let u2 = u.map(Dual2SVec64::<NX>::from_re);
+                cost.max_terms(j, t, &x2, &u2, w, &mut self.h2);
+                if let Derivative(Some(ht)) = &self.h2[top].v2 {
+                    for c in 0..NX {
+                        for r in 0..NX {
+                            h[c * k + r] += ht[(r, c)];
+                        }
+                    }
+                }
+            }
+            // Positive semi-definite per stage (the floor comes on the diagonal).
+            clip_eigenvalues(h, k, 0.0, &mut self.work);
+        }
+        let _ = settings;
+        self.grad_u
+            .iter()
+            .chain(self.hess.iter())
+            .chain(&self.g_val)
+            .chain(&self.h_val)
+            .all(|v| v.is_finite())
+            && self.grad_x.iter().all(|g| g.iter().all(|v| v.is_finite()))
+    }
+
+    /// Right-hand sides and linear cost of the QP.
+    fn fill_qp_vectors(&mut self, input_bounds: &Bounds<NU>, state_bounds: &Bounds<NX>) {
+        let lay = self.lay;
+        let q = &mut self.solver.q;
+        q.fill(0.0);
+        q[..lay.nuf].copy_from_slice(&self.grad_u);
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            q[xc..xc + NX].copy_from_slice(self.grad_x[j].as_slice());
+        }
+        if let Some(s0) = lay.g_slack {
+            q[s0..s0 + lay.np].fill(1.0);
+        }
+        if let Some(s0) = lay.x_slack {
+            q[s0..s0 + lay.np].fill(1.0);
+        }
+        if let Some(t0) = lay.tau {
+            q[t0..t0 + lay.np].fill(1.0);
+        }
+        let b = &mut self.solver.b;
+        for j in 1..=lay.np {
+            for i in 0..NX {
+                b[(j - 1) * NX + i] = self.defect[j][i];
+            }
+        }
+        for (k, &(col, upper)) in self.input_rows.iter().enumerate() {
+            let i = col % NU;
+            b[self.row_in + k] = if upper {
+                input_bounds.upper()[i] - self.u[col]
+            } else {
+                self.u[col] - input_bounds.lower()[i]
+            };
+        }
+        for r in 0..lay.np * lay.ng {
+            b[self.row_g + r] = -self.g_val[r];
+        }
+        let nsr = self.state_rows.len();
+        for j in 1..=lay.np {
+            for (k, &(i, upper)) in self.state_rows.iter().enumerate() {
+                b[self.row_x + (j - 1) * nsr + k] = if upper {
+                    state_bounds.upper()[i] - self.xs[j][i]
+                } else {
+                    self.xs[j][i] - state_bounds.lower()[i]
+                };
+            }
+        }
+        for r in 0..lay.np * lay.nh {
+            b[self.row_h + r] = -self.h_val[r];
+        }
+        for k in 0..lay.n_slack {
+            b[self.row_s + k] = 0.0;
+        }
+    }
+
+    /// `A' z` over the inputs and states plus the cost gradient: the
+    /// Lagrangian's gradient, whose infinity norm is the stationarity part of
+    /// the KKT residual.
+    fn kkt_residual(&mut self, g_hard: bool, x_hard: bool, merit: &Merit) -> f64 {
+        let lay = self.lay;
+        let ncols = lay.nuf + lay.np * NX;
+        let z = &self.solver.z;
+        let mut res: f64 = 0.0;
+        // Stationarity, entry by entry over the recorded structure.
+        let grad = &mut self.lag;
+        grad[..lay.nuf].copy_from_slice(&self.grad_u);
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            grad[xc..xc + NX].copy_from_slice(self.grad_x[j].as_slice());
+        }
+        for ((r, c), v) in self.a_asm.entries().iter().zip(self.a_asm.values()) {
+            if *c < ncols {
+                grad[*c] += v * z[*r];
+            }
+        }
+        for g in grad.iter() {
+            res = res.max(g.abs());
+        }
+        res = res.max(merit.defect);
+        let b = &self.solver.b;
+        for row in self.row_in..self.row_h {
+            let hard =
+                row < self.row_g || (row < self.row_x && g_hard) || (row >= self.row_x && x_hard);
+            let slack = if hard { b[row] } else { b[row].max(0.0) };
+            res = res.max(z[row] * slack.max(0.0));
+            if hard {
+                res = res.max((-slack).max(0.0));
+            }
+        }
+        res
+    }
+
+    /// One control step's optimisation; the same contract as single
+    /// shooting's.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve<M, C, G>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        input_bounds: &Bounds<NU>,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        x0: &SVector<f64, NX>,
+        start: Instant,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        let lay = self.lay;
+        // Warm start: inputs and states shifted by one sample; the new last
+        // state is the model's prediction from the old last one.
+        if self.shift_pending {
+            if lay.nc > 1 {
+                self.u.copy_within(NU.., 0);
+            }
+            if self.has_states {
+                self.xs.copy_within(2.., 1);
+                let last = Self::stage_input(&self.u, self.block(lay.np - 1) * NU);
+                self.xs[lay.np] = model.predict(&self.xs[lay.np - 1], &last);
+            }
+        }
+        self.shift_pending = true;
+        for k in 0..lay.nuf {
+            self.u[k] = self.u[k].clamp(input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+        }
+        if !self.has_states || !self.xs.iter().all(|x| x.iter().all(|v| v.is_finite())) {
+            self.rollout_into_states(model, x0);
+        }
+        self.xs[0] = *x0;
+        self.has_states = true;
+
+        let g_pen = match settings.constraint_softening {
+            Softening::Soft { penalty } => penalty,
+            Softening::Hard => 0.0,
+        };
+        let x_pen = match settings.state_bound_softening {
+            Softening::Soft { penalty } => penalty,
+            Softening::Hard => 0.0,
+        };
+        let mut g_merit = g_pen;
+        let mut x_merit = x_pen;
+        let g_hard = matches!(settings.constraint_softening, Softening::Hard);
+        let x_hard = matches!(settings.state_bound_softening, Softening::Hard);
+        let mut report = Report {
+            status: Status::MaxIterations,
+            sqp_iterations: 0,
+            qp_iterations: 0,
+            objective: f64::NAN,
+            kkt_residual: f64::INFINITY,
+            constraint_violation: 0.0,
+            solve_time: Default::default(),
+            fallback: true,
+        };
+        let mut merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
+        if !(merit.objective.is_finite() && merit.defect.is_finite()) {
+            report.status = Status::NonFiniteModel;
+            self.has_states = false;
+            return self.finish(
+                model,
+                cost,
+                constraints,
+                w,
+                settings,
+                state_bounds,
+                t0,
+                dt,
+                x0,
+                report,
+            );
+        }
+        let max_iter = match settings.mode {
+            IterationMode::Sqp => settings.max_iterations,
+            IterationMode::RealTimeIteration => 1,
+        };
+        let reg = settings.regularization;
+        for iter in 0..max_iter {
+            if iter > 0
+                && let Some(budget) = settings.time_budget
+                && start.elapsed() >= budget
+            {
+                report.status = Status::MaxTime;
+                break;
+            }
+            report.sqp_iterations += 1;
+            if !self.linearize(model, cost, constraints, w, settings, t0, dt) {
+                report.status = Status::NonFiniteModel;
+                break;
+            }
+            self.assemble_p(reg);
+            self.assemble_a(
+                input_bounds,
+                state_bounds,
+                g_pen.max(1e-300),
+                x_pen.max(1e-300),
+            );
+            self.fill_qp_vectors(input_bounds, state_bounds);
+            if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
+                report.status = Status::QpFailed(why);
+                break;
+            }
+            report.qp_iterations += self.solver.iterations as usize;
+            report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
+            // Exact penalties: above the multipliers of each group.
+            let z = &self.solver.z;
+            let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
+            if g_hard && lay.ng > 0 {
+                g_merit = g_merit.max(1.1 * stage_sums(&z[self.row_g..self.row_x], lay.np) + 1e-6);
+            }
+            if x_hard && !self.state_rows.is_empty() {
+                x_merit = x_merit.max(1.1 * stage_sums(&z[self.row_x..self.row_h], lay.np) + 1e-6);
+            }
+            self.row_activities();
+            let slope = self.slope(&merit, g_merit, x_merit);
+            let phi0 = merit_value(&merit, self.eq_pen, g_merit, x_merit);
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            while alpha >= settings.min_step {
+                let d = &self.solver.x;
+                for k in 0..lay.nuf {
+                    let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+                    self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
+                }
+                self.xs_trial[0] = *x0;
+                for j in 1..=lay.np {
+                    let xc = lay.x_col::<NX>(j);
+                    self.xs_trial[j] =
+                        self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
+                }
+                let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
+                let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
+                let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
+                if phi.is_finite()
+                    && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
+                        || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
+                {
+                    accepted = Some(m);
+                    break;
+                }
+                alpha *= 0.5;
+            }
+            if accepted.is_none() {
+                report.status = if report.kkt_residual <= settings.kkt_tolerance {
+                    report.fallback = false;
+                    Status::Converged
+                } else {
+                    Status::LineSearchFailed
+                };
+                break;
+            }
+            std::mem::swap(&mut self.u, &mut self.u_trial);
+            std::mem::swap(&mut self.xs, &mut self.xs_trial);
+            // Refresh the stored defects and stage inputs at the new point.
+            merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
+            report.fallback = false;
+            if report.kkt_residual <= settings.kkt_tolerance {
+                report.status = Status::Converged;
+                break;
+            }
+            report.status = match settings.mode {
+                IterationMode::Sqp => Status::MaxIterations,
+                IterationMode::RealTimeIteration => Status::RealTimeIteration,
+            };
+        }
+        self.finish(
+            model,
+            cost,
+            constraints,
+            w,
+            settings,
+            state_bounds,
+            t0,
+            dt,
+            x0,
+            report,
+        )
+    }
+
+    /// The merit's directional derivative along the QP's step: the cost's
+    /// gradient, the max part's and the soft groups' linearised changes, and
+    /// minus the defects (the step closes them).
+    fn slope(&self, merit: &Merit, g_merit: f64, x_merit: f64) -> f64 {
+        let lay = self.lay;
+        let d = &self.solver.x;
+        let mut slope = 0.0;
+        for c in 0..lay.nuf {
+            slope += self.grad_u[c] * d[c];
+        }
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            for i in 0..NX {
+                slope += self.grad_x[j][i] * d[xc + i];
+            }
+        }
+        // Row activities `A d` over inputs and states (not slacks).
+        let ncols = lay.nuf + lay.np * NX;
+        let act = &self.act;
+        let b = &self.solver.b;
+        let stage_group = |first: usize, per: usize| -> f64 {
+            // sum_j max(0, max_r (A d - b)), the group's linearised violation.
+            (0..lay.np)
+                .map(|j| {
+                    (0..per)
+                        .map(|r| act[first + j * per + r] - b[first + j * per + r])
+                        .fold(0.0f64, f64::max)
+                })
+                .sum()
+        };
+        if lay.nh > 0 {
+            for j in 0..lay.np {
+                let rows = self.row_h + j * lay.nh..self.row_h + (j + 1) * lay.nh;
+                let now = rows
+                    .clone()
+                    .map(|r| -b[r])
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let after = rows
+                    .map(|r| act[r] - b[r])
+                    .fold(f64::NEG_INFINITY, f64::max);
+                slope += after - now;
+            }
+        }
+        if lay.ng > 0 {
+            slope += g_merit * (stage_group(self.row_g, lay.ng) - merit.g_violation);
+        }
+        if !self.state_rows.is_empty() {
+            slope += x_merit * (stage_group(self.row_x, self.state_rows.len()) - merit.x_violation);
+        }
+        let _ = ncols;
+        slope - self.eq_pen * merit.defect
+    }
+
+    /// `act = A d` over the input and state columns.
+    fn row_activities(&mut self) {
+        let ncols = self.lay.nuf + self.lay.np * NX;
+        self.act.fill(0.0);
+        let d = &self.solver.x;
+        for ((r, c), v) in self.a_asm.entries().iter().zip(self.a_asm.values()) {
+            if *c < ncols {
+                self.act[*r] += v * d[*c];
+            }
+        }
+    }
+}
+
+fn stage_sums(z: &[f64], np: usize) -> f64 {
+    if z.is_empty() {
+        return 0.0;
+    }
+    let per = z.len() / np;
+    (0..np)
+        .map(|j| z[j * per..(j + 1) * per].iter().sum::<f64>())
+        .fold(0.0, f64::max)
+}
+
+fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
+    m.objective + eq_pen * m.defect + g_pen * m.g_violation + x_pen * m.x_violation
+}
+
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// The prediction and report for the returned plan: the plan simulated
+    /// from the measured state (at a solution it coincides with the states
+    /// the QP carried).
+    #[allow(clippy::too_many_arguments)]
+    fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        _settings: &Settings,
+        state_bounds: &Bounds<NX>,
+        t0: f64,
+        dt: f64,
+        x0: &SVector<f64, NX>,
+        mut report: Report,
+    ) -> Report {
+        let lay = self.lay;
+        self.xs_trial[0] = *x0;
+        self.u_trial.copy_from_slice(&self.u);
+        let mut finite = true;
+        for i in 0..lay.np {
+            let ui = Self::stage_input(&self.u, self.block(i) * NU);
+            self.pred_u[i] = ui;
+            self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
+            finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
+        }
+        let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
+        report.objective = if finite { m.objective } else { f64::NAN };
+        report.constraint_violation = m.max_violation;
+        self.pred_x.copy_from_slice(&self.xs_trial[1..]);
+        self.has_prediction = finite;
+        report
+    }
+}
