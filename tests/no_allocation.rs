@@ -13,6 +13,7 @@ use std::cell::Cell;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use nmpc_core::Formulation;
 use robot_arm::{Scenario, SchedulerKind, build_controller};
 
 struct Counting;
@@ -63,23 +64,31 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn arm_steps_allocate_nothing() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/obstacles-near-path.toml");
-    let scenario = Scenario::load(file).expect("the shipped scenario loads");
+    let mut scenario = Scenario::load(file).expect("the shipped scenario loads");
     let x0 = scenario.initial_state();
+    check(&scenario, &x0, "single shooting");
+    scenario.controller.solver.formulation = Formulation::MultipleShooting;
+    scenario.controller.prediction_horizon = 20;
+    scenario.controller.control_horizon = 20;
+    check(&scenario, &x0, "multiple shooting, Np = Nc = 20");
+}
+
+fn check(scenario: &Scenario, x0: &nmpc_core::nalgebra::SVector<f64, 8>, what: &str) {
     for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
-        let mut controller = build_controller(&scenario, kind).expect("controller");
-        let _ = controller.step(0.0, &x0).expect("first step");
+        let mut controller = build_controller(scenario, kind).expect("controller");
+        let _ = controller.step(0.0, x0).expect("first step");
         let mut qp_iterations = 0;
         COUNTING.store(true, Ordering::Relaxed);
         for k in 1..=5 {
-            let step = controller.step(0.5 * k as f64, &x0).expect("step");
+            let step = controller.step(0.5 * k as f64, x0).expect("step");
             qp_iterations += step.report.qp_iterations;
         }
         COUNTING.store(false, Ordering::Relaxed);
         let ours = OURS.swap(0, Ordering::Relaxed);
         let timers = CLARABEL_TIMERS.swap(0, Ordering::Relaxed);
         eprintln!(
-            "{kind}: {ours} allocations of ours, {timers} of Clarabel's timers ({qp_iterations} interior-point iterations)"
+            "{what}, {kind}: {ours} allocations of ours, {timers} of Clarabel's timers ({qp_iterations} interior-point iterations)"
         );
-        assert_eq!(ours, 0, "{kind}: the steps allocated");
+        assert_eq!(ours, 0, "{what}, {kind}: the steps allocated");
     }
 }

@@ -340,7 +340,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 }
             }
         }
-        for (k, &(col, upper)) in self.input_rows.clone().iter().enumerate() {
+        for k in 0..self.input_rows.len() {
+            let (col, upper) = self.input_rows[k];
             self.a_asm
                 .put(self.row_in + k, col, if upper { 1.0 } else { -1.0 });
         }
@@ -364,7 +365,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let nsr = self.state_rows.len();
         for j in 1..=lay.np {
             let xc = lay.x_col::<NX>(j);
-            for (k, &(i, upper)) in self.state_rows.clone().iter().enumerate() {
+            for k in 0..nsr {
+                let (i, upper) = self.state_rows[k];
                 let row = self.row_x + (j - 1) * nsr + k;
                 self.a_asm.put(row, xc + i, if upper { 1.0 } else { -1.0 });
                 if let Some(s0) = lay.x_slack {
