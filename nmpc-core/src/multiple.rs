@@ -107,26 +107,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
-        let mut input_rows = Vec::new();
-        for blk in 0..nc {
-            for i in 0..NU {
-                if input_bounds.lower()[i].is_finite() {
-                    input_rows.push((blk * NU + i, false));
-                }
-                if input_bounds.upper()[i].is_finite() {
-                    input_rows.push((blk * NU + i, true));
-                }
-            }
-        }
-        let mut state_rows = Vec::new();
-        for i in 0..NX {
-            if state_bounds.lower()[i].is_finite() {
-                state_rows.push((i, false));
-            }
-            if state_bounds.upper()[i].is_finite() {
-                state_rows.push((i, true));
-            }
-        }
+        let input_rows = input_rows(input_bounds, nc);
+        let state_rows = state_bounds.finite_sides();
         let mut nvar = nuf + np * NX;
         let g_slack = match settings.constraint_softening {
             Softening::Soft { .. } if ng > 0 => {
@@ -952,6 +934,14 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         }
     }
+}
+
+/// The input box's rows over all free input blocks: `(column, is_upper)`.
+pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec<(usize, bool)> {
+    let sides = bounds.finite_sides();
+    (0..nc)
+        .flat_map(|blk| sides.iter().map(move |&(i, upper)| (blk * NU + i, upper)))
+        .collect()
 }
 
 fn stage_sums(z: &[f64], np: usize) -> f64 {

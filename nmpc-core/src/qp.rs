@@ -64,6 +64,84 @@ impl core::fmt::Display for QpFailure {
     }
 }
 
+/// One Clarabel instance: built at the first solve, its data updated in place
+/// afterwards (rebuilt only if an update is refused).
+struct Clarabel {
+    cones: Vec<SupportedConeT<f64>>,
+    settings: DefaultSettings<f64>,
+    solver: Option<DefaultSolver<f64>>,
+}
+
+impl Clarabel {
+    fn new(cones: Vec<SupportedConeT<f64>>) -> Self {
+        Self {
+            cones,
+            settings: DefaultSettings::<f64> {
+                verbose: false,
+                presolve_enable: false,
+                max_iter: 100,
+                // SQP steps near a solution are tiny: the QP must be solved to
+                // a finer accuracy than its defaults, or the step's rounding
+                // spoils the line search.
+                tol_gap_abs: 1e-10,
+                tol_gap_rel: 1e-10,
+                tol_feas: 1e-10,
+                ..DefaultSettings::default()
+            },
+            solver: None,
+        }
+    }
+
+    /// Solves with this data; writes the primal solution and multipliers and
+    /// returns Clarabel's iteration count.
+    // Clarabel's update traits are implemented for sized types: `Vec`, not `[f64]`.
+    #[allow(clippy::ptr_arg)]
+    fn run(
+        &mut self,
+        p: &CscMatrix<f64>,
+        q: &Vec<f64>,
+        a: &CscMatrix<f64>,
+        b: &Vec<f64>,
+        x: &mut [f64],
+        z: &mut [f64],
+    ) -> Result<u32, QpFailure> {
+        let updated = match self.solver.as_mut() {
+            Some(s) => s
+                .update_P(&p.nzval)
+                .and_then(|_| s.update_A(&a.nzval))
+                .and_then(|_| s.update_q(q))
+                .and_then(|_| s.update_b(b))
+                .is_ok(),
+            None => false,
+        };
+        if !updated {
+            match DefaultSolver::new(p, q, a, b, &self.cones, self.settings.clone()) {
+                Ok(s) => self.solver = Some(s),
+                Err(_) => return Err(QpFailure::Numerical),
+            }
+        }
+        let solver = self.solver.as_mut().expect("solver was just built");
+        solver.solve();
+        let sol = &solver.solution;
+        match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                x.copy_from_slice(&sol.x);
+                z.copy_from_slice(&sol.z);
+                if x.iter().chain(z.iter()).all(|v| v.is_finite()) {
+                    Ok(sol.iterations)
+                } else {
+                    Err(QpFailure::Numerical)
+                }
+            }
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                Err(QpFailure::Infeasible)
+            }
+            SolverStatus::MaxIterations | SolverStatus::MaxTime => Err(QpFailure::NotConverged),
+            _ => Err(QpFailure::Numerical),
+        }
+    }
+}
+
 /// Solves [`DenseQp`]s of one fixed shape.
 pub(crate) struct QpSolver {
     n: usize,
@@ -72,9 +150,7 @@ pub(crate) struct QpSolver {
     p_index: Vec<usize>,
     a: CscMatrix<f64>,
     a_index: Vec<usize>,
-    cones: Vec<SupportedConeT<f64>>,
-    settings: DefaultSettings<f64>,
-    solver: Option<DefaultSolver<f64>>,
+    clarabel: Clarabel,
     /// The primal solution.
     pub x: Vec<f64>,
     /// The multipliers of `Az <= b` (non-negative).
@@ -96,18 +172,6 @@ impl QpSolver {
     ) -> Self {
         let (p, p_index) = csc_from_pattern(n, n, |i, j| i <= j && h_pattern(i, j));
         let (a, a_index) = csc_from_pattern(m, n, a_pattern);
-        let settings = DefaultSettings::<f64> {
-            verbose: false,
-            presolve_enable: false,
-            max_iter: 100,
-            // SQP steps near a solution are tiny: the QP must be solved to
-            // a finer accuracy than its defaults, or the step's rounding
-            // spoils the line search.
-            tol_gap_abs: 1e-10,
-            tol_gap_rel: 1e-10,
-            tol_feas: 1e-10,
-            ..DefaultSettings::default()
-        };
         Self {
             n,
             m,
@@ -115,9 +179,7 @@ impl QpSolver {
             p_index,
             a,
             a_index,
-            cones: vec![SupportedConeT::NonnegativeConeT(m)],
-            settings,
-            solver: None,
+            clarabel: Clarabel::new(vec![SupportedConeT::NonnegativeConeT(m)]),
             x: vec![0.0; n],
             z: vec![0.0; m],
             chol: vec![0.0; n * n],
@@ -145,48 +207,10 @@ impl QpSolver {
         for (v, &k) in self.a.nzval.iter_mut().zip(&self.a_index) {
             *v = qp.a[k];
         }
-        let updated = match self.solver.as_mut() {
-            Some(s) => s
-                .update_P(&self.p.nzval)
-                .and_then(|_| s.update_A(&self.a.nzval))
-                .and_then(|_| s.update_q(&qp.q))
-                .and_then(|_| s.update_b(&qp.b))
-                .is_ok(),
-            None => false,
-        };
-        if !updated {
-            match DefaultSolver::new(
-                &self.p,
-                &qp.q,
-                &self.a,
-                &qp.b,
-                &self.cones,
-                self.settings.clone(),
-            ) {
-                Ok(s) => self.solver = Some(s),
-                Err(_) => return Err(QpFailure::Numerical),
-            }
-        }
-        let solver = self.solver.as_mut().expect("solver was just built");
-        solver.solve();
-        let sol = &solver.solution;
-        self.iterations = sol.iterations;
-        match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                self.x.copy_from_slice(&sol.x);
-                self.z.copy_from_slice(&sol.z);
-                if self.x.iter().chain(&self.z).all(|v| v.is_finite()) {
-                    Ok(())
-                } else {
-                    Err(QpFailure::Numerical)
-                }
-            }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                Err(QpFailure::Infeasible)
-            }
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => Err(QpFailure::NotConverged),
-            _ => Err(QpFailure::Numerical),
-        }
+        self.iterations =
+            self.clarabel
+                .run(&self.p, &qp.q, &self.a, &qp.b, &mut self.x, &mut self.z)?;
+        Ok(())
     }
 
     /// Without constraints the QP is the linear system `H z = -q`.
@@ -359,9 +383,7 @@ pub(crate) struct SparseQpSolver {
     p_pos: Vec<usize>,
     a: CscMatrix<f64>,
     a_pos: Vec<usize>,
-    cones: Vec<SupportedConeT<f64>>,
-    settings: DefaultSettings<f64>,
-    solver: Option<DefaultSolver<f64>>,
+    clarabel: Clarabel,
     /// Linear cost.
     pub q: Vec<f64>,
     /// Right-hand sides.
@@ -386,15 +408,6 @@ impl SparseQpSolver {
     ) -> Self {
         let (p, p_pos) = csc_from_entries(n, n, p_entries);
         let (a, a_pos) = csc_from_entries(m, n, a_entries);
-        let settings = DefaultSettings::<f64> {
-            verbose: false,
-            presolve_enable: false,
-            max_iter: 100,
-            tol_gap_abs: 1e-10,
-            tol_gap_rel: 1e-10,
-            tol_feas: 1e-10,
-            ..DefaultSettings::default()
-        };
         let mut cones = Vec::new();
         if n_eq > 0 {
             cones.push(SupportedConeT::ZeroConeT(n_eq));
@@ -407,9 +420,7 @@ impl SparseQpSolver {
             p_pos,
             a,
             a_pos,
-            cones,
-            settings,
-            solver: None,
+            clarabel: Clarabel::new(cones),
             q: vec![0.0; n],
             b: vec![0.0; m],
             x: vec![0.0; n],
@@ -436,48 +447,10 @@ impl SparseQpSolver {
         for (v, &k) in a_values.iter().zip(&self.a_pos) {
             self.a.nzval[k] = *v;
         }
-        let updated = match self.solver.as_mut() {
-            Some(s) => s
-                .update_P(&self.p.nzval)
-                .and_then(|_| s.update_A(&self.a.nzval))
-                .and_then(|_| s.update_q(&self.q))
-                .and_then(|_| s.update_b(&self.b))
-                .is_ok(),
-            None => false,
-        };
-        if !updated {
-            match DefaultSolver::new(
-                &self.p,
-                &self.q,
-                &self.a,
-                &self.b,
-                &self.cones,
-                self.settings.clone(),
-            ) {
-                Ok(s) => self.solver = Some(s),
-                Err(_) => return Err(QpFailure::Numerical),
-            }
-        }
-        let solver = self.solver.as_mut().expect("solver was just built");
-        solver.solve();
-        let sol = &solver.solution;
-        self.iterations = sol.iterations;
-        match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {
-                self.x.copy_from_slice(&sol.x);
-                self.z.copy_from_slice(&sol.z);
-                if self.x.iter().chain(&self.z).all(|v| v.is_finite()) {
-                    Ok(())
-                } else {
-                    Err(QpFailure::Numerical)
-                }
-            }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                Err(QpFailure::Infeasible)
-            }
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => Err(QpFailure::NotConverged),
-            _ => Err(QpFailure::Numerical),
-        }
+        self.iterations =
+            self.clarabel
+                .run(&self.p, &self.q, &self.a, &self.b, &mut self.x, &mut self.z)?;
+        Ok(())
     }
 
     /// The number of structural non-zeros of `P` and `A`.

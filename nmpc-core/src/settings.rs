@@ -299,6 +299,21 @@ impl<const N: usize> Bounds<N> {
         SVector::from_fn(|i, _| v[i].clamp(self.lower[i], self.upper[i]))
     }
 
+    /// The finite sides, in order: `(component, is_upper)` for every finite
+    /// lower and upper bound (each a row of the QP).
+    pub(crate) fn finite_sides(&self) -> Vec<(usize, bool)> {
+        let mut sides = Vec::new();
+        for i in 0..N {
+            if self.lower[i].is_finite() {
+                sides.push((i, false));
+            }
+            if self.upper[i].is_finite() {
+                sides.push((i, true));
+            }
+        }
+        sides
+    }
+
     /// Whether `v` lies within the bounds.
     pub fn contains(&self, v: &SVector<f64, N>) -> bool {
         (0..N).all(|i| v[i] >= self.lower[i] && v[i] <= self.upper[i])

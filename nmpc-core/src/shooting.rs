@@ -113,32 +113,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
-        let mut input_rows = Vec::new();
-        for blk in 0..nc {
-            for i in 0..NU {
-                if input_bounds.lower()[i].is_finite() {
-                    input_rows.push((blk * NU + i, false));
-                }
-                if input_bounds.upper()[i].is_finite() {
-                    input_rows.push((blk * NU + i, true));
-                }
-            }
-        }
-        let mut state_rows = Vec::new();
-        for i in 0..NX {
-            if state_bounds.lower()[i].is_finite() {
-                state_rows.push(BoundRow {
-                    component: i,
-                    upper: false,
-                });
-            }
-            if state_bounds.upper()[i].is_finite() {
-                state_rows.push(BoundRow {
-                    component: i,
-                    upper: true,
-                });
-            }
-        }
+        let input_rows = crate::multiple::input_rows(input_bounds, nc);
+        let state_rows: Vec<BoundRow> = state_bounds
+            .finite_sides()
+            .into_iter()
+            .map(|(component, upper)| BoundRow { component, upper })
+            .collect();
         let mut nvar = nuf;
         let g_slack = match settings.constraint_softening {
             Softening::Soft { .. } if ng > 0 => {
