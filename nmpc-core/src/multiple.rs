@@ -200,7 +200,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
-        me.assemble_a(input_bounds, state_bounds, 1.0, 1.0);
+        me.assemble_a(1.0, 1.0);
         me.p_asm.finish_recording();
         me.a_asm.finish_recording();
         me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
@@ -295,7 +295,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// The constraint matrix: dynamics, input box, nonlinear rows, state
     /// bounds, max-term rows, slack signs.
-    fn assemble_a(&mut self, _ib: &Bounds<NU>, _xb: &Bounds<NX>, g_pen: f64, x_pen: f64) {
+    fn assemble_a(&mut self, g_pen: f64, x_pen: f64) {
         let lay = self.lay;
         self.a_asm.begin();
         // Column-major order is not needed: the solver sorts once.
@@ -463,7 +463,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         cost: &C,
         constraints: &G,
         w: &C::Weights,
-        settings: &Settings,
         t0: f64,
         dt: f64,
     ) -> bool {
@@ -577,7 +576,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             // Positive semi-definite per stage (the floor comes on the diagonal).
             clip_eigenvalues(h, k, 0.0, &mut self.work);
         }
-        let _ = settings;
         self.grad_u
             .iter()
             .chain(self.hess.iter())
@@ -776,17 +774,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
             report.sqp_iterations += 1;
-            if !self.linearize(model, cost, constraints, w, settings, t0, dt) {
+            if !self.linearize(model, cost, constraints, w, t0, dt) {
                 report.status = Status::NonFiniteModel;
                 break;
             }
             self.assemble_p(reg);
-            self.assemble_a(
-                input_bounds,
-                state_bounds,
-                g_pen.max(1e-300),
-                x_pen.max(1e-300),
-            );
+            self.assemble_a(g_pen.max(1e-300), x_pen.max(1e-300));
             self.fill_qp_vectors(input_bounds, state_bounds);
             if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
                 report.status = Status::QpFailed(why);
@@ -887,7 +880,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         }
         // Row activities `A d` over inputs and states (not slacks).
-        let ncols = lay.nuf + lay.np * NX;
         let act = &self.act;
         let b = &self.solver.b;
         let stage_group = |first: usize, per: usize| -> f64 {
@@ -919,7 +911,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         if !self.state_rows.is_empty() {
             slope += x_merit * (stage_group(self.row_x, self.state_rows.len()) - merit.x_violation);
         }
-        let _ = ncols;
         slope - self.eq_pen * merit.defect
     }
 

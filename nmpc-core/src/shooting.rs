@@ -499,7 +499,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             // The QP's rows first: the BFGS update needs the new constraint
             // Jacobian with the old multipliers.
-            self.build_qp(settings, input_bounds, state_bounds, g_pen, x_pen);
+            self.build_qp(input_bounds, state_bounds, g_pen, x_pen);
             self.hessian_model(settings, iter);
             self.fill_qp_hessian();
             if self.unconstrained_step_is_feasible() {
@@ -1209,7 +1209,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     fn build_qp(
         &mut self,
-        settings: &Settings,
         input_bounds: &Bounds<NU>,
         state_bounds: &Bounds<NX>,
         g_pen: f64,
@@ -1227,7 +1226,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         if let Some(s0) = self.x_slack {
             qp.q[s0..s0 + np].fill(1.0);
         }
-        let _ = settings;
         qp.a.fill(0.0);
         for (row, &(col, upper)) in self.input_rows.iter().enumerate() {
             let i = col % NU;
