@@ -6,7 +6,9 @@
 //! on the Clarabel QP solver optimises the inputs over the horizon at every
 //! control step.
 //!
-//! ```
+// The example uses the derive (the default feature `derive`).
+#![cfg_attr(feature = "derive", doc = "```")]
+#![cfg_attr(not(feature = "derive"), doc = "```ignore")]
 //! use nmpc_core::nalgebra::SVector;
 //! use nmpc_core::{Bounds, Controller, Cost, Fixed, Model, Number, Settings};
 //!
