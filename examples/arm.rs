@@ -8,6 +8,8 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
@@ -92,22 +94,51 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
-    let mut traces: Vec<RunTrace> = Vec::with_capacity(runs);
-    for scenario in &scenarios {
-        for &kind in &kinds {
-            let label = format!("{} / {kind}", scenario.name);
-            let trace = run_scenario(scenario, kind, |done, all| {
-                if !args.quiet && (done % 10 == 0 || done == all) {
-                    eprint!("\r{label:<40} step {done:>4}/{all}");
-                    let _ = std::io::stderr().flush();
+    // The runs are independent: one worker per core takes them in order, so
+    // each closed loop has a core to itself (its solve times stay those of a
+    // single run) and the report is written after all have finished.
+    let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
+        .iter()
+        .flat_map(|s| kinds.iter().map(move |&k| (s, k)))
+        .collect();
+    let total_steps: usize = jobs.iter().map(|(s, _)| s.steps()).sum();
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(jobs.len());
+    let next = AtomicUsize::new(0);
+    let steps_done = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<Result<RunTrace, String>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(scenario, kind)) = jobs.get(i) else {
+                        break;
+                    };
+                    let trace = run_scenario(scenario, kind, |_, _| {
+                        let done = steps_done.fetch_add(1, Ordering::Relaxed) + 1;
+                        if !args.quiet && (done.is_multiple_of(20) || done == total_steps) {
+                            eprint!("\r{runs} closed loops on {workers} cores: step {done:>4}/{total_steps}");
+                            let _ = std::io::stderr().flush();
+                        }
+                    })
+                    .map_err(|e| format!("{} / {kind}: {e}", scenario.name));
+                    results.lock().expect("no worker panicked")[i] = Some(trace);
                 }
-            })?;
-            if !args.quiet {
-                eprintln!();
-            }
-            traces.push(trace);
+            });
         }
+    });
+    if !args.quiet {
+        eprintln!();
     }
+    let traces: Vec<RunTrace> = results
+        .into_inner()
+        .expect("no worker panicked")
+        .into_iter()
+        .map(|r| r.expect("every job ran"))
+        .collect::<Result<_, _>>()?;
     let files = report::write_report(&args.out, &traces)?;
     let summaries: Vec<RunSummary> = files.summaries();
     if let Some(path) = &args.summary_json {
