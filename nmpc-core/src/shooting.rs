@@ -502,10 +502,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             self.build_qp(input_bounds, state_bounds, g_pen, x_pen);
             self.hessian_model(settings, iter);
             self.fill_qp_hessian();
-            if self.unconstrained_step_is_feasible() {
-                // The Newton step satisfies every linearised row: it is the
-                // QP's exact solution (all multipliers and slacks zero), so
-                // the interior-point solve is not needed.
+            if self.active_set_guess_holds() {
+                // The guessed active set checks out: the step is the QP's
+                // exact solution, so the interior-point solve is not needed.
             } else if let Err(why) = self.solver.solve(&self.qp) {
                 report.status = Status::QpFailed(why);
                 break;
@@ -1331,19 +1330,41 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         res
     }
 
-    /// Solves `H d = -g` by Cholesky and, when `d` (with zero slacks)
-    /// satisfies every row of the QP, stores it as the QP's solution with zero
-    /// multipliers. `H` is positive definite here (clipped eigenvalues).
-    fn unconstrained_step_is_feasible(&mut self) -> bool {
-        let n = self.nuf;
-        let (l, rest) = self.work.split_at_mut(n * n);
+    /// Guesses the QP's active set (no bound or constraint row active; in
+    /// each stage's max part, the currently largest term), solves the
+    /// resulting system `H d = -(g + sum_j G_j,top)` by Cholesky, and checks
+    /// the guess: when `d` satisfies every row and leaves each stage's largest
+    /// term the largest, `d` with multiplier 1 on those terms' rows and 0
+    /// elsewhere satisfies the QP's KKT conditions, so it is the QP's exact
+    /// solution and the interior-point solve is not needed. `H` is positive
+    /// definite here (clipped eigenvalues).
+    fn active_set_guess_holds(&mut self) -> bool {
+        let mut work = std::mem::take(&mut self.work);
+        let ok = self.guess_active_set(&mut work);
+        self.work = work;
+        ok
+    }
+
+    fn guess_active_set(&mut self, work: &mut [f64]) -> bool {
+        let (n, nh, np) = (self.nuf, self.nh, self.np);
+        let (l, rest) = work.split_at_mut(n * n);
         l.copy_from_slice(&self.hess);
         if !crate::qp::cholesky_in_place(l, n) {
             return false;
         }
         let d = &mut rest[..n];
-        for (di, gi) in d.iter_mut().zip(&self.grad) {
-            *di = -gi;
+        d.copy_from_slice(&self.grad);
+        for j in 0..np {
+            if nh > 0 {
+                let top = self.stage_top(j);
+                let src = j * nh + top;
+                for (di, gi) in d.iter_mut().zip(&self.h_jac[src * n..(src + 1) * n]) {
+                    *di += gi;
+                }
+            }
+        }
+        for di in d.iter_mut() {
+            *di = -*di;
         }
         crate::qp::cholesky_solve(l, n, d);
         let m = self.qp.m;
@@ -1357,21 +1378,51 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 return false;
             }
         }
-        // A max part that does not depend on the inputs (for example with a
-        // zero weight) leaves the Newton step optimal, its epigraph variables
-        // on the largest terms.
-        if self.h_jac.iter().any(|&v| v != 0.0) {
-            return false;
-        }
-        self.solver.x[..n].copy_from_slice(d);
-        self.solver.x[n..].fill(0.0);
-        if let Some(t0) = self.tau {
-            for j in 0..self.np {
-                self.solver.x[t0 + j] = self.stage_max(j);
+        // Each stage's largest term must stay the largest along the step.
+        let linear = |src: usize, d: &[f64]| -> f64 {
+            self.h_val[src]
+                + self.h_jac[src * n..(src + 1) * n]
+                    .iter()
+                    .zip(d)
+                    .map(|(g, d)| g * d)
+                    .sum::<f64>()
+        };
+        for j in 0..np {
+            if nh == 0 {
+                break;
+            }
+            let top = linear(j * nh + self.stage_top(j), d);
+            for k in 0..nh {
+                let v = linear(j * nh + k, d);
+                if v.is_nan() || v > top + 1e-12 * (1.0 + top.abs()) {
+                    return false;
+                }
             }
         }
         self.solver.z.fill(0.0);
+        if let Some(t0) = self.tau {
+            for j in 0..np {
+                let top = self.stage_top(j);
+                self.solver.x[t0 + j] = linear(j * nh + top, d);
+                self.solver.z[self.row_h + j * nh + top] = 1.0;
+            }
+        }
+        let n_slack_end = self.tau.unwrap_or(self.nvar);
+        self.solver.x[n..n_slack_end].fill(0.0);
+        self.solver.x[..n].copy_from_slice(d);
         true
+    }
+
+    /// The index of stage `j + 1`'s largest term at the linearisation point.
+    fn stage_top(&self, j: usize) -> usize {
+        let terms = &self.h_val[j * self.nh..(j + 1) * self.nh];
+        let mut top = 0;
+        for (k, v) in terms.iter().enumerate() {
+            if *v > terms[top] {
+                top = k;
+            }
+        }
+        top
     }
 
     /// The largest term of stage `j + 1`'s max part at the linearisation point.
@@ -1560,7 +1611,7 @@ mod tests {
     //! quantities by different routes (dual numbers through the horizon
     //! versus per-stage Jacobians chained by matrix products); they must agree.
     use super::*;
-    use crate::{Discretized, Dynamics, Integrator, Number};
+    use crate::{Discretized, Dynamics, Integrator, NoConstraints, Number};
 
     #[derive(Clone, Copy)]
     struct Pendulum;
@@ -1613,6 +1664,68 @@ mod tests {
         ) {
             out[0] = x[0] * x[0] + x[1] * x[1] - 4.0 + t;
             out[1] = u[0] * x[1] - 1.0;
+        }
+    }
+
+    /// A smooth stage cost plus a max of three smooth terms, one clearly on top.
+    struct WithMax;
+
+    impl Cost<2, 2> for WithMax {
+        type Weights = f64;
+        fn stage<D: Number>(
+            &self,
+            _j: usize,
+            _t: f64,
+            x: &SVector<D, 2>,
+            u: &SVector<D, 2>,
+            _w: &f64,
+        ) -> D {
+            (x[0] - 0.3) * (x[0] - 0.3) + x[1] * x[1] * 0.1 + (u[0] * u[0] + u[1] * u[1]) * 0.01
+        }
+        fn max_term_count(&self) -> usize {
+            3
+        }
+        fn max_terms<D: Number>(
+            &self,
+            _j: usize,
+            _t: f64,
+            x: &SVector<D, 2>,
+            u: &SVector<D, 2>,
+            w: &f64,
+            out: &mut [D],
+        ) {
+            out[0] = (x[0] * 2.0).exp() * *w;
+            out[1] = x[1] * 0.5 - 3.0;
+            out[2] = u[0] * 0.1 - 2.0;
+        }
+    }
+
+    #[test]
+    fn active_set_guess_equals_the_interior_point_solution() {
+        let settings = Settings::with_horizons(4, 2);
+        let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
+        let ub = Bounds::<2>::symmetric("input", SVector::from([5.0, 5.0])).unwrap();
+        let xb = Bounds::<2>::unbounded();
+        let mut ss =
+            SingleShooting::<2, 2>::new(&settings, &ub, &xb, 0, 0, 3, SVector::from([0.2, -0.1]));
+        let x0 = SVector::from([0.4, -0.3]);
+        assert!(ss.rollout(&model, &x0, false));
+        assert!(ss.linearize(&model, &WithMax, &NoConstraints, &0.5, &settings, 0.0, 0.2));
+        ss.build_qp(&ub, &xb, 1.0, 1.0);
+        ss.hessian_model(&settings, 0);
+        ss.fill_qp_hessian();
+        assert!(
+            ss.active_set_guess_holds(),
+            "the first term stays on top here"
+        );
+        let guess = ss.solver.x.clone();
+        ss.solver.solve(&ss.qp).expect("Clarabel solves the QP");
+        for (a, b) in guess.iter().zip(&ss.solver.x) {
+            assert!(
+                (a - b).abs() <= 1e-6 * (1.0 + a.abs()),
+                "{guess:?} vs {:?}",
+                ss.solver.x
+            );
         }
     }
 
