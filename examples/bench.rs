@@ -211,7 +211,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Box::new(move || arm_long(20, 10, ms)),
         Box::new(move || arm_long(40, 4, ss)),
         Box::new(move || arm_long(40, 10, ms)),
-        Box::new(move || arm_long(80, 2, ss)),
+        Box::new(move || arm_long(80, 1, ss)),
         Box::new(move || arm_long(80, 10, ms)),
         Box::new(|| cart_pole(20, 120)),
         Box::new(|| cart_pole(50, 40)),
