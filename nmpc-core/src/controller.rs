@@ -7,7 +7,7 @@ use nalgebra::SVector;
 use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
-use crate::shooting::SingleShooting;
+use crate::shooting::{Prediction, SingleShooting};
 use crate::{
     Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
     Settings, WeightScheduler,
@@ -30,14 +30,8 @@ macro_rules! each {
 }
 
 impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
-    fn last_prediction(&self) -> &[SVector<f64, NX>] {
-        each!(self, last_prediction())
-    }
-    fn predicted_states(&self) -> &[SVector<f64, NX>] {
-        each!(self, predicted_states())
-    }
-    fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
-        each!(self, predicted_inputs())
+    fn prediction(&self) -> &Prediction<NX, NU> {
+        each!(self, prediction())
     }
     fn first_input(&self) -> SVector<f64, NU> {
         each!(self, first_input())
@@ -320,7 +314,7 @@ where
             time: t,
             state: x,
             last_input: self.last_input.as_ref(),
-            last_prediction: self.shooting.last_prediction(),
+            last_prediction: self.shooting.prediction().last(),
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
@@ -343,8 +337,8 @@ where
         report.solve_time = start.elapsed();
         Ok(Step {
             input,
-            predicted_states: self.shooting.predicted_states(),
-            predicted_inputs: self.shooting.predicted_inputs(),
+            predicted_states: &self.shooting.prediction().states,
+            predicted_inputs: &self.shooting.prediction().inputs,
             weights,
             report,
         })

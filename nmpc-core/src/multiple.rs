@@ -15,7 +15,7 @@ use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
-use crate::shooting::{stage_input_terms, stage_second_order_x, terminal_second_order};
+use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
 use crate::{Bounds, Constraint, Cost, IterationMode, Model, Settings, Softening};
 
 /// The QP's variable layout.
@@ -76,9 +76,7 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     p_asm: Assembler,
     a_asm: Assembler,
     solver: SparseQpSolver,
-    pred_x: Vec<SVector<f64, NX>>,
-    pred_u: Vec<SVector<f64, NU>>,
-    has_prediction: bool,
+    pred: Prediction<NX, NU>,
     has_states: bool,
     shift_pending: bool,
     eq_pen: f64,
@@ -189,9 +187,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             p_asm: Assembler::recording(),
             a_asm: Assembler::recording(),
             solver: SparseQpSolver::new(0, 0, 0, &[], &[]),
-            pred_x: vec![SVector::zeros(); np],
-            pred_u: vec![SVector::zeros(); np],
-            has_prediction: false,
+            pred: Prediction::new(np),
             has_states: false,
             shift_pending: false,
             eq_pen: 0.0,
@@ -211,20 +207,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.solver.pattern_sizes()
     }
 
-    pub fn last_prediction(&self) -> &[SVector<f64, NX>] {
-        if self.has_prediction {
-            &self.pred_x
-        } else {
-            &[]
-        }
-    }
-
-    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
-        &self.pred_x
-    }
-
-    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
-        &self.pred_u
+    pub fn prediction(&self) -> &Prediction<NX, NU> {
+        &self.pred
     }
 
     pub fn first_input(&self) -> SVector<f64, NU> {
@@ -235,7 +219,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         for blk in 0..self.lay.nc {
             self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
         }
-        self.has_prediction = false;
+        self.pred.valid = false;
         self.has_states = false;
         self.shift_pending = false;
     }
@@ -973,15 +957,15 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let mut finite = true;
         for i in 0..lay.np {
             let ui = Self::stage_input(&self.u, self.block(i) * NU);
-            self.pred_u[i] = ui;
+            self.pred.inputs[i] = ui;
             self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
             finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
         }
         let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
-        self.pred_x.copy_from_slice(&self.xs_trial[1..]);
-        self.has_prediction = finite;
+        self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        self.pred.valid = finite;
         report
     }
 }

@@ -22,6 +22,29 @@ use crate::{
     Bounds, Constraint, Cost, HessianApproximation, IterationMode, Model, Settings, Softening,
 };
 
+/// The plan a formulation returns: the predicted states `x_1..x_Np` and
+/// inputs `u_0..u_{Np-1}`, and whether they are finite.
+pub(crate) struct Prediction<const NX: usize, const NU: usize> {
+    pub states: Vec<SVector<f64, NX>>,
+    pub inputs: Vec<SVector<f64, NU>>,
+    pub valid: bool,
+}
+
+impl<const NX: usize, const NU: usize> Prediction<NX, NU> {
+    pub fn new(np: usize) -> Self {
+        Self {
+            states: vec![SVector::zeros(); np],
+            inputs: vec![SVector::zeros(); np],
+            valid: false,
+        }
+    }
+
+    /// The predicted states, or nothing when there is no valid prediction.
+    pub fn last(&self) -> &[SVector<f64, NX>] {
+        if self.valid { &self.states } else { &[] }
+    }
+}
+
 /// Which side of a bound a QP row encodes.
 #[derive(Clone, Copy, Debug)]
 struct BoundRow {
@@ -85,9 +108,7 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     direct_r: Option<Box<dyn Any + Send>>,
     direct_h: Option<Box<dyn Any + Send>>,
     direct_h2: Option<Box<dyn Any + Send>>,
-    pred_x: Vec<SVector<f64, NX>>,
-    pred_u: Vec<SVector<f64, NU>>,
-    has_prediction: bool,
+    pred: Prediction<NX, NU>,
     shift_pending: bool,
 }
 
@@ -223,9 +244,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             direct_r: None,
             direct_h: None,
             direct_h2: None,
-            pred_x: vec![SVector::zeros(); np],
-            pred_u: vec![SVector::zeros(); np],
-            has_prediction: false,
+            pred: Prediction::new(np),
             shift_pending: false,
         }
     }
@@ -234,20 +253,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         self.solver.pattern_sizes()
     }
 
-    pub fn last_prediction(&self) -> &[SVector<f64, NX>] {
-        if self.has_prediction {
-            &self.pred_x
-        } else {
-            &[]
-        }
-    }
-
-    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
-        &self.pred_x
-    }
-
-    pub fn predicted_inputs(&self) -> &[SVector<f64, NU>] {
-        &self.pred_u
+    pub fn prediction(&self) -> &Prediction<NX, NU> {
+        &self.pred
     }
 
     pub fn first_input(&self) -> SVector<f64, NU> {
@@ -258,7 +265,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         for blk in 0..self.nc {
             self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
         }
-        self.has_prediction = false;
+        self.pred.valid = false;
         self.shift_pending = false;
     }
 
@@ -400,7 +407,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             fallback: true,
         };
 
-        if !self.rollout(model, x0, false) {
+        let start_merit = if self.rollout(model, x0, false) {
+            Some(self.merit(cost, constraints, w, settings, state_bounds, t0, dt))
+        } else {
+            None
+        };
+        let Some(mut merit) = start_merit.filter(|m| m.objective.is_finite()) else {
             report.status = Status::NonFiniteModel;
             return self.finish(
                 model,
@@ -414,23 +426,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 x0,
                 report,
             );
-        }
-        let mut merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
-        if !merit.objective.is_finite() {
-            report.status = Status::NonFiniteModel;
-            return self.finish(
-                model,
-                cost,
-                constraints,
-                w,
-                settings,
-                state_bounds,
-                t0,
-                dt,
-                x0,
-                report,
-            );
-        }
+        };
 
         let max_iter = match settings.mode {
             IterationMode::Sqp => settings.max_iterations,
@@ -625,9 +621,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
-        self.pred_x.copy_from_slice(&self.xs[1..]);
-        self.pred_u.copy_from_slice(&self.us);
-        self.has_prediction = finite;
+        self.pred.states.copy_from_slice(&self.xs[1..]);
+        self.pred.inputs.copy_from_slice(&self.us);
+        self.pred.valid = finite;
         report
     }
 
