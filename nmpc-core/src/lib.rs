@@ -87,6 +87,7 @@ mod scheduler;
 mod settings;
 mod shooting;
 pub mod simulate;
+mod sqp;
 
 pub use constraint::{Constraint, NoConstraints};
 pub use controller::{Controller, ControllerBuilder, Step};

@@ -16,7 +16,8 @@ use crate::model::seed_vector;
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
-use crate::{Bounds, Constraint, Cost, IterationMode, Model, Settings, Softening};
+use crate::sqp::{self, Penalties};
+use crate::{Bounds, Constraint, Cost, Model, Settings, Softening};
 
 /// The QP's variable layout.
 #[derive(Clone, Copy, Debug)]
@@ -705,28 +706,15 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.xs[0] = *x0;
         self.has_states = true;
 
-        let g_pen = match settings.constraint_softening {
-            Softening::Soft { penalty } => penalty,
-            Softening::Hard => 0.0,
-        };
-        let x_pen = match settings.state_bound_softening {
-            Softening::Soft { penalty } => penalty,
-            Softening::Hard => 0.0,
-        };
+        let Penalties {
+            g: g_pen,
+            x: x_pen,
+            g_hard,
+            x_hard,
+        } = Penalties::new(settings);
         let mut g_merit = g_pen;
         let mut x_merit = x_pen;
-        let g_hard = matches!(settings.constraint_softening, Softening::Hard);
-        let x_hard = matches!(settings.state_bound_softening, Softening::Hard);
-        let mut report = Report {
-            status: Status::MaxIterations,
-            sqp_iterations: 0,
-            qp_iterations: 0,
-            objective: f64::NAN,
-            kkt_residual: f64::INFINITY,
-            constraint_violation: 0.0,
-            solve_time: Default::default(),
-            fallback: true,
-        };
+        let mut report = sqp::initial_report();
         let mut merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
             report.status = Status::NonFiniteModel;
@@ -744,16 +732,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 report,
             );
         }
-        let max_iter = match settings.mode {
-            IterationMode::Sqp => settings.max_iterations,
-            IterationMode::RealTimeIteration => 1,
-        };
         let reg = settings.regularization;
-        for iter in 0..max_iter {
-            if iter > 0
-                && let Some(budget) = settings.time_budget
-                && start.elapsed() >= budget
-            {
+        for iter in 0..sqp::iteration_cap(settings) {
+            if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
                 break;
             }
@@ -800,38 +781,23 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 }
                 let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
                 let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
-                let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
-                if phi.is_finite()
-                    && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
-                        || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
-                {
+                if sqp::accepts(settings, phi, phi0, alpha, slope) {
                     accepted = Some(m);
                     break;
                 }
                 alpha *= 0.5;
             }
             if accepted.is_none() {
-                report.status = if report.kkt_residual <= settings.kkt_tolerance {
-                    report.fallback = false;
-                    Status::Converged
-                } else {
-                    Status::LineSearchFailed
-                };
+                sqp::end_without_step(&mut report, settings);
                 break;
             }
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
             // Refresh the stored defects and stage inputs at the new point.
             merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
-            report.fallback = false;
-            if report.kkt_residual <= settings.kkt_tolerance {
-                report.status = Status::Converged;
+            if sqp::after_step(&mut report, settings) {
                 break;
             }
-            report.status = match settings.mode {
-                IterationMode::Sqp => Status::MaxIterations,
-                IterationMode::RealTimeIteration => Status::RealTimeIteration,
-            };
         }
         self.finish(
             model,

@@ -18,9 +18,8 @@ use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
-use crate::{
-    Bounds, Constraint, Cost, HessianApproximation, IterationMode, Model, Settings, Softening,
-};
+use crate::sqp::{self, Penalties};
+use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings, Softening};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
 /// inputs `u_0..u_{Np-1}`, and whether they are finite.
@@ -385,27 +384,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
 
-        let mut g_pen = match settings.constraint_softening {
-            Softening::Soft { penalty } => penalty,
-            Softening::Hard => 0.0,
-        };
-        let mut x_pen = match settings.state_bound_softening {
-            Softening::Soft { penalty } => penalty,
-            Softening::Hard => 0.0,
-        };
-        let g_hard = matches!(settings.constraint_softening, Softening::Hard);
-        let x_hard = matches!(settings.state_bound_softening, Softening::Hard);
-
-        let mut report = Report {
-            status: Status::MaxIterations,
-            sqp_iterations: 0,
-            qp_iterations: 0,
-            objective: f64::NAN,
-            kkt_residual: f64::INFINITY,
-            constraint_violation: 0.0,
-            solve_time: Default::default(),
-            fallback: true,
-        };
+        let Penalties {
+            g: mut g_pen,
+            x: mut x_pen,
+            g_hard,
+            x_hard,
+        } = Penalties::new(settings);
+        let mut report = sqp::initial_report();
 
         let start_merit = if self.rollout(model, x0, false) {
             Some(self.merit(cost, constraints, w, settings, state_bounds, t0, dt))
@@ -428,15 +413,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             );
         };
 
-        let max_iter = match settings.mode {
-            IterationMode::Sqp => settings.max_iterations,
-            IterationMode::RealTimeIteration => 1,
-        };
-        for iter in 0..max_iter {
-            if iter > 0
-                && let Some(budget) = settings.time_budget
-                && start.elapsed() >= budget
-            {
+        for iter in 0..sqp::iteration_cap(settings) {
+            if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
                 break;
             }
@@ -549,13 +527,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 if self.rollout(model, x0, true) {
                     let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
-                    // A rounding allowance: near a solution the promised
-                    // decrease falls below the merit's own rounding.
-                    let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
-                    if phi.is_finite()
-                        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
-                            || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
-                    {
+                    if sqp::accepts(settings, phi, phi0, alpha, slope) {
                         accepted = Some(m);
                         break;
                     }
@@ -563,14 +535,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 alpha *= 0.5;
             }
             let Some(m) = accepted else {
-                report.status = if report.kkt_residual <= settings.kkt_tolerance {
-                    Status::Converged
-                } else {
-                    Status::LineSearchFailed
-                };
-                if report.status.is_converged() {
-                    report.fallback = false;
-                }
+                sqp::end_without_step(&mut report, settings);
                 break;
             };
             if settings.hessian == HessianApproximation::DampedBfgs {
@@ -578,15 +543,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             std::mem::swap(&mut self.u, &mut self.u_trial);
             merit = m;
-            report.fallback = false;
-            if report.kkt_residual <= settings.kkt_tolerance {
-                report.status = Status::Converged;
+            if sqp::after_step(&mut report, settings) {
                 break;
             }
-            report.status = match settings.mode {
-                IterationMode::Sqp => Status::MaxIterations,
-                IterationMode::RealTimeIteration => Status::RealTimeIteration,
-            };
         }
         self.finish(
             model,

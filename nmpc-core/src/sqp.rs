@@ -1,0 +1,101 @@
+//! The parts of an SQP iteration that do not depend on the formulation:
+//! penalties, limits, the line search's acceptance test and the statuses.
+
+use std::time::Instant;
+
+use crate::report::{Report, Status};
+use crate::{IterationMode, Settings, Softening};
+
+/// The L1 penalties of the two softenable groups and whether each is hard
+/// (a hard group's merit penalty grows with its multipliers).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Penalties {
+    /// Nonlinear constraints: the soft price, 0 when hard.
+    pub g: f64,
+    /// State bounds: the soft price, 0 when hard.
+    pub x: f64,
+    pub g_hard: bool,
+    pub x_hard: bool,
+}
+
+impl Penalties {
+    pub fn new(settings: &Settings) -> Self {
+        let price = |s: Softening| match s {
+            Softening::Soft { penalty } => penalty,
+            Softening::Hard => 0.0,
+        };
+        Self {
+            g: price(settings.constraint_softening),
+            x: price(settings.state_bound_softening),
+            g_hard: settings.constraint_softening == Softening::Hard,
+            x_hard: settings.state_bound_softening == Softening::Hard,
+        }
+    }
+}
+
+/// The report before any iteration: no step taken yet.
+pub(crate) fn initial_report() -> Report {
+    Report {
+        status: Status::MaxIterations,
+        sqp_iterations: 0,
+        qp_iterations: 0,
+        objective: f64::NAN,
+        kkt_residual: f64::INFINITY,
+        constraint_violation: 0.0,
+        solve_time: Default::default(),
+        fallback: true,
+    }
+}
+
+/// The iterations a step may take: the cap, or one in real-time iteration.
+pub(crate) fn iteration_cap(settings: &Settings) -> usize {
+    match settings.mode {
+        IterationMode::Sqp => settings.max_iterations,
+        IterationMode::RealTimeIteration => 1,
+    }
+}
+
+/// Whether the time budget is spent before iteration `iter` (the first
+/// iteration always runs).
+pub(crate) fn out_of_time(settings: &Settings, iter: usize, start: Instant) -> bool {
+    iter > 0
+        && settings
+            .time_budget
+            .is_some_and(|budget| start.elapsed() >= budget)
+}
+
+/// The Armijo test on the merit function, with a rounding allowance (near a
+/// solution the promised decrease falls below the merit's own rounding); in
+/// real-time iteration any step that does not increase the merit is taken.
+pub(crate) fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slope: f64) -> bool {
+    let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
+    phi.is_finite()
+        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
+            || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
+}
+
+/// The outcome when the line search found no step: converged if the KKT
+/// residual already meets the tolerance (then the current plan is a
+/// solution, not a fallback), a failed line search otherwise.
+pub(crate) fn end_without_step(report: &mut Report, settings: &Settings) {
+    if report.kkt_residual <= settings.kkt_tolerance {
+        report.status = Status::Converged;
+        report.fallback = false;
+    } else {
+        report.status = Status::LineSearchFailed;
+    }
+}
+
+/// Records an accepted step; true when the iteration should stop here.
+pub(crate) fn after_step(report: &mut Report, settings: &Settings) -> bool {
+    report.fallback = false;
+    if report.kkt_residual <= settings.kkt_tolerance {
+        report.status = Status::Converged;
+        return true;
+    }
+    report.status = match settings.mode {
+        IterationMode::Sqp => Status::MaxIterations,
+        IterationMode::RealTimeIteration => Status::RealTimeIteration,
+    };
+    false
+}
