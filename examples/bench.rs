@@ -31,6 +31,9 @@ struct Args {
     /// One JSON object per line instead of a table.
     #[arg(long)]
     json: bool,
+    /// Run only the cases whose name starts with this (for profiling one).
+    #[arg(long, value_name = "PREFIX")]
+    only: Option<String>,
 }
 
 type Case = Box<dyn Fn() -> Result<Row, Box<dyn std::error::Error>>>;
@@ -202,19 +205,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let started = Instant::now();
     let ss = Formulation::SingleShooting;
     let ms = Formulation::MultipleShooting;
-    let cases: Vec<Case> = vec![
-        Box::new(|| arm_paper(IterationMode::Sqp, "arm_paper_sqp")),
-        Box::new(|| arm_paper(IterationMode::RealTimeIteration, "arm_paper_rti")),
-        Box::new(move || arm_long(10, 20, ss)),
-        Box::new(move || arm_long(10, 20, ms)),
-        Box::new(move || arm_long(20, 10, ss)),
-        Box::new(move || arm_long(20, 10, ms)),
-        Box::new(move || arm_long(40, 4, ss)),
-        Box::new(move || arm_long(40, 10, ms)),
-        Box::new(move || arm_long(80, 1, ss)),
-        Box::new(move || arm_long(80, 10, ms)),
-        Box::new(|| cart_pole(20, 120)),
-        Box::new(|| cart_pole(50, 40)),
+    let cases: Vec<(&str, Case)> = vec![
+        (
+            "arm_paper_sqp",
+            Box::new(|| arm_paper(IterationMode::Sqp, "arm_paper_sqp")),
+        ),
+        (
+            "arm_paper_rti",
+            Box::new(|| arm_paper(IterationMode::RealTimeIteration, "arm_paper_rti")),
+        ),
+        ("arm_np10_ss", Box::new(move || arm_long(10, 20, ss))),
+        ("arm_np10_ms", Box::new(move || arm_long(10, 20, ms))),
+        ("arm_np20_ss", Box::new(move || arm_long(20, 10, ss))),
+        ("arm_np20_ms", Box::new(move || arm_long(20, 10, ms))),
+        ("arm_np40_ss", Box::new(move || arm_long(40, 4, ss))),
+        ("arm_np40_ms", Box::new(move || arm_long(40, 10, ms))),
+        ("arm_np80_ss", Box::new(move || arm_long(80, 1, ss))),
+        ("arm_np80_ms", Box::new(move || arm_long(80, 10, ms))),
+        ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
+        ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
     ];
     if !args.json {
         println!(
@@ -231,7 +240,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "clear [mm]"
         );
     }
-    for case in cases {
+    for (name, case) in cases {
+        if args.only.as_deref().is_some_and(|p| !name.starts_with(p)) {
+            continue;
+        }
         let row = case()?;
         let v = row.json();
         if args.json {

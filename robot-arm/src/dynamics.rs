@@ -348,6 +348,14 @@ impl ArmDynamics {
 
     /// The joint accelerations `q''` (rad/s^2) at joint angles `q`, velocities
     /// `qd` and voltages `v`.
+    ///
+    /// This is the prediction's inner loop (a hundred evaluations on dual
+    /// numbers per linearisation), so it is written for the arm's structure
+    /// rather than through [`mass_matrix_partials`] and [`coriolis`]: the yaw
+    /// row decouples (`M1j = 0`), the pitch block is
+    /// `A + c3 P3 + c34 P34 + c4 P4` with constant `P`s, so `C` needs only
+    /// three small products, and the solve is one division and a 3x3 LDL^T.
+    /// A test checks it against the general Christoffel form.
     pub fn accelerations<D: Number>(
         &self,
         q: &Vector4<D>,
@@ -355,19 +363,117 @@ impl ArmDynamics {
         v: &Vector4<D>,
     ) -> Vector4<D> {
         let p = &self.params;
-        let (mass, dm) = mass_matrix_partials(p, q);
-        let c = coriolis_from_partials(&dm, qd);
-        let g = gravity(p, q);
+        let [_, l2, l3, l4] = p.link_lengths;
+        let [_, m2, m3, m4] = p.link_masses;
+        let t = trig(p, q);
+        let (l, m) = ([l2, l3, l4], [m2, m3, m4]);
+
+        // Yaw inertia M11(q2, q3, q4) and its partials along q2, q3, q4.
+        let mut m11 = D::from(p.base_inertia);
+        let mut dm11 = [zero::<D>(); 3];
+        for i in 0..3 {
+            let (r, c, s) = (t.r[i], t.c[i], t.s[i]);
+            let li = l[i];
+            m11 += (r * r + r * c * li + c * c * (li * li / 3.0)) * m[i];
+            // d/dq_k of the rod's term: r and cos(phi_i) both move.
+            let d_r = r * 2.0 + c * li; // coefficient of dr
+            let d_c = r * li + c * (2.0 * li * li / 3.0); // coefficient of dc
+            for (k, dm) in dm11.iter_mut().enumerate() {
+                let mut term = zero::<D>();
+                if k < i {
+                    term += d_r * t.dr[i][k];
+                }
+                if k <= i {
+                    term -= d_c * s;
+                }
+                *dm += term * m[i];
+            }
+        }
+
+        // Pitch block B = A + c3 P3 + c34 P34 + c4 P4 over joints 2..4.
+        let b3 = m3 * l2 * l3 + 2.0 * m4 * l2 * l3;
+        let b34 = m4 * l2 * l4;
+        let b4 = m4 * l3 * l4;
+        let a22 = m2 * l2 * l2 / 3.0
+            + m3 * (l2 * l2 + l3 * l3 / 3.0)
+            + m4 * (l2 * l2 + l3 * l3 + l4 * l4 / 3.0);
+        let a23 = m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0);
+        let a24 = m4 * l4 * l4 / 3.0;
+        let (a33, a34, a44) = (a23, a24, a24);
+        let w = [qd[1], qd[2], qd[3]];
+        // P w for the three constant patterns.
+        let p3w = [
+            w[0] * b3 + w[1] * (b3 / 2.0),
+            w[0] * (b3 / 2.0),
+            zero::<D>(),
+        ];
+        let half34 = w[0] * (b34 / 2.0);
+        let p34w = [w[0] * b34 + (w[1] + w[2]) * (b34 / 2.0), half34, half34];
+        let w01 = w[0] + w[1];
+        let p4w = [
+            w01 * b4 + w[2] * (b4 / 2.0),
+            w01 * b4 + w[2] * (b4 / 2.0),
+            w01 * (b4 / 2.0),
+        ];
+        let dot = |a: &[D; 3]| w[0] * a[0] + w[1] * a[1] + w[2] * a[2];
+        let (wp3w, wp34w, wp4w) = (dot(&p3w), dot(&p34w), dot(&p4w));
+        // dB/dt w, with dc3/dt = -s3 q3', dc34/dt = -s34 (q3' + q4'), dc4/dt = -s4 q4'.
+        let k3 = t.s3 * w[1];
+        let k34 = t.s34 * (w[1] + w[2]);
+        let k4 = t.s4 * w[2];
+        let bdot_w: [D; 3] = std::array::from_fn(|i| -(k3 * p3w[i] + k34 * p34w[i] + k4 * p4w[i]));
+        // (1/2) w^T dB/dq_i w for q2 (zero), q3, q4.
+        let half_quad = [
+            zero::<D>(),
+            -(t.s3 * wp3w + t.s34 * wp34w) * 0.5,
+            -(t.s34 * wp34w + t.s4 * wp4w) * 0.5,
+        ];
+        let qd1_sq_half = qd[0] * qd[0] * 0.5;
+        let m11_dot = dm11[0] * w[0] + dm11[1] * w[1] + dm11[2] * w[2];
+        let coriolis: [D; 4] = [
+            m11_dot * qd[0],
+            bdot_w[0] - half_quad[0] - dm11[0] * qd1_sq_half,
+            bdot_w[1] - half_quad[1] - dm11[1] * qd1_sq_half,
+            bdot_w[2] - half_quad[2] - dm11[2] * qd1_sq_half,
+        ];
+
+        // Gravity (spec section 2) from the same cosines.
+        let g = p.gravity;
+        let g4 = t.c[2] * (g * m4 * l4 / 2.0);
+        let g3 = t.c[1] * (g * (m3 * l3 / 2.0 + m4 * l3)) + g4;
+        let g2 = t.c[0] * (g * (m2 * l2 / 2.0 + m3 * l2 + m4 * l2)) + g3;
+        let gravity = [zero::<D>(), g2, g3, g4];
+
         let f = friction(p, qd, self.friction);
         let jr = p.reflected_inertia();
         let br = p.reflected_damping();
         let kv = p.voltage_gain();
-        let mut a = mass;
-        for i in 0..4 {
-            a[(i, i)] += jr[i];
-        }
-        let rhs = Vector4::from_fn(|i, _| v[i] * kv[i] - qd[i] * br[i] - c[i] - g[i] - f[i]);
-        solve_spd(&a, &rhs)
+        let rhs: [D; 4] =
+            std::array::from_fn(|i| v[i] * kv[i] - qd[i] * br[i] - coriolis[i] - gravity[i] - f[i]);
+
+        // (diag(Jr) + M) q'' = rhs: the yaw row alone, then the pitch block.
+        let qdd1 = rhs[0] / (m11 + jr[0]);
+        let (c3, c34, c4) = (t.c3, t.c34, t.c4);
+        let s00 = c3 * b3 + c34 * b34 + c4 * b4 + (a22 + jr[1]);
+        let s01 = c3 * (b3 / 2.0) + c34 * (b34 / 2.0) + c4 * b4 + a23;
+        let s02 = c34 * (b34 / 2.0) + c4 * (b4 / 2.0) + a24;
+        let s11 = c4 * b4 + (a33 + jr[2]);
+        let s12 = c4 * (b4 / 2.0) + a34;
+        let s22 = D::from(a44 + jr[3]);
+        // LDL^T of the symmetric positive definite 3x3 block.
+        let d0 = s00;
+        let (l10, l20) = (s01 / d0, s02 / d0);
+        let d1 = s11 - l10 * s01;
+        let e21 = s12 - l20 * s01;
+        let l21 = e21 / d1;
+        let d2 = s22 - l20 * s02 - l21 * e21;
+        let y0 = rhs[1];
+        let y1 = rhs[2] - l10 * y0;
+        let y2 = rhs[3] - l20 * y0 - l21 * y1;
+        let x2 = y2 / d2;
+        let x1 = y1 / d1 - l21 * x2;
+        let x0 = y0 / d0 - l10 * x1 - l20 * x2;
+        Vector4::new(qdd1, x0, x1, x2)
     }
 
     /// `x' = [q', q'']`, the same as [`Dynamics::derivative`], as an inherent

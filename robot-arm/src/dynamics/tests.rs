@@ -290,3 +290,79 @@ fn prediction_model_linearization_matches_finite_differences() {
     assert_relative_eq!(lin.b, fd_b, epsilon = 1e-6, max_relative = 1e-6);
     assert!(prediction_model(ArmParams::default(), 0.0, 5).is_err());
 }
+
+/// `q''` composed from the general pieces: `M` and `C` by the Christoffel
+/// symbols of `dM/dq`, `G`, `D`, and a 4x4 Cholesky solve.
+fn accelerations_by_christoffel<D: Number>(
+    dynamics: &ArmDynamics,
+    q: &Vector4<D>,
+    qd: &Vector4<D>,
+    v: &Vector4<D>,
+) -> Vector4<D> {
+    let p = &dynamics.params;
+    let mut a = mass_matrix(p, q);
+    let jr = p.reflected_inertia();
+    for i in 0..4 {
+        a[(i, i)] += jr[i];
+    }
+    let c = coriolis_matrix(p, q, qd) * qd;
+    let g = gravity(p, q);
+    let f = friction(p, qd, dynamics.friction);
+    let (br, kv) = (p.reflected_damping(), p.voltage_gain());
+    let rhs = Vector4::from_fn(|i, _| v[i] * kv[i] - qd[i] * br[i] - c[i] - g[i] - f[i]);
+    solve_spd(&a, &rhs)
+}
+
+#[test]
+fn structured_accelerations_match_the_christoffel_form() {
+    // Unequal links and masses, so that no coefficient can stand in for another.
+    let params = ArmParams {
+        link_lengths: [0.3, 0.55, 0.35, 0.25],
+        link_masses: [2.0, 1.7, 0.9, 0.6],
+        motor_inertia: [0.2, 0.1, 0.02, 0.01],
+        ..ArmParams::default()
+    };
+    let mut seed = 41;
+    for dynamics in [
+        ArmDynamics::model(params.clone()),
+        ArmDynamics::plant(params),
+    ] {
+        for _ in 0..40 {
+            let q = random_q(&mut seed);
+            let qd = Vector4::from_fn(|_, _| 6.0 * (uniform(&mut seed) - 0.5));
+            let v = Vector4::from_fn(|_, _| 48.0 * (uniform(&mut seed) - 0.5));
+            let fast = dynamics.accelerations(&q, &qd, &v);
+            let reference = accelerations_by_christoffel(&dynamics, &q, &qd, &v);
+            assert_relative_eq!(fast, reference, epsilon = 1e-12, max_relative = 1e-10);
+        }
+    }
+    // Derivatives too: every state and input direction at once.
+    let dynamics = ArmDynamics::model(ArmParams::default());
+    for _ in 0..10 {
+        let z = SVector::<f64, 12>::from_fn(|i, _| {
+            let r = uniform(&mut seed) - 0.5;
+            [3.0, 3.0, 48.0][i / 4] * r
+        });
+        let split = |z: &SVector<num_dual::DualSVec64<12>, 12>| {
+            let q = Vector4::from_fn(|i, _| z[i]);
+            let qd = Vector4::from_fn(|i, _| z[i + 4]);
+            let v = Vector4::from_fn(|i, _| z[i + 8]);
+            (q, qd, v)
+        };
+        let (_, fast): (Vector4<f64>, SMatrix<f64, 4, 12>) = num_dual::jacobian(
+            |z| {
+                let (q, qd, v) = split(&z);
+                dynamics.accelerations(&q, &qd, &v)
+            },
+            &z,
+        );
+        let (_, reference): (Vector4<f64>, SMatrix<f64, 4, 12>) = num_dual::jacobian(
+            |z| {
+                let (q, qd, v) = split(&z);
+                accelerations_by_christoffel(&dynamics, &q, &qd, &v)
+            },
+            &z,
+        );
+        assert_relative_eq!(fast, reference, epsilon = 1e-10, max_relative = 1e-9);
+    }
+}
