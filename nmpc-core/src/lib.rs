@@ -72,6 +72,7 @@
 //! function; see [`Settings`] and [`HessianApproximation`].
 #![warn(missing_docs)]
 
+mod active_set;
 mod constraint;
 mod controller;
 mod cost;

@@ -782,20 +782,26 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
                 let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
                 if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                    accepted = Some(m);
+                    accepted = Some(phi);
                     break;
                 }
                 alpha *= 0.5;
             }
-            if accepted.is_none() {
-                sqp::end_without_step(&mut report, settings);
+            let Some(phi) = accepted else {
+                // A step that promises next to nothing may fail the line search
+                // on rounding alone.
+                let negligible = sqp::decrease_negligible(settings, phi0, -slope);
+                sqp::end_without_step(&mut report, settings, negligible);
                 break;
-            }
+            };
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
             // Refresh the stored defects and stage inputs at the new point.
             merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
-            if sqp::after_step(&mut report, settings) {
+            // With the dynamics met: a flat merit with defects left is not a solution.
+            let negligible = merit.defect <= settings.kkt_tolerance
+                && sqp::full_step_negligible(settings, alpha, phi0, phi);
+            if sqp::after_step(&mut report, settings, negligible) {
                 break;
             }
         }

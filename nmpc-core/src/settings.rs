@@ -97,6 +97,15 @@ pub struct Settings {
     /// Stop when the KKT residual (the infinity norm of the gradient of the
     /// Lagrangian, and of the constraint violation) is below this.
     pub kkt_tolerance: f64,
+    /// Also stop (converged) when a full QP step (line-search step 1)
+    /// decreased the merit function by less than this fraction of its value
+    /// (relative to `max(1, |merit|)`; in multiple shooting only with the
+    /// dynamics' defects below `kkt_tolerance`), or when the line search
+    /// fails on a step that promised less than that. On problems with a
+    /// flat direction, such as a redundant arm's self-motion, the KKT test
+    /// alone keeps iterating on inputs that no longer change the objective.
+    /// Non-negative; `0` (the default) turns the test off.
+    pub objective_tolerance: f64,
     /// Also stop when the step has used this much time (checked between
     /// iterations).
     pub time_budget: Option<Duration>,
@@ -123,6 +132,7 @@ impl Default for Settings {
             mode: IterationMode::default(),
             max_iterations: 20,
             kkt_tolerance: 1.0e-6,
+            objective_tolerance: 0.0,
             time_budget: None,
             regularization: 1.0e-6,
             constraint_softening: Softening::default(),
@@ -192,6 +202,13 @@ impl Settings {
                 "kkt_tolerance",
                 self.kkt_tolerance,
                 "the tolerance must be positive and finite",
+            ));
+        }
+        if !(self.objective_tolerance.is_finite() && self.objective_tolerance >= 0.0) {
+            return Err(invalid(
+                "objective_tolerance",
+                self.objective_tolerance,
+                "the tolerance must be non-negative and finite (0 turns the test off)",
             ));
         }
         if !(self.regularization.is_finite() && self.regularization > 0.0) {

@@ -14,6 +14,7 @@ use std::time::Instant;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
 
+use crate::active_set::ActiveSet;
 use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
@@ -102,6 +103,10 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     rf: Vec<f64>,
     qp: DenseQp,
     solver: QpSolver,
+    /// The active-set method tried before Clarabel, its start and working set.
+    active: ActiveSet,
+    start_x: Vec<f64>,
+    start_w: Vec<usize>,
     /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
     direct_g: Option<Box<dyn Any + Send>>,
     direct_r: Option<Box<dyn Any + Send>>,
@@ -239,6 +244,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             rf: vec![0.0; nr],
             qp: DenseQp::new(nvar, m),
             solver,
+            active: ActiveSet::new(nvar, m),
+            start_x: vec![0.0; nvar],
+            start_w: Vec::with_capacity(nvar),
             direct_g: None,
             direct_r: None,
             direct_h: None,
@@ -476,9 +484,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             self.build_qp(input_bounds, state_bounds, g_pen, x_pen);
             self.hessian_model(settings, iter);
             self.fill_qp_hessian();
-            if self.active_set_guess_holds() {
-                // The guessed active set checks out: the step is the QP's
-                // exact solution, so the interior-point solve is not needed.
+            if self.solve_by_active_set() {
+                // The active-set method reached the QP's KKT point: the
+                // interior-point solve is not needed.
             } else if let Err(why) = self.solver.solve(&self.qp) {
                 report.status = Status::QpFailed(why);
                 break;
@@ -528,14 +536,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
                     if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                        accepted = Some(m);
+                        accepted = Some((m, phi));
                         break;
                     }
                 }
                 alpha *= 0.5;
             }
-            let Some(m) = accepted else {
-                sqp::end_without_step(&mut report, settings);
+            let Some((m, phi)) = accepted else {
+                // A step that promises next to nothing may fail the line search
+                // on rounding alone.
+                let negligible = sqp::decrease_negligible(settings, phi0, -slope);
+                sqp::end_without_step(&mut report, settings, negligible);
                 break;
             };
             if settings.hessian == HessianApproximation::DampedBfgs {
@@ -543,7 +554,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             std::mem::swap(&mut self.u, &mut self.u_trial);
             merit = m;
-            if sqp::after_step(&mut report, settings) {
+            let negligible = sqp::full_step_negligible(settings, alpha, phi0, phi);
+            if sqp::after_step(&mut report, settings, negligible) {
                 break;
             }
         }
@@ -1285,86 +1297,67 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         res
     }
 
-    /// Guesses the QP's active set (no bound or constraint row active; in
-    /// each stage's max part, the currently largest term), solves the
-    /// resulting system `H d = -(g + sum_j G_j,top)` by Cholesky, and checks
-    /// the guess: when `d` satisfies every row and leaves each stage's largest
-    /// term the largest, `d` with multiplier 1 on those terms' rows and 0
-    /// elsewhere satisfies the QP's KKT conditions, so it is the QP's exact
-    /// solution and the interior-point solve is not needed. `H` is positive
-    /// definite here (clipped eigenvalues).
-    fn active_set_guess_holds(&mut self) -> bool {
-        let mut work = std::mem::take(&mut self.work);
-        let ok = self.guess_active_set(&mut work);
-        self.work = work;
-        ok
-    }
-
-    fn guess_active_set(&mut self, work: &mut [f64]) -> bool {
-        let (n, nh, np) = (self.nuf, self.nh, self.np);
-        let (l, rest) = work.split_at_mut(n * n);
-        l.copy_from_slice(&self.hess);
-        if !crate::qp::cholesky_in_place(l, n) {
+    /// Solves the QP by the active-set method from the linearisation point
+    /// (`d = 0`, each epigraph variable on its stage's largest term, each
+    /// slack at its stage's largest violation), with the rows that pin those
+    /// variables as the working set; on success the solution and
+    /// multipliers are in `self.solver`. False (Clarabel's turn) when the
+    /// start is infeasible (a hard row violated) or the method cannot finish.
+    fn solve_by_active_set(&mut self) -> bool {
+        if !(self
+            .qp
+            .h
+            .iter()
+            .chain(&self.qp.q)
+            .chain(&self.qp.a)
+            .chain(&self.qp.b))
+        .all(|v| v.is_finite())
+        {
             return false;
         }
-        let d = &mut rest[..n];
-        d.copy_from_slice(&self.grad);
-        for j in 0..np {
-            if nh > 0 {
-                let top = self.stage_top(j);
-                let src = j * nh + top;
-                for (di, gi) in d.iter_mut().zip(&self.h_jac[src * n..(src + 1) * n]) {
-                    *di += gi;
+        let (nuf, np, nh) = (self.nuf, self.np, self.nh);
+        self.start_x.fill(0.0);
+        self.start_w.clear();
+        // Each soft group's slack at its stage's largest violation (the QP's
+        // slack is penalty-scaled: its column holds -1/penalty).
+        let groups = [
+            (self.g_slack, self.row_g, self.ng),
+            (self.x_slack, self.row_x, self.state_rows.len()),
+        ];
+        for (slack, first_row, rows) in groups {
+            let Some(s0) = slack else { continue };
+            for j in 0..np {
+                let stage_rows = first_row + j * rows..first_row + (j + 1) * rows;
+                let coef = self.qp.a[(s0 + j) * self.qp.m + first_row + j * rows];
+                let (worst_row, worst) = stage_rows
+                    .map(|r| (r, -self.qp.b[r]))
+                    .fold((usize::MAX, 0.0), |b, c| if c.1 > b.1 { c } else { b });
+                if worst_row == usize::MAX {
+                    // No violation: the slack sits on its lower bound.
+                    self.start_w.push(self.row_s + (s0 + j - nuf));
+                } else {
+                    // a d + coef s <= b at d = 0 with coef = -1/penalty.
+                    self.start_x[s0 + j] = worst / -coef;
+                    self.start_w.push(worst_row);
                 }
             }
         }
-        for di in d.iter_mut() {
-            *di = -*di;
-        }
-        crate::qp::cholesky_solve(l, n, d);
-        let m = self.qp.m;
-        for row in 0..self.row_h {
-            let mut v = 0.0;
-            for c in 0..n {
-                v += self.qp.a[c * m + row] * d[c];
-            }
-            let b = self.qp.b[row];
-            if v.is_nan() || v > b + 1e-12 * (1.0 + b.abs()) {
-                return false;
-            }
-        }
-        // Each stage's largest term must stay the largest along the step.
-        let linear = |src: usize, d: &[f64]| -> f64 {
-            self.h_val[src]
-                + self.h_jac[src * n..(src + 1) * n]
-                    .iter()
-                    .zip(d)
-                    .map(|(g, d)| g * d)
-                    .sum::<f64>()
-        };
-        for j in 0..np {
-            if nh == 0 {
-                break;
-            }
-            let top = linear(j * nh + self.stage_top(j), d);
-            for k in 0..nh {
-                let v = linear(j * nh + k, d);
-                if v.is_nan() || v > top + 1e-12 * (1.0 + top.abs()) {
-                    return false;
-                }
-            }
-        }
-        self.solver.z.fill(0.0);
         if let Some(t0) = self.tau {
             for j in 0..np {
                 let top = self.stage_top(j);
-                self.solver.x[t0 + j] = linear(j * nh + top, d);
-                self.solver.z[self.row_h + j * nh + top] = 1.0;
+                self.start_x[t0 + j] = self.h_val[j * nh + top];
+                self.start_w.push(self.row_h + j * nh + top);
             }
         }
-        let n_slack_end = self.tau.unwrap_or(self.nvar);
-        self.solver.x[n..n_slack_end].fill(0.0);
-        self.solver.x[..n].copy_from_slice(d);
+        let cap = 3 * self.nvar + 10;
+        if !self
+            .active
+            .solve(&self.qp, &self.start_x, &self.start_w, cap)
+        {
+            return false;
+        }
+        self.solver.x.copy_from_slice(&self.active.x);
+        self.solver.z.copy_from_slice(&self.active.z);
         true
     }
 
@@ -1656,32 +1649,85 @@ mod tests {
     }
 
     #[test]
-    fn active_set_guess_equals_the_interior_point_solution() {
-        let settings = Settings::with_horizons(4, 2);
-        let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
-        let ub = Bounds::<2>::symmetric("input", SVector::from([5.0, 5.0])).unwrap();
-        let xb = Bounds::<2>::unbounded();
-        let mut ss =
-            SingleShooting::<2, 2>::new(&settings, &ub, &xb, 0, 0, 3, SVector::from([0.2, -0.1]));
-        let x0 = SVector::from([0.4, -0.3]);
-        assert!(ss.rollout(&model, &x0, false));
-        assert!(ss.linearize(&model, &WithMax, &NoConstraints, &0.5, &settings, 0.0, 0.2));
-        ss.build_qp(&ub, &xb, 1.0, 1.0);
-        ss.hessian_model(&settings, 0);
-        ss.fill_qp_hessian();
-        assert!(
-            ss.active_set_guess_holds(),
-            "the first term stays on top here"
-        );
-        let guess = ss.solver.x.clone();
-        ss.solver.solve(&ss.qp).expect("Clarabel solves the QP");
-        for (a, b) in guess.iter().zip(&ss.solver.x) {
-            assert!(
-                (a - b).abs() <= 1e-6 * (1.0 + a.abs()),
-                "{guess:?} vs {:?}",
-                ss.solver.x
+    fn active_set_solution_equals_the_interior_point_solution() {
+        // Free; a binding input bound; violated soft state bounds (slacks
+        // positive at the start); hard state bounds that bind on the step.
+        let soft = Softening::Soft { penalty: 50.0 };
+        let cases = [
+            (5.0, f64::INFINITY, soft),
+            (0.05, f64::INFINITY, soft),
+            (5.0, 0.35, soft),
+            (5.0, 0.42, Softening::Hard),
+        ];
+        let mut by_active_set = 0;
+        for (umax, xmax, softening) in cases {
+            let settings = Settings {
+                state_bound_softening: softening,
+                ..Settings::with_horizons(4, 2)
+            };
+            let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
+            let ub = Bounds::<2>::symmetric("input", SVector::from([umax, umax])).unwrap();
+            let xb = if xmax.is_finite() {
+                Bounds::<2>::symmetric("state", SVector::from([xmax, xmax])).unwrap()
+            } else {
+                Bounds::<2>::unbounded()
+            };
+            let mut ss = SingleShooting::<2, 2>::new(
+                &settings,
+                &ub,
+                &xb,
+                0,
+                0,
+                3,
+                SVector::from([0.2f64.min(umax), (-0.1f64).max(-umax)]),
             );
+            let x0 = SVector::from([0.4, -0.3]);
+            assert!(ss.rollout(&model, &x0, false));
+            assert!(ss.linearize(&model, &WithMax, &NoConstraints, &0.5, &settings, 0.0, 0.2));
+            ss.build_qp(&ub, &xb, 1.0, 50.0);
+            ss.hessian_model(&settings, 0);
+            ss.fill_qp_hessian();
+            if !ss.solve_by_active_set() {
+                // The hard bounds are violated at d = 0 in the last case: an
+                // infeasible start is Clarabel's.
+                assert!(
+                    softening == Softening::Hard,
+                    "{umax} {xmax}: no fallback expected"
+                );
+                continue;
+            }
+            by_active_set += 1;
+            let objective = |qp: &DenseQp, x: &[f64]| {
+                let mut v = 0.0;
+                for i in 0..qp.n {
+                    v += qp.q[i] * x[i];
+                    for j in 0..qp.n {
+                        v += 0.5 * x[i] * qp.h[j * qp.n + i] * x[j];
+                    }
+                }
+                v
+            };
+            let mine = ss.solver.x.clone();
+            let mine_objective = objective(&ss.qp, &mine);
+            ss.solver.solve(&ss.qp).expect("Clarabel solves the QP");
+            let reference = objective(&ss.qp, &ss.solver.x);
+            assert!(
+                (mine_objective - reference).abs() <= 1e-7 * (1.0 + reference.abs()),
+                "{umax} {xmax}: {mine_objective} vs {reference}"
+            );
+            for (a, b) in mine[..ss.nuf].iter().zip(&ss.solver.x) {
+                assert!(
+                    (a - b).abs() <= 1e-5 * (1.0 + a.abs()),
+                    "{umax} {xmax}: {mine:?} vs {:?}",
+                    ss.solver.x
+                );
+            }
         }
+        assert!(
+            by_active_set >= 3,
+            "{by_active_set} of {} cases",
+            cases.len()
+        );
     }
 
     #[test]

@@ -74,11 +74,25 @@ pub(crate) fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slop
             || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
 }
 
+/// Whether a decrease of the merit from `phi0` by `decrease` is negligible
+/// under the objective tolerance (relative to `max(1, |phi0|)`).
+pub(crate) fn decrease_negligible(settings: &Settings, phi0: f64, decrease: f64) -> bool {
+    settings.objective_tolerance > 0.0
+        && decrease <= settings.objective_tolerance * phi0.abs().max(1.0)
+}
+
+/// Whether an accepted step from merit `phi0` to `phi` was the full QP step
+/// (`alpha = 1`, so the model is trusted) and decreased the merit negligibly.
+pub(crate) fn full_step_negligible(settings: &Settings, alpha: f64, phi0: f64, phi: f64) -> bool {
+    alpha == 1.0 && decrease_negligible(settings, phi0, phi0 - phi)
+}
+
 /// The outcome when the line search found no step: converged if the KKT
-/// residual already meets the tolerance (then the current plan is a
-/// solution, not a fallback), a failed line search otherwise.
-pub(crate) fn end_without_step(report: &mut Report, settings: &Settings) {
-    if report.kkt_residual <= settings.kkt_tolerance {
+/// residual already meets the tolerance or the step promised a negligible
+/// decrease (then the current plan is a solution, not a fallback), a failed
+/// line search otherwise.
+pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, negligible: bool) {
+    if report.kkt_residual <= settings.kkt_tolerance || negligible {
         report.status = Status::Converged;
         report.fallback = false;
     } else {
@@ -86,10 +100,11 @@ pub(crate) fn end_without_step(report: &mut Report, settings: &Settings) {
     }
 }
 
-/// Records an accepted step; true when the iteration should stop here.
-pub(crate) fn after_step(report: &mut Report, settings: &Settings) -> bool {
+/// Records an accepted step; true when the iteration should stop here
+/// (`negligible`: the step promised a negligible decrease).
+pub(crate) fn after_step(report: &mut Report, settings: &Settings, negligible: bool) -> bool {
     report.fallback = false;
-    if report.kkt_residual <= settings.kkt_tolerance {
+    if report.kkt_residual <= settings.kkt_tolerance || negligible {
         report.status = Status::Converged;
         return true;
     }

@@ -119,7 +119,20 @@ fn bad_tolerances_and_regularisations_are_refused() {
             ..Settings::default()
         };
         assert_invalid(build(settings), "regularization", &[text]);
+        // Zero turns the objective test off; the rest is refused.
+        if value != 0.0 {
+            let settings = Settings {
+                objective_tolerance: value,
+                ..Settings::default()
+            };
+            assert_invalid(build(settings), "objective_tolerance", &[text]);
+        }
     }
+    let settings = Settings {
+        objective_tolerance: 0.0,
+        ..Settings::default()
+    };
+    assert!(build(settings).is_ok());
 }
 
 #[test]

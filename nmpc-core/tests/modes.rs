@@ -240,12 +240,12 @@ fn real_time_iterations_with_a_shifted_warm_start_settle_near_the_sqp_solution()
 
 #[test]
 fn a_tight_kkt_tolerance_converges_instead_of_failing_the_line_search() {
-    // KNOWN FAILURE (solver bug, see the report): near the solution the merit
-    // decrease a step promises (about |g|^2 / lambda, ~6e-16 here with
-    // |g| = 2.5e-7 and the held input's curvature ~100) is below the
-    // rounding of the objective (eps * 55 = 1.2e-14): no step passes the
-    // Armijo test and the solver reports `LineSearchFailed`, a failure
-    // status, at a point whose KKT residual is 2.5e-7.
+    // Near the solution the merit decrease a step promises (about
+    // |g|^2 / lambda, ~6e-16 here with |g| = 2.5e-7 and the held input's
+    // curvature ~100) is below the rounding of the objective
+    // (eps * 55 = 1.2e-14): without the line search's rounding allowance no
+    // step would pass the Armijo test and the solve would end in
+    // `LineSearchFailed` at a point whose KKT residual is 2.5e-7.
     let x0 = Vector2::new(-1.2, 0.0);
     let settings = Settings {
         max_iterations: 100,
@@ -263,6 +263,39 @@ fn a_tight_kkt_tolerance_converges_instead_of_failing_the_line_search() {
         step.report.status,
         step.report.kkt_residual
     );
+}
+
+#[test]
+fn the_objective_tolerance_stops_early_at_a_near_optimal_objective() {
+    let x0 = Vector2::new(-1.2, 0.0);
+    let solve = |objective_tolerance: f64| {
+        let settings = Settings {
+            max_iterations: 100,
+            kkt_tolerance: 1e-9,
+            objective_tolerance,
+            hessian: HessianApproximation::DampedBfgs,
+            ..Settings::with_horizons(NP, 4)
+        };
+        let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+            .settings(settings)
+            .build()
+            .expect("build");
+        ctrl.step(0.0, &x0).expect("step").report
+    };
+    let tight = solve(0.0);
+    let loose = solve(1e-4);
+    assert!(tight.status.is_converged() && loose.status.is_converged());
+    assert!(
+        loose.sqp_iterations < tight.sqp_iterations,
+        "{} vs {} iterations",
+        loose.sqp_iterations,
+        tight.sqp_iterations
+    );
+    // Stopped after a full step that gained less than 1e-4 of the merit:
+    // close to the optimum, not at it.
+    let gap = (loose.objective - tight.objective) / tight.objective.abs().max(1.0);
+    assert!((0.0..1e-3).contains(&gap), "relative gap {gap:e}");
+    assert!(loose.kkt_residual > 1e-9);
 }
 
 #[test]

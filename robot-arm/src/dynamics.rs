@@ -257,7 +257,7 @@ pub enum FrictionLaw {
 pub fn friction<D: Number>(params: &ArmParams, qd: &Vector4<D>, law: FrictionLaw) -> Vector4<D> {
     qd.map(|v| {
         let sign = match law {
-            FrictionLaw::Smooth => (v / params.friction_smoothing).tanh(),
+            FrictionLaw::Smooth => smooth_sign(v / params.friction_smoothing),
             FrictionLaw::Sign => {
                 let re = v.re();
                 D::from(if re > 0.0 {
@@ -271,6 +271,19 @@ pub fn friction<D: Number>(params: &ArmParams, qd: &Vector4<D>, law: FrictionLaw
         };
         v * params.viscous_friction + sign * params.coulomb_friction
     })
+}
+
+/// `tanh(x)` as `(1 - e) / (1 + e)` with `e = exp(-2 |x|)`: exact for any
+/// [`Number`] and one exponential instead of the `sinh / cosh` (four) of the
+/// generic `tanh`, which dominated the dual-number dynamics.
+fn smooth_sign<D: Number>(x: D) -> D {
+    if x.re() >= 0.0 {
+        let e = (x * -2.0).exp();
+        (-e + 1.0) / (e + 1.0)
+    } else {
+        let e = (x * 2.0).exp();
+        (e - 1.0) / (e + 1.0)
+    }
 }
 
 /// Solves `A x = b` for a symmetric positive definite `A` by Cholesky, over any

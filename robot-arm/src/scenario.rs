@@ -77,11 +77,17 @@ pub struct SolverConfig {
     pub max_iterations: usize,
     /// The KKT tolerance.
     pub kkt_tolerance: f64,
+    /// The relative promised decrease below which the SQP stops
+    /// (`Settings::objective_tolerance`; 0 turns the test off).
+    pub objective_tolerance: f64,
     /// The Hessian's eigenvalue floor.
     pub regularization: f64,
     /// Single or multiple shooting (`formulation = "single" | "multiple"`).
     pub formulation: nmpc_core::Formulation,
 }
+
+/// The default relative objective tolerance of the arm's SQP.
+const OBJECTIVE_TOLERANCE: f64 = 1e-8;
 
 impl Default for SolverConfig {
     fn default() -> Self {
@@ -93,6 +99,12 @@ impl Default for SolverConfig {
             mode: nmpc_core::IterationMode::Sqp,
             max_iterations: 20,
             kkt_tolerance: 1e-6,
+            // The arm is redundant: its objective is flat along the
+            // self-motion, where the KKT test alone keeps iterating on
+            // inputs that no longer change the objective (measured on the
+            // obstacles-near loop: 10.2 iterations per step at 1e-6 with
+            // the KKT test alone).
+            objective_tolerance: OBJECTIVE_TOLERANCE,
             regularization: 1e-6,
             formulation: nmpc_core::Formulation::SingleShooting,
         }
@@ -198,6 +210,7 @@ struct RawController {
     iteration: Option<RawIteration>,
     max_iterations: Option<usize>,
     kkt_tolerance: Option<f64>,
+    objective_tolerance: Option<f64>,
     regularization: Option<f64>,
     formulation: Option<RawFormulation>,
 }
@@ -519,6 +532,10 @@ impl Scenario {
             "controller.kkt_tolerance",
             c.kkt_tolerance.unwrap_or(d.kkt_tolerance),
         )?;
+        let objective_tolerance = ck.non_negative(
+            "controller.objective_tolerance",
+            c.objective_tolerance.unwrap_or(d.objective_tolerance),
+        )?;
         let regularization = ck.positive(
             "controller.regularization",
             c.regularization.unwrap_or(d.regularization),
@@ -536,6 +553,7 @@ impl Scenario {
             },
             max_iterations,
             kkt_tolerance,
+            objective_tolerance,
             regularization,
             formulation: match c.formulation {
                 None => d.formulation,
@@ -739,6 +757,7 @@ impl Scenario {
         s.mode = self.controller.solver.mode;
         s.max_iterations = self.controller.solver.max_iterations;
         s.kkt_tolerance = self.controller.solver.kkt_tolerance;
+        s.objective_tolerance = self.controller.solver.objective_tolerance;
         s.regularization = self.controller.solver.regularization;
         s.formulation = self.controller.solver.formulation;
         s

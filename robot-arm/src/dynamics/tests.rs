@@ -366,3 +366,13 @@ fn structured_accelerations_match_the_christoffel_form() {
         assert_relative_eq!(fast, reference, epsilon = 1e-10, max_relative = 1e-9);
     }
 }
+
+#[test]
+fn smooth_sign_is_tanh_with_its_derivative() {
+    for x in [-800.0, -20.0, -1.3, -1e-9, 0.0, 1e-9, 0.4, 3.0, 20.0, 800.0] {
+        let v = smooth_sign(Dual64::from_re(x).derivative());
+        assert_relative_eq!(v.re, f64::tanh(x), epsilon = 1e-15, max_relative = 1e-14);
+        let slope = 1.0 - f64::tanh(x).powi(2);
+        assert_relative_eq!(v.eps, slope, epsilon = 1e-15, max_relative = 1e-13);
+    }
+}

@@ -236,6 +236,10 @@ fn nonsense_horizons_and_times_are_refused() {
         &["`controller.kkt_tolerance`", "positive"],
     );
     assert_contains(
+        &with("[controller]\nobjective_tolerance = -1e-9"),
+        &["`controller.objective_tolerance`", "non-negative"],
+    );
+    assert_contains(
         &with("[controller]\nhessian = \"newton\""),
         &["unknown variant", "newton"],
     );
@@ -367,6 +371,7 @@ hessian = "exact"
 iteration = "rti"
 max_iterations = 7
 kkt_tolerance = 1e-5
+objective_tolerance = 1e-9
 regularization = 1e-7
 formulation = "multiple"
 [path]
@@ -414,6 +419,7 @@ fn every_field_loads_and_is_documented() {
             mode: nmpc_core::IterationMode::RealTimeIteration,
             max_iterations: 7,
             kkt_tolerance: 1e-5,
+            objective_tolerance: 1e-9,
             regularization: 1e-7,
             formulation: nmpc_core::Formulation::MultipleShooting,
         }
