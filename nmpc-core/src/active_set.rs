@@ -82,6 +82,9 @@ impl ActiveSet {
         if !(0..m).all(holds) {
             return false;
         }
+        // The row just dropped: theory says the next step leaves it
+        // (a'p < 0); rounding must not let it block that step at once.
+        let mut dropped = None;
         while self.iterations < max_iterations {
             self.iterations += 1;
             let k = self.assemble(qp);
@@ -115,6 +118,7 @@ impl ActiveSet {
                 }
                 let r = self.work.remove(t_min);
                 self.in_work[r] = false;
+                dropped = Some(r);
                 continue;
             }
             // The longest step along p that keeps every other row feasible.
@@ -122,7 +126,7 @@ impl ActiveSet {
             let mut alpha = 1.0;
             let mut blocking = None;
             for r in 0..m {
-                if self.in_work[r] {
+                if self.in_work[r] || dropped == Some(r) {
                     continue;
                 }
                 let ap = self.ap[r];
@@ -140,6 +144,7 @@ impl ActiveSet {
             for (ax, ap) in self.ax.iter_mut().zip(&self.ap) {
                 *ax += alpha * ap;
             }
+            dropped = None;
             if let Some(r) = blocking {
                 if self.work.len() == n {
                     return false;
@@ -149,6 +154,11 @@ impl ActiveSet {
             }
         }
         false
+    }
+
+    /// The working set at the end of the last solve (its active rows).
+    pub fn working_set(&self) -> &[usize] {
+        &self.work
     }
 
     /// Writes `[H A_W'; A_W 0]` and `[-(H x + q); 0]`; returns their order.

@@ -107,6 +107,8 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     active: ActiveSet,
     start_x: Vec<f64>,
     start_w: Vec<usize>,
+    /// The rows active at the last QP solution (a warm working set).
+    last_w: Vec<usize>,
     /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
     direct_g: Option<Box<dyn Any + Send>>,
     direct_r: Option<Box<dyn Any + Send>>,
@@ -247,6 +249,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             active: ActiveSet::new(nvar, m),
             start_x: vec![0.0; nvar],
             start_w: Vec::with_capacity(nvar),
+            last_w: Vec::with_capacity(nvar),
             direct_g: None,
             direct_r: None,
             direct_h: None,
@@ -274,6 +277,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
         self.pred.valid = false;
         self.shift_pending = false;
+        self.last_w.clear();
     }
 
     #[inline]
@@ -1304,6 +1308,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// multipliers are in `self.solver`. False (Clarabel's turn) when the
     /// start is infeasible (a hard row violated) or the method cannot finish.
     fn solve_by_active_set(&mut self) -> bool {
+        // Each of its iterations is a dense solve of order up to 2 * nvar and
+        // adds or drops one row: cheap for the small QPs it is for, not for
+        // long horizons whose steps reach many input bounds (measured on the
+        // arm at Np = Nc = 10, 60 variables: 2.5x slower than Clarabel, ~40
+        // iterations a QP; on the cart-pole at Np = 50 it was 4.6x faster,
+        // so the limit is a compromise).
+        if self.nvar > ACTIVE_SET_MAX_VARIABLES {
+            return false;
+        }
         if !(self
             .qp
             .h
@@ -1350,12 +1363,36 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
         let cap = 3 * self.nvar + 10;
-        if !self
+        let pinned = self.start_w.len();
+        // Warm start: the rows of the last solution that are active here too
+        // (an input left on its bound, a state row on its limit).
+        let m = self.qp.m;
+        for &r in &self.last_w {
+            if self.start_w.len() == self.nvar || self.start_w.contains(&r) {
+                continue;
+            }
+            let ax: f64 = (0..self.nvar)
+                .map(|c| self.qp.a[c * m + r] * self.start_x[c])
+                .sum();
+            if (self.qp.b[r] - ax).abs() <= 1e-12 * (1.0 + self.qp.b[r].abs()) {
+                self.start_w.push(r);
+            }
+        }
+        let mut solved = self
             .active
-            .solve(&self.qp, &self.start_x, &self.start_w, cap)
-        {
+            .solve(&self.qp, &self.start_x, &self.start_w, cap);
+        if !solved && self.start_w.len() > pinned {
+            // The warm rows may be dependent: once more without them.
+            self.start_w.truncate(pinned);
+            solved = self
+                .active
+                .solve(&self.qp, &self.start_x, &self.start_w, cap);
+        }
+        self.last_w.clear();
+        if !solved {
             return false;
         }
+        self.last_w.extend_from_slice(self.active.working_set());
         self.solver.x.copy_from_slice(&self.active.x);
         self.solver.z.copy_from_slice(&self.active.z);
         true
@@ -1436,6 +1473,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             .fold(0.0, f64::max)
     }
 }
+
+/// The largest condensed QP the active-set method is tried on.
+const ACTIVE_SET_MAX_VARIABLES: usize = 32;
 
 /// The input-dependent part of a stage's second-order model.
 pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
