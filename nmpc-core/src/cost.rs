@@ -59,6 +59,23 @@ pub trait Cost<const NX: usize, const NU: usize> {
     ) {
     }
 
+    /// Term `index` of the max part alone, the same number as
+    /// `max_terms(..)[index]`. The Hessian model needs the curvature of only
+    /// each stage's largest term, on second-order dual numbers; a cost that
+    /// can compute one term on its own saves evaluating all the others
+    /// there. `None` (the default) makes the solver evaluate all terms.
+    fn max_term<D: Number>(
+        &self,
+        _stage: usize,
+        _t: f64,
+        _x: &SVector<D, NX>,
+        _u: &SVector<D, NU>,
+        _weights: &Self::Weights,
+        _index: usize,
+    ) -> Option<D> {
+        None
+    }
+
     /// The number of residuals of the least-squares form (see
     /// [`Cost::residuals`]); zero when the cost has none.
     fn residual_count(&self) -> usize {

@@ -549,8 +549,14 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
                 });
                 let u2 = u.map(Dual2SVec64::<NX>::from_re);
-                cost.max_terms(j, t, &x2, &u2, w, &mut self.h2);
-                if let Derivative(Some(ht)) = &self.h2[top].v2 {
+                let top_term = match cost.max_term(j, t, &x2, &u2, w, top) {
+                    Some(v) => v,
+                    None => {
+                        cost.max_terms(j, t, &x2, &u2, w, &mut self.h2);
+                        self.h2[top].clone()
+                    }
+                };
+                if let Derivative(Some(ht)) = &top_term.v2 {
                     for c in 0..NX {
                         for r in 0..NX {
                             h[c * k + r] += ht[(r, c)];

@@ -922,8 +922,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
                 // The curvature of the largest term (its gradient enters
                 // through the epigraph rows, not the objective).
-                cost.max_terms(j, t, &to_second_order(&x), &to_second_order(&u), w, h2buf);
-                if let Some(h) = &h2buf[top].v2.0 {
+                let (x2, u2) = (to_second_order(&x), to_second_order(&u));
+                let top_term = match cost.max_term(j, t, &x2, &u2, w, top) {
+                    Some(v) => v,
+                    None => {
+                        cost.max_terms(j, t, &x2, &u2, w, h2buf);
+                        h2buf[top].clone()
+                    }
+                };
+                if let Some(h) = &top_term.v2.0 {
                     for c2 in 0..nuf {
                         for c1 in 0..nuf {
                             self.hess[c2 * nuf + c1] += h[(c1, c2)];

@@ -5,7 +5,7 @@ use nmpc_core::{Cost, Number};
 
 use crate::ArmParams;
 use crate::error::{Error, invalid};
-use crate::geometry::{Obstacle, min_clearance, pair_clearances};
+use crate::geometry::{Obstacle, min_clearance, pair_clearance, pair_clearances};
 use crate::kinematics::end_effector;
 use crate::path::Path;
 
@@ -265,6 +265,30 @@ impl Cost<8, 4> for ArmCost {
             *v = self.obstacle_penalty(*v, weights.r);
         }
     }
+
+    fn max_term<D: Number>(
+        &self,
+        _stage: usize,
+        t: f64,
+        x: &SVector<D, 8>,
+        _u: &SVector<D, 4>,
+        weights: &CostWeights,
+        index: usize,
+    ) -> Option<D> {
+        if weights.r == 0.0 {
+            return Some(D::from(0.0));
+        }
+        let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
+        // Obstacle-major, as in `pair_clearances`.
+        let d = pair_clearance(
+            &self.params,
+            &q,
+            &self.obstacles[index / 4],
+            t,
+            index % 4 + 1,
+        );
+        Some(self.obstacle_penalty(d, weights.r))
+    }
 }
 
 #[cfg(test)]
@@ -304,6 +328,33 @@ mod tests {
 
     fn state(q: SVector<f64, 4>) -> SVector<f64, 8> {
         SVector::from_fn(|i, _| if i < 4 { q[i] } else { 0.0 })
+    }
+
+    #[test]
+    fn one_max_term_is_that_entry_of_all_terms_with_its_curvature() {
+        use num_dual::Dual2SVec64;
+        let cost = setup();
+        let w = CostWeights { q: 10.0, r: 1.3 };
+        let mut seed = 5;
+        for _ in 0..10 {
+            let q = random_q(&mut seed);
+            let x = SVector::<Dual2SVec64<8>, 8>::from_fn(|i, _| {
+                let v = if i < 4 { q[i] } else { 0.0 };
+                Dual2SVec64::<8>::from_re(v).derivative(i)
+            });
+            let u = SVector::<Dual2SVec64<8>, 4>::zeros();
+            let t = 3.0 * uniform(&mut seed);
+            let mut all = vec![Dual2SVec64::<8>::from_re(0.0); cost.max_term_count()];
+            cost.max_terms(2, t, &x, &u, &w, &mut all);
+            for (k, want) in all.iter().enumerate() {
+                let one = cost
+                    .max_term(2, t, &x, &u, &w, k)
+                    .expect("the arm computes one term");
+                assert_eq!(one.re, want.re);
+                assert_eq!(one.v1, want.v1);
+                assert_eq!(one.v2, want.v2);
+            }
+        }
     }
 
     #[test]

@@ -157,6 +157,20 @@ pub fn pair_clearances<D: Number>(
     }
 }
 
+/// One entry of [`pair_clearances`]: the clearance of link `link` (1..=4)
+/// from `obstacle` at time `t`, m.
+pub fn pair_clearance<D: Number>(
+    params: &ArmParams,
+    q: &SVector<D, 4>,
+    obstacle: &Obstacle,
+    t: f64,
+    link: usize,
+) -> D {
+    let segments = link_segments(params, q);
+    let c = obstacle.center_at(t).map(D::from);
+    sphere_clearance(&segments[link - 1], &c, obstacle.radius)
+}
+
 /// The clearance `Do` of the arm at joint angles `q` from the obstacles at
 /// time `t` (moving obstacles at their position then), with the closest link
 /// and obstacle; `None` without obstacles.
