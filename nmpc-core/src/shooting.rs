@@ -116,6 +116,8 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     direct_h2: Option<Box<dyn Any + Send>>,
     pred: Prediction<NX, NU>,
     shift_pending: bool,
+    /// Whether `xs` and `us` are the rollout of `u` (not of a trial).
+    xs_current: bool,
 }
 
 /// The merit function's parts at one point.
@@ -256,6 +258,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             direct_h2: None,
             pred: Prediction::new(np),
             shift_pending: false,
+            xs_current: false,
         }
     }
 
@@ -287,6 +290,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
     fn rollout<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>, trial: bool) -> bool {
+        // A trial's states replace the plan's until the trial is accepted.
+        self.xs_current = !trial;
         self.xs[0] = *x0;
         for i in 0..self.np {
             let off = self.block(i) * NU;
@@ -557,6 +562,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 self.u_prev.copy_from_slice(&self.u);
             }
             std::mem::swap(&mut self.u, &mut self.u_trial);
+            // The accepted trial's rollout is the plan's now.
+            self.xs_current = true;
             merit = m;
             let negligible = sqp::full_step_negligible(settings, alpha, phi0, phi);
             if sqp::after_step(&mut report, settings, negligible) {
@@ -592,7 +599,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         x0: &SVector<f64, NX>,
         mut report: Report,
     ) -> Report {
-        let finite = self.rollout(model, x0, false);
+        // The states of the plan are at hand unless a rejected trial
+        // overwrote them (or the first rollout failed).
+        let finite = (self.xs_current && report.status != Status::NonFiniteModel)
+            || self.rollout(model, x0, false);
         let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
