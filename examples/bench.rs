@@ -2,7 +2,8 @@
 //! (one JSON object per line) or as a table.
 //!
 //! Cases: the arm in the paper's configuration (Np 5, Nc 1) over the
-//! obstacles-near closed loop with full SQP and with real-time iteration; the
+//! obstacles-near closed loop with full SQP (the default settings), with two
+//! SQP iterations a step (exact Hessian) and with real-time iteration; the
 //! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
 //! at Np = 20 and 50. The long horizons run with single and with multiple
 //! shooting.
@@ -15,7 +16,9 @@ use std::time::Instant;
 use clap::Parser;
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
-use nmpc_core::{Bounds, Controller, Fixed, Formulation, IterationMode, Report, Settings};
+use nmpc_core::{
+    Bounds, Controller, Fixed, Formulation, HessianApproximation, IterationMode, Report, Settings,
+};
 use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
 use serde_json::json;
@@ -87,10 +90,19 @@ fn obstacles_near() -> Result<Scenario, Box<dyn std::error::Error>> {
     Ok(Scenario::load(file)?)
 }
 
-/// The paper's closed loop, 110 steps, fixed weights.
-fn arm_paper(mode: IterationMode, case: &str) -> Result<Row, Box<dyn std::error::Error>> {
+/// The paper's closed loop, 110 steps, fixed weights; `capped`: the
+/// real-time variant with the exact Hessian and two SQP iterations a step.
+fn arm_paper(
+    mode: IterationMode,
+    capped: bool,
+    case: &str,
+) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     scenario.controller.solver.mode = mode;
+    if capped {
+        scenario.controller.solver.hessian = HessianApproximation::Exact;
+        scenario.controller.solver.max_iterations = 2;
+    }
     let trace = run_scenario(&scenario, SchedulerKind::Fixed, |_, _| {})?;
     let summary = RunSummary::from_trace(&trace);
     // The trace keeps solve times in µs; rebuild reports for the statistics.
@@ -208,11 +220,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",
-            Box::new(|| arm_paper(IterationMode::Sqp, "arm_paper_sqp")),
+            Box::new(|| arm_paper(IterationMode::Sqp, false, "arm_paper_sqp")),
+        ),
+        (
+            "arm_paper_sqp_2it",
+            Box::new(|| arm_paper(IterationMode::Sqp, true, "arm_paper_sqp_2it")),
         ),
         (
             "arm_paper_rti",
-            Box::new(|| arm_paper(IterationMode::RealTimeIteration, "arm_paper_rti")),
+            Box::new(|| arm_paper(IterationMode::RealTimeIteration, false, "arm_paper_rti")),
         ),
         ("arm_np10_ss", Box::new(move || arm_long(10, 20, ss))),
         ("arm_np10_ms", Box::new(move || arm_long(10, 20, ms))),
@@ -227,7 +243,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     ];
     if !args.json {
         println!(
-            "{:<16} {:<17} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",
+            "{:<18} {:<17} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",
             "case",
             "formulation",
             "Np",
@@ -251,7 +267,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         } else {
             let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
             println!(
-                "{:<16} {:<17} {:>4} {:>4} {:>6} {:>14.0} {:>14.0} {:>9.2} {:>12.2} {:>10.1}",
+                "{:<18} {:<17} {:>4} {:>4} {:>6} {:>14.0} {:>14.0} {:>9.2} {:>12.2} {:>10.1}",
                 row.case,
                 v["formulation"].as_str().unwrap_or(""),
                 row.prediction_horizon,

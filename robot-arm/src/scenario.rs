@@ -86,7 +86,12 @@ pub struct SolverConfig {
     pub formulation: nmpc_core::Formulation,
 }
 
-/// The default relative objective tolerance of the arm's SQP.
+/// The default relative objective tolerance of the arm's SQP: a full step
+/// that gains less than 1e-8 of the merit ends the iteration. Measured on
+/// the four default closed loops: every RMS tracking error within 0.6 mm of
+/// the KKT test's alone, with 18-23 % fewer iterations; 1e-6 saves more
+/// (44 % on obstacles-near, fixed) but moves the fuzzy obstacle-on-path loop
+/// from 55.3 to 62.2 mm.
 const OBJECTIVE_TOLERANCE: f64 = 1e-8;
 
 impl Default for SolverConfig {
@@ -102,8 +107,8 @@ impl Default for SolverConfig {
             // The arm is redundant: its objective is flat along the
             // self-motion, where the KKT test alone keeps iterating on
             // inputs that no longer change the objective (measured on the
-            // obstacles-near loop: 10.2 iterations per step at 1e-6 with
-            // the KKT test alone).
+            // obstacles-near loop: 10.2 iterations per step with the KKT
+            // test alone, 7.8 with 1e-8; RMS tracking error 14.3 mm in both).
             objective_tolerance: OBJECTIVE_TOLERANCE,
             regularization: 1e-6,
             formulation: nmpc_core::Formulation::SingleShooting,
