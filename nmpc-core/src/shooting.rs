@@ -129,6 +129,16 @@ struct Merit {
     max_violation: f64,
 }
 
+impl Merit {
+    /// Not evaluated yet.
+    const NONE: Self = Self {
+        objective: f64::NAN,
+        g_violation: f64::NAN,
+        x_violation: f64::NAN,
+        max_violation: f64::NAN,
+    };
+}
+
 impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     pub fn new(
         settings: &Settings,
@@ -288,6 +298,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         stage_input.min(self.nc - 1)
     }
 
+    /// Writes the plan's stage inputs into `us` and `x0` into `xs[0]`, the
+    /// start of a rollout (the rest of `xs` is then stale).
+    fn set_plan_inputs(&mut self, x0: &SVector<f64, NX>) {
+        self.xs_current = false;
+        self.xs[0] = *x0;
+        for i in 0..self.np {
+            let off = self.block(i) * NU;
+            self.us[i] = SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU]);
+        }
+    }
+
     /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
     fn rollout<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>, trial: bool) -> bool {
         // A trial's states replace the plan's until the trial is accepted.
@@ -409,12 +430,19 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         } = Penalties::new(settings);
         let mut report = sqp::initial_report();
 
-        let start_merit = if self.rollout(model, x0, false) {
+        // The few-inputs path rolls the plan out inside its first dual pass
+        // (the real parts), so the start needs no separate rollout there.
+        let direct = self.nuf <= 8;
+        let start_merit = if direct {
+            self.set_plan_inputs(x0);
+            None
+        } else if self.rollout(model, x0, false) {
             Some(self.merit(cost, constraints, w, settings, state_bounds, t0, dt))
+                .filter(|m| m.objective.is_finite())
         } else {
             None
         };
-        let Some(mut merit) = start_merit.filter(|m| m.objective.is_finite()) else {
+        if !direct && start_merit.is_none() {
             report.status = Status::NonFiniteModel;
             return self.finish(
                 model,
@@ -428,7 +456,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 x0,
                 report,
             );
-        };
+        }
+        let mut merit = start_merit.unwrap_or(Merit::NONE);
 
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
@@ -487,6 +516,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             if !ok {
                 report.status = Status::NonFiniteModel;
                 break;
+            }
+            if iter == 0 && direct {
+                // The first pass left the plan's rollout in `xs`.
+                self.xs_current = true;
+                merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+                if !merit.objective.is_finite() {
+                    report.status = Status::NonFiniteModel;
+                    break;
+                }
             }
             // The QP's rows first: the BFGS update needs the new constraint
             // Jacobian with the old multipliers.
@@ -858,6 +896,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 if !xk.re.is_finite() {
                     return false;
                 }
+                // The real parts are the rollout (the same operations).
+                self.xs[j][k] = xk.re;
                 match &xk.eps.0 {
                     Some(e) => {
                         for c in 0..nuf {
