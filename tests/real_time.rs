@@ -43,7 +43,10 @@ fn two_exact_hessian_iterations_a_step_track_as_well_as_full_sqp() {
         s.controller.solver.hessian = HessianApproximation::Exact;
         s.controller.solver.max_iterations = 2;
     });
-    assert!(!capped.contact && capped.min_clearance_m > 0.0, "{capped:?}");
+    assert!(
+        !capped.contact && capped.min_clearance_m > 0.0,
+        "{capped:?}"
+    );
     // Measured: 13.0 mm against 14.3 mm; the bound is 15 mm.
     assert!(
         capped.rms_tracking_error_m <= 0.015 && full.rms_tracking_error_m <= 0.015,

@@ -8,7 +8,9 @@ pub use crate::qp::QpFailure;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Status {
-    /// The KKT residual fell below the tolerance.
+    /// The KKT residual fell below the tolerance, or (with a positive
+    /// `Settings::objective_tolerance`) a full step changed the merit by a
+    /// negligible amount.
     Converged,
     /// The iteration cap was reached first.
     MaxIterations,

@@ -101,7 +101,7 @@ pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, negligi
 }
 
 /// Records an accepted step; true when the iteration should stop here
-/// (`negligible`: the step promised a negligible decrease).
+/// (`negligible`: the objective test of [`full_step_negligible`] holds).
 pub(crate) fn after_step(report: &mut Report, settings: &Settings, negligible: bool) -> bool {
     report.fallback = false;
     if report.kkt_residual <= settings.kkt_tolerance || negligible {
