@@ -114,7 +114,7 @@ impl ActiveSet {
                     for (t, &r) in self.work.iter().enumerate() {
                         self.z[r] = lam[t].max(0.0);
                     }
-                    return true;
+                    return self.verify(qp);
                 }
                 let r = self.work.remove(t_min);
                 self.in_work[r] = false;
@@ -154,6 +154,42 @@ impl ActiveSet {
             }
         }
         false
+    }
+
+    /// Checks the answer afresh against every row (rounding accumulates
+    /// over the steps): primal feasibility, stationarity of the Lagrangian
+    /// and complementarity, each to a tolerance relative to the data.
+    fn verify(&mut self, qp: &DenseQp) -> bool {
+        let (n, m) = (self.n, self.m);
+        mul_rows(qp, &self.x, &mut self.ax);
+        for r in 0..m {
+            let slack = qp.b[r] - self.ax[r];
+            let tol = 1e-9 * (1.0 + qp.b[r].abs() + self.ax[r].abs());
+            // (NaN fails both tests.)
+            let feasible = slack >= -tol;
+            if !feasible || self.z[r] * slack.max(0.0) > tol * (1.0 + self.z[r]) {
+                return false;
+            }
+        }
+        for i in 0..n {
+            // Each component against the size of its own terms.
+            let (mut g, mut size) = (qp.q[i], 1.0 + qp.q[i].abs());
+            for j in 0..n {
+                let v = qp.h[j * n + i] * self.x[j];
+                g += v;
+                size += v.abs();
+            }
+            for r in 0..m {
+                let v = qp.a[i * m + r] * self.z[r];
+                g += v;
+                size += v.abs();
+            }
+            let stationary = g.abs() <= 1e-9 * size;
+            if !stationary {
+                return false;
+            }
+        }
+        true
     }
 
     /// The working set at the end of the last solve (its active rows).

@@ -553,7 +553,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     Some(v) => v,
                     None => {
                         cost.max_terms(j, t, &x2, &u2, w, &mut self.h2);
-                        self.h2[top].clone()
+                        self.h2[top]
                     }
                 };
                 if let Derivative(Some(ht)) = &top_term.v2 {

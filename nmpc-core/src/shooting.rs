@@ -977,7 +977,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     Some(v) => v,
                     None => {
                         cost.max_terms(j, t, &x2, &u2, w, h2buf);
-                        h2buf[top].clone()
+                        h2buf[top]
                     }
                 };
                 if let Some(h) = &top_term.v2.0 {
