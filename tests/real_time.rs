@@ -25,15 +25,38 @@ fn real_time_iteration_is_stable_and_near_full_sqp() {
     let rti = run(|s| s.controller.solver.mode = IterationMode::RealTimeIteration);
     assert_eq!(rti.steps, 110);
     assert!(!rti.contact && rti.min_clearance_m > 0.0, "{rti:?}");
-    // Measured: 19.4 mm against 14.3 mm (+35 %). The issue's target of
-    // +20 % is not met; this guards the measured quality with a margin.
+    // Measured: 17.3 mm against 14.3 mm (+21 %; the issue asks for at most
+    // +20 %); this guards the measured quality with a margin.
     assert!(
-        rti.rms_tracking_error_m <= 1.5 * full.rms_tracking_error_m,
+        rti.rms_tracking_error_m <= 1.3 * full.rms_tracking_error_m,
         "RTI RMS {} m, SQP RMS {} m",
         rti.rms_tracking_error_m,
         full.rms_tracking_error_m
     );
     assert!(rti.max_tracking_error_m < 0.2, "{rti:?}");
+}
+
+#[test]
+fn real_time_iteration_touches_no_obstacle_on_the_shipped_scenarios() {
+    for name in [
+        "obstacles-near-path",
+        "obstacle-on-path",
+        "moving-obstacle",
+        "circle",
+    ] {
+        for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
+            let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml"));
+            let mut scenario = Scenario::load(file).expect("the shipped scenario loads");
+            scenario.controller.solver.mode = IterationMode::RealTimeIteration;
+            let trace = run_scenario(&scenario, kind, |_, _| {}).expect("the loop runs");
+            let s = RunSummary::from_trace(&trace);
+            // Measured: at least 9 mm (obstacle-on-path, fuzzy weights).
+            assert!(
+                !s.contact && s.min_clearance_m > 0.0,
+                "{name} / {kind}: {s:?}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -791,7 +791,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     accepted = Some(phi);
                     break;
                 }
-                alpha *= 0.5;
+                alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
             }
             let Some(phi) = accepted else {
                 // A step that promises next to nothing may fail the line search

@@ -579,6 +579,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     let hi = input_bounds.upper()[k % NU];
                     self.u_trial[k] = (self.u[k] + alpha * self.solver.x[k]).clamp(lo, hi);
                 }
+                let mut next = 0.5 * alpha;
                 if self.rollout(model, x0, true) {
                     let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
@@ -586,8 +587,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                         accepted = Some((m, phi));
                         break;
                     }
+                    next = sqp::next_step(settings, alpha, phi0, phi, slope);
                 }
-                alpha *= 0.5;
+                alpha = next;
             }
             let Some((m, phi)) = accepted else {
                 // A step that promises next to nothing may fail the line search

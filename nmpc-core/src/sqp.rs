@@ -74,6 +74,32 @@ pub(crate) fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slop
             || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
 }
 
+/// The next line-search step after `alpha` was refused with merit `phi`.
+/// SQP halves (robust on the kinks of the L1 merit, where an interpolant
+/// shrinks the steps too far: with it, the soft disc-projection test of
+/// `tests/box.rs` stops at its 50-iteration cap). Real-time iteration takes only one step per
+/// sample, so it picks the minimiser of the quadratic through `phi0`, the
+/// slope and `phi` (Nocedal & Wright, section 3.5), kept within
+/// `[0.1, 0.5] * alpha`: measured on the arm's eight shipped loops, the RMS
+/// tracking error falls in six (obstacles-near, fixed weights: 17.3 mm
+/// against 19.4 mm with halving), rises by at most 4 % in two.
+pub(crate) fn next_step(settings: &Settings, alpha: f64, phi0: f64, phi: f64, slope: f64) -> f64 {
+    let half = 0.5 * alpha;
+    if settings.mode != IterationMode::RealTimeIteration || !phi.is_finite() {
+        return half;
+    }
+    let curvature = phi - phi0 - slope * alpha;
+    if !(curvature > 0.0 && slope < 0.0) {
+        return half;
+    }
+    let t = -slope * alpha * alpha / (2.0 * curvature);
+    if t.is_finite() {
+        t.clamp(0.1 * alpha, half)
+    } else {
+        half
+    }
+}
+
 /// Whether a decrease of the merit from `phi0` by `decrease` is negligible
 /// under the objective tolerance (relative to `max(1, |phi0|)`).
 pub(crate) fn decrease_negligible(settings: &Settings, phi0: f64, decrease: f64) -> bool {
