@@ -1,6 +1,8 @@
 //! A controller step allocates nothing once the controller is built and has
 //! taken its first step (which sizes the solver's typed scratch), counted by
-//! a global allocator that tallies every allocation made during the steps.
+//! a global allocator that tallies every allocation the stepping thread makes
+//! during the steps (the test harness's own threads are not the
+//! controller's; counting them made the test flaky under load).
 //!
 //! One exception is outside this workspace: Clarabel 0.11 rebuilds the
 //! nested maps of its internal solve timers at every QP solve (about nine
@@ -11,24 +13,28 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nmpc_core::Formulation;
 use robot_arm::{Scenario, SchedulerKind, build_controller};
 
 struct Counting;
 
-static COUNTING: AtomicBool = AtomicBool::new(false);
 static OURS: AtomicUsize = AtomicUsize::new(0);
 static CLARABEL_TIMERS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
+    // Set on the stepping thread while the steps run.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
     // Set while the allocator itself captures a backtrace (which allocates).
     static INSIDE: Cell<bool> = const { Cell::new(false) };
 }
 
 fn record() {
-    if !COUNTING.load(Ordering::Relaxed) || INSIDE.with(|c| c.replace(true)) {
+    // `try_with`: a thread being torn down may allocate after its locals are gone.
+    if !COUNTING.try_with(Cell::get).unwrap_or(false)
+        || INSIDE.try_with(|c| c.replace(true)).unwrap_or(true)
+    {
         return;
     }
     let trace = std::backtrace::Backtrace::force_capture().to_string();
@@ -78,12 +84,12 @@ fn check(scenario: &Scenario, x0: &nmpc_core::nalgebra::SVector<f64, 8>, what: &
         let mut controller = build_controller(scenario, kind).expect("controller");
         let _ = controller.step(0.0, x0).expect("first step");
         let mut qp_iterations = 0;
-        COUNTING.store(true, Ordering::Relaxed);
+        COUNTING.with(|c| c.set(true));
         for k in 1..=5 {
             let step = controller.step(0.5 * k as f64, x0).expect("step");
             qp_iterations += step.report.qp_iterations;
         }
-        COUNTING.store(false, Ordering::Relaxed);
+        COUNTING.with(|c| c.set(false));
         let ours = OURS.swap(0, Ordering::Relaxed);
         let timers = CLARABEL_TIMERS.swap(0, Ordering::Relaxed);
         eprintln!(

@@ -98,18 +98,21 @@ where
     F: Fn(&SVector<D, NX>, &SVector<D, NU>) -> SVector<D, NX>,
 {
     let n = substeps.max(1);
-    let hf = duration / n as f64;
-    let h = D::from(hf);
-    let half = D::from(0.5 * hf);
-    let sixth = D::from(hf / 6.0);
-    let two = D::from(2.0);
+    let h = duration / n as f64;
+    // Scaled by plain f64 (`D: Mul<f64>`): on dual numbers that skips a
+    // dual-by-dual product per element and stage.
+    let axpy = |x: &SVector<D, NX>, k: &SVector<D, NX>, a: f64| {
+        SVector::<D, NX>::from_fn(|i, _| x[i] + k[i] * a)
+    };
     let mut state = *x;
     for _ in 0..n {
         let k1 = f(&state, u);
-        let k2 = f(&(state + k1 * half), u);
-        let k3 = f(&(state + k2 * half), u);
-        let k4 = f(&(state + k3 * h), u);
-        state += (k1 + k2 * two + k3 * two + k4) * sixth;
+        let k2 = f(&axpy(&state, &k1, 0.5 * h), u);
+        let k3 = f(&axpy(&state, &k2, 0.5 * h), u);
+        let k4 = f(&axpy(&state, &k3, h), u);
+        for i in 0..NX {
+            state[i] += (k1[i] + (k2[i] + k3[i]) * 2.0 + k4[i]) * (h / 6.0);
+        }
     }
     state
 }
