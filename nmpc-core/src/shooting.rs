@@ -109,6 +109,8 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     start_w: Vec<usize>,
     /// The rows active at the last QP solution (a warm working set).
     last_w: Vec<usize>,
+    /// QPs left to Clarabel after the active-set method failed.
+    active_pause: usize,
     /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
     direct_g: Option<Box<dyn Any + Send>>,
     direct_r: Option<Box<dyn Any + Send>>,
@@ -262,6 +264,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             start_x: vec![0.0; nvar],
             start_w: Vec::with_capacity(nvar),
             last_w: Vec::with_capacity(nvar),
+            active_pause: 0,
             direct_g: None,
             direct_r: None,
             direct_h: None,
@@ -1376,6 +1379,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         if self.nvar > ACTIVE_SET_MAX_VARIABLES {
             return false;
         }
+        if self.active_pause > 0 {
+            // It failed recently on this problem: Clarabel's turn for a while.
+            self.active_pause -= 1;
+            return false;
+        }
         if !(self
             .qp
             .h
@@ -1449,6 +1457,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
         self.last_w.clear();
         if !solved {
+            self.active_pause = ACTIVE_SET_PAUSE;
             return false;
         }
         self.last_w.extend_from_slice(self.active.working_set());
@@ -1534,7 +1543,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 }
 
 /// The largest condensed QP the active-set method is tried on.
-const ACTIVE_SET_MAX_VARIABLES: usize = 32;
+const ACTIVE_SET_MAX_VARIABLES: usize = 64;
+
+/// After a failure of the active-set method (usually its iteration cap on a
+/// QP whose step reaches many bounds), the next QPs go to Clarabel directly:
+/// such QPs come in runs, and each failure costs a full set of iterations.
+const ACTIVE_SET_PAUSE: usize = 16;
 
 /// The input-dependent part of a stage's second-order model.
 pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
