@@ -1457,7 +1457,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
         self.last_w.clear();
         if !solved {
-            self.active_pause = ACTIVE_SET_PAUSE;
+            if self.nvar > ACTIVE_SET_NO_PAUSE_VARIABLES {
+                self.active_pause = ACTIVE_SET_PAUSE;
+            }
             return false;
         }
         self.last_w.extend_from_slice(self.active.working_set());
@@ -1545,10 +1547,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 /// The largest condensed QP the active-set method is tried on.
 const ACTIVE_SET_MAX_VARIABLES: usize = 64;
 
-/// After a failure of the active-set method (usually its iteration cap on a
-/// QP whose step reaches many bounds), the next QPs go to Clarabel directly:
+/// After a failure of the active-set method on a QP of more than
+/// [`ACTIVE_SET_NO_PAUSE_VARIABLES`] variables (usually its iteration cap on
+/// a step that reaches many bounds), the next QPs go to Clarabel directly:
 /// such QPs come in runs, and each failure costs a full set of iterations.
 const ACTIVE_SET_PAUSE: usize = 16;
+
+/// Up to this size a failure costs less than an interior-point solve, and
+/// the next QP is the active-set method's again (measured on the paper's arm,
+/// 14 variables: pausing raised the two-iteration setting's p95 from 0.3 to
+/// 0.9 ms).
+const ACTIVE_SET_NO_PAUSE_VARIABLES: usize = 32;
 
 /// The input-dependent part of a stage's second-order model.
 pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
