@@ -10,8 +10,10 @@
 //! usually needs one to three small dense solves. It is only used from a
 //! feasible start with a linearly independent working set; whenever it
 //! cannot finish (an infeasible start, a singular system, its iteration
-//! cap), the caller falls back to Clarabel. Its answer is a KKT point of the
-//! convex QP, hence its solution, whatever path it took.
+//! cap, an answer that fails the final check), the caller falls back to
+//! Clarabel. Its answer is checked afresh against every row (feasibility,
+//! stationarity, complementarity): a KKT point of the convex QP, hence its
+//! solution, whatever path it took.
 
 use crate::qp::DenseQp;
 
