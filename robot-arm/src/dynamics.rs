@@ -69,32 +69,84 @@ fn trig<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Trig<D> {
     }
 }
 
-fn mass_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Matrix4<D> {
+/// The pitch block of `M` (rows and columns of joints 2..4) as
+/// `A + c3 P3 + c34 P34 + c4 P4` (spec section 2): the constant part
+/// `A = [[a22, a23, a24], [a23, a23, a24], [a24, a24, a24]]` and the
+/// constant patterns
+/// `P3 = b3 [[1, 1/2, 0], [1/2, 0, 0], [0, 0, 0]]`,
+/// `P34 = b34 [[1, 1/2, 1/2], [1/2, 0, 0], [1/2, 0, 0]]`,
+/// `P4 = b4 [[1, 1, 1/2], [1, 1, 1/2], [1/2, 1/2, 0]]`.
+struct Pitch {
+    a22: f64,
+    a23: f64,
+    a24: f64,
+    b3: f64,
+    b34: f64,
+    b4: f64,
+}
+
+impl Pitch {
+    fn new(params: &ArmParams) -> Self {
+        let [_, l2, l3, l4] = params.link_lengths;
+        let [_, m2, m3, m4] = params.link_masses;
+        Self {
+            a22: m2 * l2 * l2 / 3.0
+                + m3 * (l2 * l2 + l3 * l3 / 3.0)
+                + m4 * (l2 * l2 + l3 * l3 + l4 * l4 / 3.0),
+            a23: m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0),
+            a24: m4 * l4 * l4 / 3.0,
+            b3: m3 * l2 * l3 + 2.0 * m4 * l2 * l3,
+            b34: m4 * l2 * l4,
+            b4: m4 * l3 * l4,
+        }
+    }
+
+    /// The block's upper triangle `[m22, m23, m24, m33, m34, m44]`.
+    fn block<D: Number>(&self, t: &Trig<D>) -> [D; 6] {
+        let (c3, c34, c4) = (t.c3, t.c34, t.c4);
+        [
+            c3 * self.b3 + c34 * self.b34 + c4 * self.b4 + self.a22,
+            c3 * (self.b3 / 2.0) + c34 * (self.b34 / 2.0) + c4 * self.b4 + self.a23,
+            c34 * (self.b34 / 2.0) + c4 * (self.b4 / 2.0) + self.a24,
+            c4 * self.b4 + self.a23,
+            c4 * (self.b4 / 2.0) + self.a24,
+            D::from(self.a24),
+        ]
+    }
+}
+
+/// The yaw inertia `M11 = J1 + sum_i m_i (r_i^2 + r_i l_i cos phi_i +
+/// l_i^2 cos^2 phi_i / 3)` and its partials along q2, q3, q4 (`phi_i`
+/// depends on q2..q_i, `r_i` on q2..q_{i-1}).
+fn yaw_inertia<D: Number>(params: &ArmParams, t: &Trig<D>) -> (D, [D; 3]) {
     let [_, l2, l3, l4] = params.link_lengths;
     let [_, m2, m3, m4] = params.link_masses;
-    let l = [l2, l3, l4];
-    let m = [m2, m3, m4];
+    let (l, m) = ([l2, l3, l4], [m2, m3, m4]);
     let mut m11 = D::from(params.base_inertia);
+    let mut dm11 = [zero::<D>(); 3];
     for i in 0..3 {
-        let (r, c) = (t.r[i], t.c[i]);
-        m11 += (r * r + r * c * l[i] + c * c * (l[i] * l[i] / 3.0)) * m[i];
+        let (r, c, s, li) = (t.r[i], t.c[i], t.s[i], l[i]);
+        m11 += (r * r + r * c * li + c * c * (li * li / 3.0)) * m[i];
+        // d/dq_k of the rod's term: r and cos(phi_i) both move.
+        let d_r = r * 2.0 + c * li; // coefficient of dr
+        let d_c = r * li + c * (2.0 * li * li / 3.0); // coefficient of dc
+        for (k, dm) in dm11.iter_mut().enumerate() {
+            let mut term = zero::<D>();
+            if k < i {
+                term += d_r * t.dr[i][k];
+            }
+            if k <= i {
+                term -= d_c * s;
+            }
+            *dm += term * m[i];
+        }
     }
-    let m22 = D::from(
-        m2 * l2 * l2 / 3.0
-            + m3 * (l2 * l2 + l3 * l3 / 3.0)
-            + m4 * (l2 * l2 + l3 * l3 + l4 * l4 / 3.0),
-    ) + t.c3 * (m3 * l2 * l3 + 2.0 * m4 * l2 * l3)
-        + t.c34 * (m4 * l2 * l4)
-        + t.c4 * (m4 * l3 * l4);
-    let m23 = D::from(m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0))
-        + t.c3 * (m3 * l2 * l3 / 2.0 + m4 * l2 * l3)
-        + t.c34 * (m4 * l2 * l4 / 2.0)
-        + t.c4 * (m4 * l3 * l4);
-    let m24 =
-        D::from(m4 * l4 * l4 / 3.0) + t.c34 * (m4 * l2 * l4 / 2.0) + t.c4 * (m4 * l3 * l4 / 2.0);
-    let m33 = D::from(m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0)) + t.c4 * (m4 * l3 * l4);
-    let m34 = D::from(m4 * l4 * l4 / 3.0) + t.c4 * (m4 * l3 * l4 / 2.0);
-    let m44 = D::from(m4 * l4 * l4 / 3.0);
+    (m11, dm11)
+}
+
+fn mass_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Matrix4<D> {
+    let (m11, _) = yaw_inertia(params, t);
+    let [m22, m23, m24, m33, m34, m44] = Pitch::new(params).block(t);
     let z = zero::<D>();
     Matrix4::new(
         m11, z, z, z, //
@@ -118,24 +170,11 @@ pub fn mass_matrix_partials<D: Number>(
 ) -> (Matrix4<D>, [Matrix4<D>; 4]) {
     let t = trig(params, q);
     let mass = mass_from_trig(params, &t);
-    let [_, l2, l3, l4] = params.link_lengths;
-    let [_, m2, m3, m4] = params.link_masses;
-    let l = [l2, l3, l4];
-    let m = [m2, m3, m4];
+    let Pitch { b3, b34, b4, .. } = Pitch::new(params);
     let mut d = [Matrix4::<D>::zeros(); 4];
-    // M11 = J1 + sum_i m_i (r_i^2 + r_i l_i cos phi_i + l_i^2 cos^2 phi_i / 3);
-    // phi_i depends on q2..q_i, r_i on q2..q_{i-1}.
-    for k in 0..3 {
-        let mut dm11 = zero::<D>();
-        for i in 0..3 {
-            let (r, c, s) = (t.r[i], t.c[i], t.s[i]);
-            let dr = t.dr[i][k];
-            let dc = if k <= i { -s } else { zero::<D>() };
-            dm11 +=
-                (r * dr * 2.0 + dr * c * l[i] + r * dc * l[i] + c * dc * (2.0 * l[i] * l[i] / 3.0))
-                    * m[i];
-        }
-        d[k + 1][(0, 0)] = dm11;
+    let (_, dm11) = yaw_inertia(params, &t);
+    for (k, v) in dm11.into_iter().enumerate() {
+        d[k + 1][(0, 0)] = v;
     }
     let set_sym = |mat: &mut Matrix4<D>, i: usize, j: usize, v: D| {
         mat[(i, j)] = v;
@@ -143,51 +182,33 @@ pub fn mass_matrix_partials<D: Number>(
     };
     // d/dq3: c3 -> -s3, c34 -> -s34.
     let d3 = &mut d[2];
-    set_sym(
-        d3,
-        1,
-        1,
-        -(t.s3 * (m3 * l2 * l3 + 2.0 * m4 * l2 * l3) + t.s34 * (m4 * l2 * l4)),
-    );
-    set_sym(
-        d3,
-        1,
-        2,
-        -(t.s3 * (m3 * l2 * l3 / 2.0 + m4 * l2 * l3) + t.s34 * (m4 * l2 * l4 / 2.0)),
-    );
-    set_sym(d3, 1, 3, -(t.s34 * (m4 * l2 * l4 / 2.0)));
+    set_sym(d3, 1, 1, -(t.s3 * b3 + t.s34 * b34));
+    set_sym(d3, 1, 2, -(t.s3 * (b3 / 2.0) + t.s34 * (b34 / 2.0)));
+    set_sym(d3, 1, 3, -(t.s34 * (b34 / 2.0)));
     // d/dq4: c34 -> -s34, c4 -> -s4.
     let d4 = &mut d[3];
-    set_sym(d4, 1, 1, -(t.s34 * (m4 * l2 * l4) + t.s4 * (m4 * l3 * l4)));
-    set_sym(
-        d4,
-        1,
-        2,
-        -(t.s34 * (m4 * l2 * l4 / 2.0) + t.s4 * (m4 * l3 * l4)),
-    );
-    set_sym(
-        d4,
-        1,
-        3,
-        -(t.s34 * (m4 * l2 * l4 / 2.0) + t.s4 * (m4 * l3 * l4 / 2.0)),
-    );
-    set_sym(d4, 2, 2, -(t.s4 * (m4 * l3 * l4)));
-    set_sym(d4, 2, 3, -(t.s4 * (m4 * l3 * l4 / 2.0)));
+    set_sym(d4, 1, 1, -(t.s34 * b34 + t.s4 * b4));
+    set_sym(d4, 1, 2, -(t.s34 * (b34 / 2.0) + t.s4 * b4));
+    set_sym(d4, 1, 3, -(t.s34 * (b34 / 2.0) + t.s4 * (b4 / 2.0)));
+    set_sym(d4, 2, 2, -(t.s4 * b4));
+    set_sym(d4, 2, 3, -(t.s4 * (b4 / 2.0)));
     (mass, d)
+}
+
+/// `G` from the absolute pitch angles' cosines.
+fn gravity_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Vector4<D> {
+    let [_, l2, l3, l4] = params.link_lengths;
+    let [_, m2, m3, m4] = params.link_masses;
+    let g = params.gravity;
+    let g4 = t.c[2] * (g * m4 * l4 / 2.0);
+    let g3 = t.c[1] * (g * (m3 * l3 / 2.0 + m4 * l3)) + g4;
+    let g2 = t.c[0] * (g * (m2 * l2 / 2.0 + m3 * l2 + m4 * l2)) + g3;
+    Vector4::new(zero(), g2, g3, g4)
 }
 
 /// The gravity torques `G(q) = dV/dq` of spec section 2, N m.
 pub fn gravity<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Vector4<D> {
-    let [_, l2, l3, l4] = params.link_lengths;
-    let [_, m2, m3, m4] = params.link_masses;
-    let g = params.gravity;
-    let c2 = q[1].cos();
-    let c23 = (q[1] + q[2]).cos();
-    let c234 = (q[1] + q[2] + q[3]).cos();
-    let g4 = c234 * (g * m4 * l4 / 2.0);
-    let g3 = c23 * (g * (m3 * l3 / 2.0 + m4 * l3)) + g4;
-    let g2 = c2 * (g * (m2 * l2 / 2.0 + m3 * l2 + m4 * l2)) + g3;
-    Vector4::new(zero(), g2, g3, g4)
+    gravity_from_trig(params, &trig(params, q))
 }
 
 /// The potential energy `V = sum_i m_i g z_ci` of links 2-4 (J; the column's
@@ -377,45 +398,14 @@ impl ArmDynamics {
         v: &Vector4<D>,
     ) -> Vector4<D> {
         let p = &self.params;
-        let [_, l2, l3, l4] = p.link_lengths;
-        let [_, m2, m3, m4] = p.link_masses;
         let t = trig(p, q);
-        let (l, m) = ([l2, l3, l4], [m2, m3, m4]);
+        let (m11, dm11) = yaw_inertia(p, &t);
+        let pitch = Pitch::new(p);
+        let Pitch { b3, b34, b4, .. } = pitch;
 
-        // Yaw inertia M11(q2, q3, q4) and its partials along q2, q3, q4.
-        let mut m11 = D::from(p.base_inertia);
-        let mut dm11 = [zero::<D>(); 3];
-        for i in 0..3 {
-            let (r, c, s) = (t.r[i], t.c[i], t.s[i]);
-            let li = l[i];
-            m11 += (r * r + r * c * li + c * c * (li * li / 3.0)) * m[i];
-            // d/dq_k of the rod's term: r and cos(phi_i) both move.
-            let d_r = r * 2.0 + c * li; // coefficient of dr
-            let d_c = r * li + c * (2.0 * li * li / 3.0); // coefficient of dc
-            for (k, dm) in dm11.iter_mut().enumerate() {
-                let mut term = zero::<D>();
-                if k < i {
-                    term += d_r * t.dr[i][k];
-                }
-                if k <= i {
-                    term -= d_c * s;
-                }
-                *dm += term * m[i];
-            }
-        }
-
-        // Pitch block B = A + c3 P3 + c34 P34 + c4 P4 over joints 2..4.
-        let b3 = m3 * l2 * l3 + 2.0 * m4 * l2 * l3;
-        let b34 = m4 * l2 * l4;
-        let b4 = m4 * l3 * l4;
-        let a22 = m2 * l2 * l2 / 3.0
-            + m3 * (l2 * l2 + l3 * l3 / 3.0)
-            + m4 * (l2 * l2 + l3 * l3 + l4 * l4 / 3.0);
-        let a23 = m3 * l3 * l3 / 3.0 + m4 * (l3 * l3 + l4 * l4 / 3.0);
-        let a24 = m4 * l4 * l4 / 3.0;
-        let (a33, a34, a44) = (a23, a24, a24);
+        // C from the pitch block's constant patterns: with w = (q2', q3', q4'),
+        // dM_b/dt w and w' dM_b/dq w need only P3 w, P34 w, P4 w.
         let w = [qd[1], qd[2], qd[3]];
-        // P w for the three constant patterns.
         let p3w = [
             w[0] * b3 + w[1] * (b3 / 2.0),
             w[0] * (b3 / 2.0),
@@ -450,13 +440,7 @@ impl ArmDynamics {
             bdot_w[1] - half_quad[1] - dm11[1] * qd1_sq_half,
             bdot_w[2] - half_quad[2] - dm11[2] * qd1_sq_half,
         ];
-
-        // Gravity (spec section 2) from the same cosines.
-        let g = p.gravity;
-        let g4 = t.c[2] * (g * m4 * l4 / 2.0);
-        let g3 = t.c[1] * (g * (m3 * l3 / 2.0 + m4 * l3)) + g4;
-        let g2 = t.c[0] * (g * (m2 * l2 / 2.0 + m3 * l2 + m4 * l2)) + g3;
-        let gravity = [zero::<D>(), g2, g3, g4];
+        let gravity = gravity_from_trig(p, &t);
 
         let f = friction(p, qd, self.friction);
         let jr = p.reflected_inertia();
@@ -467,13 +451,8 @@ impl ArmDynamics {
 
         // (diag(Jr) + M) q'' = rhs: the yaw row alone, then the pitch block.
         let qdd1 = rhs[0] / (m11 + jr[0]);
-        let (c3, c34, c4) = (t.c3, t.c34, t.c4);
-        let s00 = c3 * b3 + c34 * b34 + c4 * b4 + (a22 + jr[1]);
-        let s01 = c3 * (b3 / 2.0) + c34 * (b34 / 2.0) + c4 * b4 + a23;
-        let s02 = c34 * (b34 / 2.0) + c4 * (b4 / 2.0) + a24;
-        let s11 = c4 * b4 + (a33 + jr[2]);
-        let s12 = c4 * (b4 / 2.0) + a34;
-        let s22 = D::from(a44 + jr[3]);
+        let [m22, s01, s02, m33, s12, m44] = pitch.block(&t);
+        let (s00, s11, s22) = (m22 + jr[1], m33 + jr[2], m44 + jr[3]);
         // LDL^T of the symmetric positive definite 3x3 block.
         let d0 = s00;
         let (l10, l20) = (s01 / d0, s02 / d0);
