@@ -34,8 +34,6 @@ pub(crate) struct ActiveSet {
     /// The saddle-point system `[H A_W'; A_W 0]`, row-major, and its right side.
     kkt: Vec<f64>,
     rhs: Vec<f64>,
-    /// Solves of the last call.
-    pub iterations: usize,
 }
 
 impl ActiveSet {
@@ -51,7 +49,6 @@ impl ActiveSet {
             ap: vec![0.0; m],
             kkt: vec![0.0; 4 * n * n],
             rhs: vec![0.0; 2 * n],
-            iterations: 0,
         }
     }
 
@@ -66,7 +63,6 @@ impl ActiveSet {
     pub fn solve(&mut self, qp: &DenseQp, x0: &[f64], w0: &[usize], max_iterations: usize) -> bool {
         let (n, m) = (self.n, self.m);
         debug_assert_eq!((qp.n, qp.m), (n, m));
-        self.iterations = 0;
         self.x.copy_from_slice(x0);
         self.in_work.fill(false);
         self.work.clear();
@@ -87,8 +83,7 @@ impl ActiveSet {
         // The row just dropped: theory says the next step leaves it
         // (a'p < 0); rounding must not let it block that step at once.
         let mut dropped = None;
-        while self.iterations < max_iterations {
-            self.iterations += 1;
+        for _ in 0..max_iterations {
             let k = self.assemble(qp);
             if !lu_solve(&mut self.kkt[..k * k], &mut self.rhs[..k], k) {
                 return false;

@@ -314,8 +314,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
     fn rollout<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>, trial: bool) -> bool {
-        // A trial's states replace the plan's until the trial is accepted.
-        self.xs_current = !trial;
+        // A trial's states replace the plan's until the trial is accepted; a
+        // rollout that fails leaves no plan's states either.
+        self.xs_current = false;
         self.xs[0] = *x0;
         for i in 0..self.np {
             let off = self.block(i) * NU;
@@ -327,6 +328,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 return false;
             }
         }
+        self.xs_current = !trial;
         true
     }
 
@@ -436,31 +438,29 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // The few-inputs path rolls the plan out inside its first dual pass
         // (the real parts), so the start needs no separate rollout there.
         let direct = self.nuf <= 8;
-        let start_merit = if direct {
+        let mut merit = Merit::NONE;
+        if direct {
             self.set_plan_inputs(x0);
-            None
-        } else if self.rollout(model, x0, false) {
-            Some(self.merit(cost, constraints, w, settings, state_bounds, t0, dt))
-                .filter(|m| m.objective.is_finite())
         } else {
-            None
-        };
-        if !direct && start_merit.is_none() {
-            report.status = Status::NonFiniteModel;
-            return self.finish(
-                model,
-                cost,
-                constraints,
-                w,
-                settings,
-                state_bounds,
-                t0,
-                dt,
-                x0,
-                report,
-            );
+            if self.rollout(model, x0, false) {
+                merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+            }
+            if !merit.objective.is_finite() {
+                report.status = Status::NonFiniteModel;
+                return self.finish(
+                    model,
+                    cost,
+                    constraints,
+                    w,
+                    settings,
+                    state_bounds,
+                    t0,
+                    dt,
+                    x0,
+                    report,
+                );
+            }
         }
-        let mut merit = start_merit.unwrap_or(Merit::NONE);
 
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
@@ -643,9 +643,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         mut report: Report,
     ) -> Report {
         // The states of the plan are at hand unless a rejected trial
-        // overwrote them (or the first rollout failed).
-        let finite = (self.xs_current && report.status != Status::NonFiniteModel)
-            || self.rollout(model, x0, false);
+        // overwrote them or no rollout of the plan succeeded.
+        let finite = self.xs_current || self.rollout(model, x0, false);
         let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
