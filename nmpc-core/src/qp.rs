@@ -30,6 +30,11 @@ impl DenseQp {
         }
     }
 
+    /// Whether every entry of the data is finite.
+    pub fn is_finite(&self) -> bool {
+        (self.h.iter().chain(&self.q).chain(&self.a).chain(&self.b)).all(|v| v.is_finite())
+    }
+
     #[inline]
     pub fn a_mut(&mut self, row: usize, col: usize) -> &mut f64 {
         &mut self.a[col * self.m + row]
@@ -195,7 +200,7 @@ impl QpSolver {
 
     pub fn solve(&mut self, qp: &DenseQp) -> Result<(), QpFailure> {
         debug_assert_eq!((qp.n, qp.m), (self.n, self.m));
-        if !(qp.h.iter().chain(&qp.q).chain(&qp.a).chain(&qp.b)).all(|v| v.is_finite()) {
+        if !qp.is_finite() {
             return Err(QpFailure::NonFiniteData);
         }
         if self.m == 0 {

@@ -1383,15 +1383,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             self.active_pause -= 1;
             return false;
         }
-        if !(self
-            .qp
-            .h
-            .iter()
-            .chain(&self.qp.q)
-            .chain(&self.qp.a)
-            .chain(&self.qp.b))
-        .all(|v| v.is_finite())
-        {
+        if !self.qp.is_finite() {
             return false;
         }
         let (nuf, np, nh) = (self.nuf, self.np, self.nh);
