@@ -82,7 +82,7 @@ pub(crate) fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slop
 /// slope and `phi` (Nocedal & Wright, section 3.5), kept within
 /// `[0.1, 0.5] * alpha`: measured on the arm's eight shipped loops, the RMS
 /// tracking error falls in six (obstacles-near, fixed weights: 17.3 mm
-/// against 19.4 mm with halving), rises by at most 4 % in two.
+/// against 19.4 mm with halving) and rises by a few per cent in two.
 pub(crate) fn next_step(settings: &Settings, alpha: f64, phi0: f64, phi: f64, slope: f64) -> f64 {
     let half = 0.5 * alpha;
     if settings.mode != IterationMode::RealTimeIteration || !phi.is_finite() {
