@@ -78,6 +78,7 @@ mod controller;
 mod cost;
 mod dense;
 mod error;
+mod fwd;
 mod integrator;
 mod model;
 mod multiple;
@@ -111,6 +112,7 @@ pub use nmpc_derive::Model;
 /// any release.
 #[doc(hidden)]
 pub mod __private {
+    pub use crate::fwd::{Fwd64, jacobian, seed_at};
     pub use crate::model::{jacobian_rows, seed_vector_at};
     pub use nalgebra::{SMatrix, SVector};
     pub use num_dual::{DualNum, DualSVec64};

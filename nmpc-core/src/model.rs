@@ -4,6 +4,7 @@ use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, DualSVec64};
 
 use crate::Number;
+use crate::fwd::{self, Fwd64};
 
 /// A discrete-time predictor `x(k+1) = F(x(k), u(k))` over one sampling period.
 ///
@@ -28,16 +29,12 @@ pub trait Model<const NX: usize, const NU: usize> {
     /// `NU` input directions. The derive overrides it with a single pass over
     /// all `NX + NU` directions.
     fn linearize(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> Linearization<NX, NU> {
-        let ux = u.map(DualSVec64::<NX>::from);
-        let xx = seed_vector(x);
-        let fx = self.predict(&xx, &ux);
-        let xu = x.map(DualSVec64::<NU>::from);
-        let uu = seed_vector(u);
-        let fu = self.predict(&xu, &uu);
+        let fx = self.predict(&fwd::seed_at::<NX, NX>(x, 0), &u.map(Fwd64::<NX>::from));
+        let fu = self.predict(&x.map(Fwd64::<NU>::from), &fwd::seed_at::<NU, NU>(u, 0));
         Linearization {
             next: fx.map(|v| v.re),
-            a: jacobian_rows(&fx),
-            b: jacobian_rows(&fu),
+            a: fwd::jacobian(&fx),
+            b: fwd::jacobian(&fu),
         }
     }
 }

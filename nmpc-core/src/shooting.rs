@@ -14,6 +14,8 @@ use std::time::Instant;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
 
+use crate::fwd::Fwd64;
+
 use crate::active_set::ActiveSet;
 use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
@@ -841,7 +843,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         self.grad.fill(0.0);
         self.hess.fill(0.0);
         let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
-        let zero = DualSVec64::<N>::from(0.0);
+        let zero = Fwd64::<N>::from(0.0);
         let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
         let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
         let mut hbuf = take_buffer(&mut self.direct_h, self.nh, zero);
@@ -888,12 +890,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         } = bufs;
         let (np, nuf) = (self.np, self.nuf);
         let stride = NX * nuf;
-        let mut x: SVector<DualSVec64<N>, NX> = self.xs[0].map(DualSVec64::<N>::from);
+        let mut x: SVector<Fwd64<N>, NX> = self.xs[0].map(Fwd64::<N>::from);
         for j in 1..=np {
             let off = self.block(j - 1) * NU;
-            let u: SVector<DualSVec64<N>, NU> = SVector::from_fn(|l, _| {
-                DualSVec64::<N>::from(self.us[j - 1][l]).derivative(off + l)
-            });
+            let u: SVector<Fwd64<N>, NU> =
+                SVector::from_fn(|l, _| Fwd64::<N>::seeded(self.us[j - 1][l], off + l));
             x = model.predict(&x, &u);
             let s = &mut self.sens[(j - 1) * stride..j * stride];
             for (k, xk) in x.iter().enumerate() {
@@ -902,17 +903,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
                 // The real parts are the rollout (the same operations).
                 self.xs[j][k] = xk.re;
-                match &xk.eps.0 {
-                    Some(e) => {
-                        for c in 0..nuf {
-                            s[c * NX + k] = e[c];
-                        }
-                    }
-                    None => {
-                        for c in 0..nuf {
-                            s[c * NX + k] = 0.0;
-                        }
-                    }
+                for c in 0..nuf {
+                    s[c * NX + k] = xk.eps.0[c];
                 }
             }
             // Keep the rollout's values: they are the same numbers.
@@ -922,12 +914,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 cost.residuals(j, t, &x, &u, w, rbuf);
                 for r in rbuf.iter() {
                     let (re, e) = (r.re, r.eps.0);
-                    if let Some(e) = e {
-                        for c in 0..nuf {
-                            self.grad[c] += e[c] * re;
-                            for c2 in 0..nuf {
-                                self.hess[c2 * nuf + c] += e[c] * e[c2];
-                            }
+                    for c in 0..nuf {
+                        self.grad[c] += e[c] * re;
+                        for c2 in 0..nuf {
+                            self.hess[c2 * nuf + c] += e[c] * e[c2];
                         }
                     }
                 }
@@ -949,13 +939,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 constraints.evaluate(j, t, &x, &u, gbuf);
                 for r in 0..ng {
                     let row = (j - 1) * ng + r;
-                    let (re, e) = (gbuf[r].re, gbuf[r].eps.0);
-                    self.g_val[row] = re;
-                    let jac = &mut self.g_jac[row * nuf..(row + 1) * nuf];
-                    match e {
-                        Some(e) => jac.copy_from_slice(&e.as_slice()[..nuf]),
-                        None => jac.fill(0.0),
-                    }
+                    self.g_val[row] = gbuf[r].re;
+                    self.g_jac[row * nuf..(row + 1) * nuf]
+                        .copy_from_slice(&gbuf[r].eps.0.as_slice()[..nuf]);
                 }
             }
             if self.nh > 0 {
@@ -968,11 +954,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     if hbuf[k].re > hbuf[top].re {
                         top = k;
                     }
-                    let jac = &mut self.h_jac[row * nuf..(row + 1) * nuf];
-                    match &hbuf[k].eps.0 {
-                        Some(e) => jac.copy_from_slice(&e.as_slice()[..nuf]),
-                        None => jac.fill(0.0),
-                    }
+                    self.h_jac[row * nuf..(row + 1) * nuf]
+                        .copy_from_slice(&hbuf[k].eps.0.as_slice()[..nuf]);
                 }
                 // The curvature of the largest term (its gradient enters
                 // through the epigraph rows, not the objective).
@@ -1590,12 +1573,12 @@ pub(crate) fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: 
 /// Second-order duals with the first-order parts of `x` and no second-order
 /// part: a point moving linearly along the seeded directions.
 fn to_second_order<const N: usize, const R: usize>(
-    x: &SVector<DualSVec64<N>, R>,
+    x: &SVector<Fwd64<N>, R>,
 ) -> SVector<Dual2SVec64<N>, R> {
     x.map(|v| {
         Dual2SVec64::<N>::new(
             v.re,
-            Derivative::new(v.eps.0.map(|e| e.transpose())),
+            Derivative::some(v.eps.0.transpose()),
             Derivative::none(),
         )
     })
@@ -1603,9 +1586,9 @@ fn to_second_order<const N: usize, const R: usize>(
 
 /// Typed scratch of the few-inputs path.
 struct DirectBuffers<'a, const N: usize> {
-    g: &'a mut [DualSVec64<N>],
-    r: &'a mut [DualSVec64<N>],
-    h: &'a mut [DualSVec64<N>],
+    g: &'a mut [Fwd64<N>],
+    r: &'a mut [Fwd64<N>],
+    h: &'a mut [Fwd64<N>],
     h2: &'a mut [Dual2SVec64<N>],
 }
 

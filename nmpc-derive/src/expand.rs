@@ -129,10 +129,10 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
 
             /// One pass of dual numbers seeded over all `NX + NU` directions.
             fn linearize(&self, x: &#x_f64, u: &#u_f64) -> ::nmpc_core::Linearization<#nx, #nu> {
-                let x = #private::seed_vector_at::<#nx, #nz>(x, 0);
-                let u = #private::seed_vector_at::<#nu, #nz>(u, #nx);
+                let x = #private::seed_at::<#nx, #nz>(x, 0);
+                let u = #private::seed_at::<#nu, #nz>(u, #nx);
                 let next = <Self as #model_trait>::predict(self, &x, &u);
-                let jacobian = #private::jacobian_rows::<#nx, #nz>(&next);
+                let jacobian = #private::jacobian::<#nx, #nz>(&next);
                 ::nmpc_core::Linearization {
                     next: next.map(|component| component.re),
                     a: jacobian.fixed_view::<#nx, #nx>(0, 0).into_owned(),
@@ -157,8 +157,8 @@ mod tests {
             #[model(states = 8, inputs = 4, dynamics = ode, integrator = rk4, substeps = 5)]
             struct ServoArm { sample_time: f64 }
         });
-        assert!(code.contains("seed_vector_at::<8,12>(x,0)"), "{code}");
-        assert!(code.contains("seed_vector_at::<4,12>(u,8)"), "{code}");
+        assert!(code.contains("seed_at::<8,12>(x,0)"), "{code}");
+        assert!(code.contains("seed_at::<4,12>(u,8)"), "{code}");
         assert!(
             code.contains("impl::nmpc_core::Dynamics<8,4>forServoArm"),
             "{code}"
