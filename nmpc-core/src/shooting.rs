@@ -303,14 +303,43 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         stage_input.min(self.nc - 1)
     }
 
-    /// Writes the plan's stage inputs into `us` and `x0` into `xs[0]`, the
-    /// start of a rollout (the rest of `xs` is then stale).
-    fn set_plan_inputs(&mut self, x0: &SVector<f64, NX>) {
+    /// Writes the stage inputs of the plan (or of the trial) into `us` and
+    /// `x0` into `xs[0]`, the start of a rollout (the rest of `xs` is then
+    /// stale).
+    fn set_stage_inputs(&mut self, x0: &SVector<f64, NX>, trial: bool) {
         self.xs_current = false;
         self.xs[0] = *x0;
         for i in 0..self.np {
             let off = self.block(i) * NU;
-            self.us[i] = SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU]);
+            let src = if trial { &self.u_trial } else { &self.u };
+            self.us[i] = SVector::<f64, NU>::from_column_slice(&src[off..off + NU]);
+        }
+    }
+
+    /// The linearisation along the stage inputs `us` from `xs[0]`: the
+    /// few-inputs dual pass (which also rolls out `xs`) when `Nc * nu <= 8`,
+    /// the general path on the rollout in `xs` otherwise. False when not
+    /// finite.
+    #[allow(clippy::too_many_arguments)]
+    fn linearize_any<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        model: &M,
+        cost: &C,
+        constraints: &G,
+        w: &C::Weights,
+        settings: &Settings,
+        t0: f64,
+        dt: f64,
+    ) -> bool {
+        match self.nuf {
+            1 => self.linearize_direct::<1, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+            2 => self.linearize_direct::<2, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+            3 => self.linearize_direct::<3, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+            4 => self.linearize_direct::<4, _, _, _>(model, cost, constraints, w, settings, t0, dt),
+            5..=8 => {
+                self.linearize_direct::<8, _, _, _>(model, cost, constraints, w, settings, t0, dt)
+            }
+            _ => self.linearize(model, cost, constraints, w, settings, t0, dt),
         }
     }
 
@@ -442,7 +471,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let direct = self.nuf <= 8;
         let mut merit = Merit::NONE;
         if direct {
-            self.set_plan_inputs(x0);
+            self.set_stage_inputs(x0, false);
         } else {
             if self.rollout(model, x0, false) {
                 merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
@@ -464,60 +493,18 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
 
-        for iter in 0..sqp::iteration_cap(settings) {
+        let cap = sqp::iteration_cap(settings);
+        let mut linearized = false;
+        let mut last_full = false;
+        for iter in 0..cap {
             if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
                 break;
             }
             report.sqp_iterations += 1;
-            let ok = match self.nuf {
-                1 => self.linearize_direct::<1, _, _, _>(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    t0,
-                    dt,
-                ),
-                2 => self.linearize_direct::<2, _, _, _>(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    t0,
-                    dt,
-                ),
-                3 => self.linearize_direct::<3, _, _, _>(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    t0,
-                    dt,
-                ),
-                4 => self.linearize_direct::<4, _, _, _>(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    t0,
-                    dt,
-                ),
-                5..=8 => self.linearize_direct::<8, _, _, _>(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    t0,
-                    dt,
-                ),
-                _ => self.linearize(model, cost, constraints, w, settings, t0, dt),
-            };
+            // A full step taken through the dual pass left its linearisation.
+            let ok = std::mem::take(&mut linearized)
+                || self.linearize_any(model, cost, constraints, w, settings, t0, dt);
             if !ok {
                 report.status = Status::NonFiniteModel;
                 break;
@@ -585,11 +572,29 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     self.u_trial[k] = (self.u[k] + alpha * self.solver.x[k]).clamp(lo, hi);
                 }
                 let mut next = 0.5 * alpha;
-                if self.rollout(model, x0, true) {
+                // The full step of an iteration that has a successor is tried
+                // through the few-inputs dual pass when the last full step was
+                // accepted (then most are: on the arm's paper loop, 626 of
+                // the 894 so tried): its real parts are the trial's rollout,
+                // and when the step is accepted its derivatives are the next
+                // iteration's linearisation, so that iteration needs no pass
+                // of its own. A refused trial costs a dual pass instead of a
+                // rollout (about four times as much), which is why the first
+                // iteration, whose full steps are refused more often, does not
+                // speculate.
+                let speculate = direct && alpha == 1.0 && iter + 1 < cap && last_full;
+                let rolled = if speculate {
+                    self.set_stage_inputs(x0, true);
+                    self.linearize_any(model, cost, constraints, w, settings, t0, dt)
+                } else {
+                    self.rollout(model, x0, true)
+                };
+                if rolled {
                     let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
                     if sqp::accepts(settings, phi, phi0, alpha, slope) {
                         accepted = Some((m, phi));
+                        linearized = speculate;
                         break;
                     }
                     next = sqp::next_step(settings, alpha, phi0, phi, slope);
@@ -606,6 +611,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             if settings.hessian == HessianApproximation::DampedBfgs {
                 self.u_prev.copy_from_slice(&self.u);
             }
+            last_full = alpha == 1.0;
             std::mem::swap(&mut self.u, &mut self.u_trial);
             // The accepted trial's rollout is the plan's now.
             self.xs_current = true;
