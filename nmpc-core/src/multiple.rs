@@ -9,10 +9,10 @@
 use std::time::Instant;
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Derivative, Dual2SVec64, DualSVec64};
+use num_dual::{Derivative, Dual2SVec64};
 
 use crate::dense::clip_eigenvalues;
-use crate::model::seed_vector;
+use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
@@ -70,8 +70,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     h_jx: Vec<SVector<f64, NX>>,
     h_ju: Vec<SVector<f64, NU>>,
     h2: Vec<Dual2SVec64<NX>>,
-    gx: Vec<DualSVec64<NX>>,
-    gu: Vec<DualSVec64<NU>>,
+    gx: Vec<Fwd64<NX>>,
+    gu: Vec<Fwd64<NU>>,
     gf: Vec<f64>,
     hf: Vec<f64>,
     p_asm: Assembler,
@@ -181,8 +181,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             h_jx: vec![SVector::zeros(); np * nh],
             h_ju: vec![SVector::zeros(); np * nh],
             h2: vec![Dual2SVec64::from(0.0); nh],
-            gx: vec![DualSVec64::from(0.0); ng.max(nh)],
-            gu: vec![DualSVec64::from(0.0); ng.max(nh)],
+            gx: vec![Fwd64::from(0.0); ng.max(nh)],
+            gu: vec![Fwd64::from(0.0); ng.max(nh)],
             gf: vec![0.0; ng],
             hf: vec![0.0; nh],
             p_asm: Assembler::recording(),
@@ -498,22 +498,22 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 constraints.evaluate(
                     j,
                     t,
-                    &seed_vector(&x),
-                    &u.map(DualSVec64::<NX>::from),
+                    &fwd::seed_at::<NX, NX>(&x, 0),
+                    &u.map(Fwd64::<NX>::from),
                     &mut self.gx[..ng],
                 );
                 constraints.evaluate(
                     j,
                     t,
-                    &x.map(DualSVec64::<NU>::from),
-                    &seed_vector(&u),
+                    &x.map(Fwd64::<NU>::from),
+                    &fwd::seed_at::<NU, NU>(&u, 0),
                     &mut self.gu[..ng],
                 );
                 for r in 0..ng {
                     let src = (j - 1) * ng + r;
                     self.g_val[src] = self.gx[r].re;
-                    self.g_jx[src] = self.gx[r].eps.0.unwrap_or_else(SVector::zeros);
-                    self.g_ju[src] = self.gu[r].eps.0.unwrap_or_else(SVector::zeros);
+                    self.g_jx[src] = self.gx[r].eps.0;
+                    self.g_ju[src] = self.gu[r].eps.0;
                 }
             }
             if lay.nh > 0 {
@@ -521,16 +521,16 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 cost.max_terms(
                     j,
                     t,
-                    &seed_vector(&x),
-                    &u.map(DualSVec64::<NX>::from),
+                    &fwd::seed_at::<NX, NX>(&x, 0),
+                    &u.map(Fwd64::<NX>::from),
                     w,
                     &mut self.gx[..nh],
                 );
                 cost.max_terms(
                     j,
                     t,
-                    &x.map(DualSVec64::<NU>::from),
-                    &seed_vector(&u),
+                    &x.map(Fwd64::<NU>::from),
+                    &fwd::seed_at::<NU, NU>(&u, 0),
                     w,
                     &mut self.gu[..nh],
                 );
@@ -541,8 +541,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     if self.gx[r].re > self.gx[top].re {
                         top = r;
                     }
-                    self.h_jx[src] = self.gx[r].eps.0.unwrap_or_else(SVector::zeros);
-                    self.h_ju[src] = self.gu[r].eps.0.unwrap_or_else(SVector::zeros);
+                    self.h_jx[src] = self.gx[r].eps.0;
+                    self.h_ju[src] = self.gu[r].eps.0;
                 }
                 // The state curvature of the largest term.
                 let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {

@@ -14,7 +14,7 @@ use std::time::Instant;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
 
-use crate::fwd::Fwd64;
+use crate::fwd::{self, Fwd64};
 
 use crate::active_set::ActiveSet;
 use crate::dense::clip_eigenvalues;
@@ -95,13 +95,13 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     h_val: Vec<f64>,
     h_jac: Vec<f64>,
     hf: Vec<f64>,
-    hx: Vec<DualSVec64<NX>>,
-    hu: Vec<DualSVec64<NU>>,
-    gx: Vec<DualSVec64<NX>>,
-    gu: Vec<DualSVec64<NU>>,
+    hx: Vec<Fwd64<NX>>,
+    hu: Vec<Fwd64<NU>>,
+    gx: Vec<Fwd64<NX>>,
+    gu: Vec<Fwd64<NU>>,
     gf: Vec<f64>,
-    rx: Vec<DualSVec64<NX>>,
-    ru: Vec<DualSVec64<NU>>,
+    rx: Vec<Fwd64<NX>>,
+    ru: Vec<Fwd64<NU>>,
     rf: Vec<f64>,
     qp: DenseQp,
     solver: QpSolver,
@@ -252,13 +252,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             h_val: vec![0.0; np * nh],
             h_jac: vec![0.0; np * nh * nuf],
             hf: vec![0.0; nh],
-            hx: vec![DualSVec64::from(0.0); nh],
-            hu: vec![DualSVec64::from(0.0); nh],
-            gx: vec![DualSVec64::from(0.0); ng],
-            gu: vec![DualSVec64::from(0.0); ng],
+            hx: vec![Fwd64::from(0.0); nh],
+            hu: vec![Fwd64::from(0.0); nh],
+            gx: vec![Fwd64::from(0.0); ng],
+            gu: vec![Fwd64::from(0.0); ng],
             gf: vec![0.0; ng],
-            rx: vec![DualSVec64::from(0.0); nr],
-            ru: vec![DualSVec64::from(0.0); nr],
+            rx: vec![Fwd64::from(0.0); nr],
+            ru: vec![Fwd64::from(0.0); nr],
             rf: vec![0.0; nr],
             qp: DenseQp::new(nvar, m),
             solver,
@@ -749,11 +749,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let ng = self.ng;
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
-                let xd = seed_vector(&self.xs[j]);
-                let ud = self.us[j - 1].map(DualSVec64::<NX>::from);
+                let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
+                let ud = self.us[j - 1].map(Fwd64::<NX>::from);
                 constraints.evaluate(j, t, &xd, &ud, &mut self.gx);
-                let xf = self.xs[j].map(DualSVec64::<NU>::from);
-                let uf = seed_vector(&self.us[j - 1]);
+                let xf = self.xs[j].map(Fwd64::<NU>::from);
+                let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
                 constraints.evaluate(j, t, &xf, &uf, &mut self.gu);
                 let off = self.block(j - 1) * NU;
                 let ncol = j.min(self.nc) * NU;
@@ -763,19 +763,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     self.g_val[row] = self.gx[r].re;
                     let jac = &mut self.g_jac[row * nuf..(row + 1) * nuf];
                     jac.fill(0.0);
-                    if let Derivative(Some(e)) = &self.gx[r].eps {
-                        for c in 0..ncol {
-                            let mut v = 0.0;
-                            for k in 0..NX {
-                                v += e[k] * s[c * NX + k];
-                            }
-                            jac[c] = v;
+                    let e = &self.gx[r].eps.0;
+                    for c in 0..ncol {
+                        let mut v = 0.0;
+                        for k in 0..NX {
+                            v += e[k] * s[c * NX + k];
                         }
+                        jac[c] = v;
                     }
-                    if let Derivative(Some(e)) = &self.gu[r].eps {
-                        for l in 0..NU {
-                            jac[off + l] += e[l];
-                        }
+                    let e = &self.gu[r].eps.0;
+                    for l in 0..NU {
+                        jac[off + l] += e[l];
                     }
                 }
             }
@@ -789,11 +787,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let nh = self.nh;
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
-                let xd = seed_vector(&self.xs[j]);
-                let ud = self.us[j - 1].map(DualSVec64::<NX>::from);
+                let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
+                let ud = self.us[j - 1].map(Fwd64::<NX>::from);
                 cost.max_terms(j, t, &xd, &ud, w, &mut self.hx);
-                let xf = self.xs[j].map(DualSVec64::<NU>::from);
-                let uf = seed_vector(&self.us[j - 1]);
+                let xf = self.xs[j].map(Fwd64::<NU>::from);
+                let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
                 cost.max_terms(j, t, &xf, &uf, w, &mut self.hu);
                 let off = self.block(j - 1) * NU;
                 let ncol = j.min(self.nc) * NU;
@@ -803,15 +801,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     self.h_val[row] = self.hx[k].re;
                     let jac = &mut self.h_jac[row * nuf..(row + 1) * nuf];
                     jac.fill(0.0);
-                    if let Derivative(Some(e)) = &self.hx[k].eps {
-                        for c in 0..ncol {
-                            jac[c] = (0..NX).map(|i| e[i] * s[c * NX + i]).sum();
-                        }
+                    let e = &self.hx[k].eps.0;
+                    for c in 0..ncol {
+                        jac[c] = (0..NX).map(|i| e[i] * s[c * NX + i]).sum();
                     }
-                    if let Derivative(Some(e)) = &self.hu[k].eps {
-                        for l in 0..NU {
-                            jac[off + l] += e[l];
-                        }
+                    let e = &self.hu[k].eps.0;
+                    for l in 0..NU {
+                        jac[off + l] += e[l];
                     }
                 }
             }
@@ -1091,16 +1087,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         cost.residuals(
             j,
             t,
-            &seed_vector(x),
-            &u.map(DualSVec64::<NX>::from),
+            &fwd::seed_at::<NX, NX>(x, 0),
+            &u.map(Fwd64::<NX>::from),
             w,
             &mut self.rx,
         );
         cost.residuals(
             j,
             t,
-            &x.map(DualSVec64::<NU>::from),
-            &seed_vector(u),
+            &x.map(Fwd64::<NU>::from),
+            &fwd::seed_at::<NU, NU>(u, 0),
             w,
             &mut self.ru,
         );
@@ -1108,20 +1104,18 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // tmp: J_r, nr x nuf column-major.
         for c in 0..ncol {
             for r in 0..nr {
+                let e = &self.rx[r].eps.0;
                 let mut v = 0.0;
-                if let Derivative(Some(e)) = &self.rx[r].eps {
-                    for k in 0..NX {
-                        v += e[k] * s[c * NX + k];
-                    }
+                for k in 0..NX {
+                    v += e[k] * s[c * NX + k];
                 }
                 self.tmp[c * nr + r] = v;
             }
         }
         for r in 0..nr {
-            if let Derivative(Some(e)) = &self.ru[r].eps {
-                for l in 0..NU {
-                    self.tmp[(off + l) * nr + r] += e[l];
-                }
+            let e = &self.ru[r].eps.0;
+            for l in 0..NU {
+                self.tmp[(off + l) * nr + r] += e[l];
             }
         }
         let ncol = ncol.max(off + NU);
