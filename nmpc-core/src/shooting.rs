@@ -122,6 +122,11 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     shift_pending: bool,
     /// Whether `xs` and `us` are the rollout of `u` (not of a trial).
     xs_current: bool,
+    /// Whether full steps may be tried through the dual pass (always on; a
+    /// test compares with it off).
+    speculate: bool,
+    /// Accepted full steps whose dual pass served the next iteration.
+    speculated: usize,
 }
 
 /// The merit function's parts at one point.
@@ -274,6 +279,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             pred: Prediction::new(np),
             shift_pending: false,
             xs_current: false,
+            speculate: true,
+            speculated: 0,
         }
     }
 
@@ -582,7 +589,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 // rollout (about four times as much), which is why the first
                 // iteration, whose full steps are refused more often, does not
                 // speculate.
-                let speculate = direct && alpha == 1.0 && iter + 1 < cap && last_full;
+                let speculate =
+                    self.speculate && direct && alpha == 1.0 && iter + 1 < cap && last_full;
                 let rolled = if speculate {
                     self.set_stage_inputs(x0, true);
                     self.linearize_any(model, cost, constraints, w, settings, t0, dt)
@@ -595,6 +603,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     if sqp::accepts(settings, phi, phi0, alpha, slope) {
                         accepted = Some((m, phi));
                         linearized = speculate;
+                        self.speculated += usize::from(speculate);
                         break;
                     }
                     next = sqp::next_step(settings, alpha, phi0, phi, slope);
@@ -1824,6 +1833,75 @@ mod tests {
             "{by_active_set} of {} cases",
             cases.len()
         );
+    }
+
+    /// Trying full steps through the dual pass changes the work, not the
+    /// iterates: a short closed loop with it on and off takes the same
+    /// steps (to rounding: the pass's real parts are the rollout's
+    /// operations) and the same iteration counts, and it is used.
+    #[test]
+    fn speculative_dual_pass_leaves_the_iterates_unchanged() {
+        let model = Discretized::new(Pendulum, Integrator::Rk4 { substeps: 3 }, 0.2).unwrap();
+        let ub = Bounds::<2>::symmetric("input", SVector::from([2.0, 2.0])).unwrap();
+        let xb = Bounds::<2>::unbounded();
+        for hessian in [
+            HessianApproximation::DampedBfgs,
+            HessianApproximation::Exact,
+        ] {
+            let settings = Settings {
+                hessian,
+                max_iterations: 30,
+                ..Settings::with_horizons(4, 1)
+            };
+            let run = |speculate: bool| {
+                let mut ss = SingleShooting::<2, 2>::new(
+                    &settings,
+                    &ub,
+                    &xb,
+                    0,
+                    3,
+                    0,
+                    SVector::from([0.1, -0.1]),
+                );
+                ss.speculate = speculate;
+                let mut x = SVector::from([0.9, -0.4]);
+                let mut trace = Vec::new();
+                for k in 0..6 {
+                    let t0 = 0.2 * k as f64;
+                    let r = ss.solve(
+                        &model,
+                        &WithMax,
+                        &NoConstraints,
+                        &0.5,
+                        &settings,
+                        &ub,
+                        &xb,
+                        t0,
+                        0.2,
+                        &x,
+                        Instant::now(),
+                    );
+                    let u = ss.first_input();
+                    trace.push((r.sqp_iterations, u));
+                    x = model.predict(&x, &u);
+                }
+                (trace, ss.speculated)
+            };
+            let (on, used) = run(true);
+            let (off, unused) = run(false);
+            assert!(
+                used > 0,
+                "{hessian:?}: no full step was tried through the pass"
+            );
+            assert_eq!(unused, 0);
+            for (k, ((it_on, u_on), (it_off, u_off))) in on.iter().zip(&off).enumerate() {
+                assert_eq!(it_on, it_off, "{hessian:?}, step {k}: iterations");
+                assert!(
+                    (u_on - u_off).amax() <= 1e-12,
+                    "{hessian:?}, step {k}: {u_on} against {u_off}"
+                );
+            }
+        }
     }
 
     #[test]
