@@ -112,7 +112,7 @@ pub use nmpc_derive::Model;
 /// any release.
 #[doc(hidden)]
 pub mod __private {
-    pub use crate::fwd::{Fwd64, jacobian, seed_at};
+    pub use crate::fwd::{jacobian, seed_at};
     pub use crate::model::{jacobian_rows, seed_vector_at};
     pub use nalgebra::{SMatrix, SVector};
     pub use num_dual::{DualNum, DualSVec64};

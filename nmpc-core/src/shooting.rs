@@ -582,7 +582,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 // The full step of an iteration that has a successor is tried
                 // through the few-inputs dual pass when the last full step was
                 // accepted (then most are: on the arm's paper loop, 626 of
-                // the 894 so tried): its real parts are the trial's rollout,
+                // the 656 so tried): its real parts are the trial's rollout,
                 // and when the step is accepted its derivatives are the next
                 // iteration's linearisation, so that iteration needs no pass
                 // of its own. A refused trial costs a dual pass instead of a
