@@ -8,6 +8,7 @@ use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
+use crate::sqp::Problem;
 use crate::{
     Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
     Settings, WeightScheduler,
@@ -42,37 +43,13 @@ impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
     fn qp_pattern_sizes(&self) -> (usize, usize) {
         each!(self, qp_pattern_sizes())
     }
-    #[allow(clippy::too_many_arguments)]
     fn solve<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        input_bounds: &Bounds<NU>,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
     ) -> Report {
-        each!(
-            self,
-            solve(
-                model,
-                cost,
-                constraints,
-                w,
-                settings,
-                input_bounds,
-                state_bounds,
-                t0,
-                dt,
-                x0,
-                start
-            )
-        )
+        each!(self, solve(p, x0, start))
     }
 }
 
@@ -318,19 +295,18 @@ where
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
-        let mut report = self.shooting.solve(
-            &self.model,
-            &self.cost,
-            &self.constraints,
-            weights,
-            &self.settings,
-            &self.input_bounds,
-            &self.state_bounds,
-            t,
-            self.sample_time,
-            x,
-            start,
-        );
+        let problem = Problem {
+            model: &self.model,
+            cost: &self.cost,
+            constraints: &self.constraints,
+            w: weights,
+            settings: &self.settings,
+            input_bounds: &self.input_bounds,
+            state_bounds: &self.state_bounds,
+            t0: t,
+            dt: self.sample_time,
+        };
+        let mut report = self.shooting.solve(&problem, x, start);
         let input = self.input_bounds.clamp(&self.shooting.first_input());
         self.step_count += 1;
         self.last_input = Some(input);

@@ -16,7 +16,7 @@ use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
-use crate::sqp::{self, Penalties};
+use crate::sqp::{self, Penalties, Problem};
 use crate::{Bounds, Constraint, Cost, Model, Settings, Softening};
 
 /// The QP's variable layout.
@@ -375,18 +375,21 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 
     /// Objective, defects and violations at `(xs, u)` or the trial point.
-    #[allow(clippy::too_many_arguments)]
     fn merit<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         trial: bool,
     ) -> Merit {
+        let Problem {
+            model,
+            cost,
+            constraints,
+            w,
+            state_bounds,
+            t0,
+            dt,
+            ..
+        } = *p;
         let mut m = Merit {
             objective: 0.0,
             defect: 0.0,
@@ -441,16 +444,19 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// Jacobians of the dynamics, the stage-wise second-order cost models
     /// (made positive semi-definite per stage), and the constraint rows.
-    #[allow(clippy::too_many_arguments)]
     fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
+        let Problem {
+            model,
+            cost,
+            constraints,
+            w,
+            t0,
+            dt,
+            ..
+        } = *p;
         let lay = self.lay;
         let k = NX + NU;
         self.grad_u.fill(0.0);
@@ -669,18 +675,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// One control step's optimisation; the same contract as single
     /// shooting's.
-    #[allow(clippy::too_many_arguments)]
     pub fn solve<M, C, G>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        input_bounds: &Bounds<NU>,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
     ) -> Report
@@ -689,6 +686,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         C: Cost<NX, NU>,
         G: Constraint<NX, NU>,
     {
+        let Problem {
+            model,
+            settings,
+            input_bounds,
+            state_bounds,
+            ..
+        } = *p;
         let lay = self.lay;
         // Warm start: inputs and states shifted by one sample; the new last
         // state is the model's prediction from the old last one.
@@ -721,22 +725,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let mut g_merit = g_pen;
         let mut x_merit = x_pen;
         let mut report = sqp::initial_report();
-        let mut merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
+        let mut merit = self.merit(p, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
             report.status = Status::NonFiniteModel;
             self.has_states = false;
-            return self.finish(
-                model,
-                cost,
-                constraints,
-                w,
-                settings,
-                state_bounds,
-                t0,
-                dt,
-                x0,
-                report,
-            );
+            return self.finish(p, x0, report);
         }
         let reg = settings.regularization;
         for iter in 0..sqp::iteration_cap(settings) {
@@ -745,7 +738,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
             report.sqp_iterations += 1;
-            if !self.linearize(model, cost, constraints, w, t0, dt) {
+            if !self.linearize(p) {
                 report.status = Status::NonFiniteModel;
                 break;
             }
@@ -785,7 +778,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     self.xs_trial[j] =
                         self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
                 }
-                let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
+                let m = self.merit(p, true);
                 let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
                 if sqp::accepts(settings, phi, phi0, alpha, slope) {
                     accepted = Some(phi);
@@ -803,7 +796,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
             // Refresh the stored defects and stage inputs at the new point.
-            merit = self.merit(model, cost, constraints, w, state_bounds, t0, dt, false);
+            merit = self.merit(p, false);
             // With the dynamics met: a flat merit with defects left is not a solution.
             let negligible = merit.defect <= settings.kkt_tolerance
                 && sqp::full_step_negligible(settings, alpha, phi0, phi);
@@ -811,18 +804,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
         }
-        self.finish(
-            model,
-            cost,
-            constraints,
-            w,
-            settings,
-            state_bounds,
-            t0,
-            dt,
-            x0,
-            report,
-        )
+        self.finish(p, x0, report)
     }
 
     /// The merit's directional derivative along the QP's step: the cost's
@@ -915,20 +897,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// The prediction and report for the returned plan: the plan simulated
     /// from the measured state (at a solution it coincides with the states
     /// the QP carried).
-    #[allow(clippy::too_many_arguments)]
     fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        _settings: &Settings,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         mut report: Report,
     ) -> Report {
+        let model = p.model;
         let lay = self.lay;
         self.xs_trial[0] = *x0;
         self.u_trial.copy_from_slice(&self.u);
@@ -939,7 +914,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
             finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
         }
-        let m = self.merit(model, cost, constraints, w, state_bounds, t0, dt, true);
+        let m = self.merit(p, true);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
         self.pred.states.copy_from_slice(&self.xs_trial[1..]);

@@ -21,7 +21,7 @@ use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
-use crate::sqp::{self, Penalties};
+use crate::sqp::{self, Penalties, Problem};
 use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings, Softening};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
@@ -327,26 +327,17 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// few-inputs dual pass (which also rolls out `xs`) when `Nc * nu <= 8`,
     /// the general path on the rollout in `xs` otherwise. False when not
     /// finite.
-    #[allow(clippy::too_many_arguments)]
     fn linearize_any<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
         match self.nuf {
-            1 => self.linearize_direct::<1, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-            2 => self.linearize_direct::<2, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-            3 => self.linearize_direct::<3, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-            4 => self.linearize_direct::<4, _, _, _>(model, cost, constraints, w, settings, t0, dt),
-            5..=8 => {
-                self.linearize_direct::<8, _, _, _>(model, cost, constraints, w, settings, t0, dt)
-            }
-            _ => self.linearize(model, cost, constraints, w, settings, t0, dt),
+            1 => self.linearize_direct::<1, _, _, _>(p),
+            2 => self.linearize_direct::<2, _, _, _>(p),
+            3 => self.linearize_direct::<3, _, _, _>(p),
+            4 => self.linearize_direct::<4, _, _, _>(p),
+            5..=8 => self.linearize_direct::<8, _, _, _>(p),
+            _ => self.linearize(p),
         }
     }
 
@@ -371,17 +362,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     /// Objective and violations along the current rollout.
-    #[allow(clippy::too_many_arguments)]
-    fn merit<C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn merit<M, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
     ) -> Merit {
+        let Problem {
+            cost,
+            constraints,
+            w,
+            settings,
+            state_bounds,
+            t0,
+            dt,
+            ..
+        } = *p;
         let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
         let mut objective = 0.0;
         let mut g_violation = 0.0;
@@ -433,18 +427,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         m.objective + g_pen * m.g_violation + x_pen * m.x_violation
     }
 
-    #[allow(clippy::too_many_arguments)]
     pub fn solve<M, C, G>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        input_bounds: &Bounds<NU>,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
     ) -> Report
@@ -453,6 +438,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         C: Cost<NX, NU>,
         G: Constraint<NX, NU>,
     {
+        let Problem {
+            model,
+            settings,
+            input_bounds,
+            state_bounds,
+            ..
+        } = *p;
         // Warm start: the last plan shifted by one sample, clamped.
         if self.shift_pending && self.nc > 1 {
             self.u.copy_within(NU.., 0);
@@ -481,22 +473,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             self.set_stage_inputs(x0, false);
         } else {
             if self.rollout(model, x0, false) {
-                merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+                merit = self.merit(p);
             }
             if !merit.objective.is_finite() {
                 report.status = Status::NonFiniteModel;
-                return self.finish(
-                    model,
-                    cost,
-                    constraints,
-                    w,
-                    settings,
-                    state_bounds,
-                    t0,
-                    dt,
-                    x0,
-                    report,
-                );
+                return self.finish(p, x0, report);
             }
         }
 
@@ -510,8 +491,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             report.sqp_iterations += 1;
             // A full step taken through the dual pass left its linearisation.
-            let ok = std::mem::take(&mut linearized)
-                || self.linearize_any(model, cost, constraints, w, settings, t0, dt);
+            let ok = std::mem::take(&mut linearized) || self.linearize_any(p);
             if !ok {
                 report.status = Status::NonFiniteModel;
                 break;
@@ -519,7 +499,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             if iter == 0 && direct {
                 // The first pass left the plan's rollout in `xs`.
                 self.xs_current = true;
-                merit = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+                merit = self.merit(p);
                 if !merit.objective.is_finite() {
                     report.status = Status::NonFiniteModel;
                     break;
@@ -593,12 +573,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     self.speculate && direct && alpha == 1.0 && iter + 1 < cap && last_full;
                 let rolled = if speculate {
                     self.set_stage_inputs(x0, true);
-                    self.linearize_any(model, cost, constraints, w, settings, t0, dt)
+                    self.linearize_any(p)
                 } else {
                     self.rollout(model, x0, true)
                 };
                 if rolled {
-                    let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+                    let m = self.merit(p);
                     let phi = Self::merit_value(&m, g_pen, x_pen);
                     if sqp::accepts(settings, phi, phi0, alpha, slope) {
                         accepted = Some((m, phi));
@@ -630,39 +610,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 break;
             }
         }
-        self.finish(
-            model,
-            cost,
-            constraints,
-            w,
-            settings,
-            state_bounds,
-            t0,
-            dt,
-            x0,
-            report,
-        )
+        self.finish(p, x0, report)
     }
 
     /// Rolls out the returned plan for the prediction and the report.
-    #[allow(clippy::too_many_arguments)]
     fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        state_bounds: &Bounds<NX>,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         mut report: Report,
     ) -> Report {
         // The states of the plan are at hand unless a rejected trial
         // overwrote them or no rollout of the plan succeeded.
-        let finite = self.xs_current || self.rollout(model, x0, false);
-        let m = self.merit(cost, constraints, w, settings, state_bounds, t0, dt);
+        let finite = self.xs_current || self.rollout(p.model, x0, false);
+        let m = self.merit(p);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
         self.pred.states.copy_from_slice(&self.xs[1..]);
@@ -673,17 +634,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Jacobians of the dynamics along the rollout, the sensitivities, and
     /// the condensed gradient, Hessian and constraint rows.
-    #[allow(clippy::too_many_arguments)]
     fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
+        let Problem {
+            model,
+            cost,
+            constraints,
+            w,
+            settings,
+            t0,
+            dt,
+            ..
+        } = *p;
         let (np, nuf) = (self.np, self.nuf);
         for i in 0..np {
             let lin = model.linearize(&self.xs[i], &self.us[i]);
@@ -834,7 +798,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// of `NX + NU` directions per stage, no matrix products), and the cost is
     /// evaluated on second-order duals over the same `N` directions, seeded
     /// from `S_j`, which yields `S_j' H S_j` and `S_j' g` at once.
-    #[allow(clippy::too_many_arguments)]
     fn linearize_direct<
         const N: usize,
         M: Model<NX, NU>,
@@ -842,31 +805,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         G: Constraint<NX, NU>,
     >(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
-        settings: &Settings,
-        t0: f64,
-        dt: f64,
+        p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
         debug_assert!(self.nuf <= N);
         self.grad.fill(0.0);
         self.hess.fill(0.0);
-        let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
+        let gauss_newton = p.settings.hessian == HessianApproximation::GaussNewton;
         let zero = Fwd64::<N>::from(0.0);
         let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
         let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
         let mut hbuf = take_buffer(&mut self.direct_h, self.nh, zero);
         let mut h2buf = take_buffer(&mut self.direct_h2, self.nh, Dual2SVec64::<N>::from(0.0));
         let ok = self.direct_pass::<N, M, C, G>(
-            model,
-            cost,
-            constraints,
-            w,
+            p,
             gauss_newton,
-            t0,
-            dt,
             &mut DirectBuffers {
                 g: &mut gbuf,
                 r: &mut rbuf,
@@ -881,18 +833,21 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         ok
     }
 
-    #[allow(clippy::too_many_arguments)]
     fn direct_pass<const N: usize, M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        model: &M,
-        cost: &C,
-        constraints: &G,
-        w: &C::Weights,
+        p: &Problem<'_, NX, NU, M, C, G>,
         gauss_newton: bool,
-        t0: f64,
-        dt: f64,
         bufs: &mut DirectBuffers<'_, N>,
     ) -> bool {
+        let Problem {
+            model,
+            cost,
+            constraints,
+            w,
+            t0,
+            dt,
+            ..
+        } = *p;
         let DirectBuffers {
             g: gbuf,
             r: rbuf,
@@ -1788,7 +1743,18 @@ mod tests {
             );
             let x0 = SVector::from([0.4, -0.3]);
             assert!(ss.rollout(&model, &x0, false));
-            assert!(ss.linearize(&model, &WithMax, &NoConstraints, &0.5, &settings, 0.0, 0.2));
+            let problem = Problem {
+                model: &model,
+                cost: &WithMax,
+                constraints: &NoConstraints,
+                w: &0.5,
+                settings: &settings,
+                input_bounds: &ub,
+                state_bounds: &xb,
+                t0: 0.0,
+                dt: 0.2,
+            };
+            assert!(ss.linearize(&problem));
             ss.build_qp(&ub, &xb, 1.0, 50.0);
             ss.hessian_model(&settings, 0);
             ss.fill_qp_hessian();
@@ -1867,20 +1833,18 @@ mod tests {
                 let mut x = SVector::from([0.9, -0.4]);
                 let mut trace = Vec::new();
                 for k in 0..6 {
-                    let t0 = 0.2 * k as f64;
-                    let r = ss.solve(
-                        &model,
-                        &WithMax,
-                        &NoConstraints,
-                        &0.5,
-                        &settings,
-                        &ub,
-                        &xb,
-                        t0,
-                        0.2,
-                        &x,
-                        Instant::now(),
-                    );
+                    let problem = Problem {
+                        model: &model,
+                        cost: &WithMax,
+                        constraints: &NoConstraints,
+                        w: &0.5,
+                        settings: &settings,
+                        input_bounds: &ub,
+                        state_bounds: &xb,
+                        t0: 0.2 * k as f64,
+                        dt: 0.2,
+                    };
+                    let r = ss.solve(&problem, &x, Instant::now());
                     let u = ss.first_input();
                     trace.push((r.sqp_iterations, u));
                     x = model.predict(&x, &u);
@@ -1925,7 +1889,18 @@ mod tests {
             }
             let x0 = SVector::from([0.4, -0.3]);
             assert!(ss.rollout(&model, &x0, false));
-            assert!(ss.linearize(&model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2));
+            let problem = Problem {
+                model: &model,
+                cost: &Quartic,
+                constraints: &Ring,
+                w: &1.5,
+                settings: &settings,
+                input_bounds: &ub,
+                state_bounds: &xb,
+                t0: 0.7,
+                dt: 0.2,
+            };
+            assert!(ss.linearize(&problem));
             let general = (
                 ss.grad.clone(),
                 ss.hess.clone(),
@@ -1933,9 +1908,7 @@ mod tests {
                 ss.g_jac.clone(),
                 ss.g_val.clone(),
             );
-            assert!(ss.linearize_direct::<4, _, _, _>(
-                &model, &Quartic, &Ring, &1.5, &settings, 0.7, 0.2
-            ));
+            assert!(ss.linearize_direct::<4, _, _, _>(&problem));
             let direct = (
                 ss.grad.clone(),
                 ss.hess.clone(),

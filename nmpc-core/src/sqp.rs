@@ -4,7 +4,37 @@
 use std::time::Instant;
 
 use crate::report::{Report, Status};
-use crate::{IterationMode, Settings, Softening};
+use crate::{Bounds, Cost, IterationMode, Settings, Softening};
+
+/// What every part of a control step's solve reads: the model, the cost
+/// with this step's weights, the constraints, the settings, the bounds and
+/// the time grid (`t0` the step's time, `dt` the sampling period).
+pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> {
+    pub model: &'a M,
+    pub cost: &'a C,
+    pub constraints: &'a G,
+    pub w: &'a C::Weights,
+    pub settings: &'a Settings,
+    pub input_bounds: &'a Bounds<NU>,
+    pub state_bounds: &'a Bounds<NX>,
+    pub t0: f64,
+    pub dt: f64,
+}
+
+// By hand: a derive would ask `M`, `C` and `G` to be `Copy`; the fields are
+// references.
+impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Clone
+    for Problem<'_, NX, NU, M, C, G>
+{
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Copy
+    for Problem<'_, NX, NU, M, C, G>
+{
+}
 
 /// The L1 penalties of the two softenable groups and whether each is hard
 /// (a hard group's merit penalty grows with its multipliers).
