@@ -113,7 +113,5 @@ pub use nmpc_derive::Model;
 #[doc(hidden)]
 pub mod __private {
     pub use crate::fwd::{jacobian, seed_at};
-    pub use crate::model::{jacobian_rows, seed_vector_at};
-    pub use nalgebra::{SMatrix, SVector};
-    pub use num_dual::{DualNum, DualSVec64};
+    pub use nalgebra::SVector;
 }
