@@ -54,6 +54,11 @@ struct BoundRow {
     upper: bool,
 }
 
+/// The most free inputs (`Nc * nu`) the few-inputs dual pass carries
+/// through the horizon; above it the general path chains per-stage
+/// Jacobians.
+const DIRECT_INPUTS: usize = 8;
+
 pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     np: usize,
     nc: usize,
@@ -324,9 +329,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     /// The linearisation along the stage inputs `us` from `xs[0]`: the
-    /// few-inputs dual pass (which also rolls out `xs`) when `Nc * nu <= 8`,
-    /// the general path on the rollout in `xs` otherwise. False when not
-    /// finite.
+    /// few-inputs dual pass (which also rolls out `xs`) up to
+    /// [`DIRECT_INPUTS`] free inputs, the general path on the rollout in `xs`
+    /// otherwise. False when not finite.
     fn linearize_any<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
@@ -336,7 +341,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             2 => self.linearize_direct::<2, _, _, _>(p),
             3 => self.linearize_direct::<3, _, _, _>(p),
             4 => self.linearize_direct::<4, _, _, _>(p),
-            5..=8 => self.linearize_direct::<8, _, _, _>(p),
+            5..=DIRECT_INPUTS => self.linearize_direct::<DIRECT_INPUTS, _, _, _>(p),
             _ => self.linearize(p),
         }
     }
@@ -467,7 +472,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
         // The few-inputs path rolls the plan out inside its first dual pass
         // (the real parts), so the start needs no separate rollout there.
-        let direct = self.nuf <= 8;
+        let direct = self.nuf <= DIRECT_INPUTS;
         let mut merit = Merit::NONE;
         if direct {
             self.set_stage_inputs(x0, false);
