@@ -11,7 +11,7 @@ use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::Problem;
 use crate::{
     Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
-    Settings, WeightScheduler,
+    ProblemSize, Settings, WeightScheduler,
 };
 
 /// The formulation chosen in the settings.
@@ -117,15 +117,45 @@ where
         self
     }
 
+    /// The sizes of this problem that decide the solver's workspace.
+    pub fn problem_size(&self) -> ProblemSize {
+        ProblemSize {
+            states: NX,
+            inputs: NU,
+            input_bound_sides: self.input_bounds.finite_sides().len(),
+            state_bound_sides: self.state_bounds.finite_sides().len(),
+            constraints: self.constraints.count(),
+            max_terms: self.cost.max_term_count(),
+            residuals: self.cost.residual_count(),
+        }
+    }
+
+    /// The estimated size, in bytes, of the workspace that [`Self::build`]
+    /// would allocate ([`Settings::workspace_estimate`]).
+    pub fn workspace_estimate(&self) -> f64 {
+        self.settings.workspace_estimate(&self.problem_size())
+    }
+
     /// Validates everything and allocates the solver's workspace.
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
     /// non-positive sampling time of the model, or Gauss-Newton with a cost
-    /// that has no residuals), [`Error::NonFinite`] for a non-finite initial
-    /// input.
+    /// that has no residuals), [`Error::WorkspaceTooLarge`] when the
+    /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
+    /// before anything is allocated), [`Error::NonFinite`] for a non-finite
+    /// initial input.
     pub fn build(self) -> Result<Controller<NX, NU, M, C, S, G>, Error> {
         self.settings.validate()?;
+        let estimate = self.workspace_estimate();
+        if estimate > self.settings.memory_limit as f64 {
+            return Err(Error::WorkspaceTooLarge {
+                estimate_bytes: estimate,
+                limit_bytes: self.settings.memory_limit,
+                prediction_horizon: self.settings.prediction_horizon,
+                control_horizon: self.settings.control_horizon,
+            });
+        }
         let dt = self.model.sample_time();
         if !(dt.is_finite() && dt > 0.0) {
             return Err(Error::InvalidSetting {

@@ -57,7 +57,47 @@ pub enum Error {
         /// The length given.
         actual: usize,
     },
+    /// The solver's workspace would not fit the memory limit
+    /// ([`crate::Settings::memory_limit`]); refused before anything is
+    /// allocated.
+    #[error(
+        "the solver's workspace would take about {} MiB, above `memory_limit` = {} MiB \
+         (prediction_horizon = {prediction_horizon}, control_horizon = {control_horizon}): \
+         shorten the horizons or raise the limit",
+        mib(*estimate_bytes), mib(*limit_bytes as f64)
+    )]
+    WorkspaceTooLarge {
+        /// The estimate, in bytes ([`crate::Settings::workspace_estimate`]).
+        estimate_bytes: f64,
+        /// The limit, in bytes.
+        limit_bytes: usize,
+        /// The prediction horizon asked for.
+        prediction_horizon: usize,
+        /// The control horizon asked for.
+        control_horizon: usize,
+    },
+    /// A closed loop stopped after too many consecutive control steps fell
+    /// back to the shifted last plan ([`crate::simulate::LoopLimits`]).
+    #[error(
+        "{count} consecutive control steps fell back to the last plan, from step {first_step} \
+         (t = {first_time} s): {status}"
+    )]
+    Fallbacks {
+        /// The first step of the run of fallbacks (from 0).
+        first_step: usize,
+        /// The time of that step.
+        first_time: f64,
+        /// How many consecutive steps fell back.
+        count: usize,
+        /// That first step's status: why its solve failed.
+        status: crate::Status,
+    },
     /// The weight scheduler failed.
     #[error("weight scheduler failed: {0}")]
     Scheduler(#[source] crate::SchedulerError),
+}
+
+/// Bytes as whole mebibytes, rounded up, for messages.
+fn mib(bytes: f64) -> String {
+    format!("{:.0}", (bytes / (1u64 << 20) as f64).ceil())
 }

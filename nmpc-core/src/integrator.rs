@@ -26,9 +26,19 @@ impl Integrator {
     /// Checks the number of substeps.
     ///
     /// # Errors
-    /// [`Error::InvalidSetting`] when `substeps` is zero.
+    /// [`Error::InvalidSetting`] when `substeps` is zero or above
+    /// [`crate::MAX_SUBSTEPS`].
     pub fn validate(&self) -> Result<(), Error> {
         match *self {
+            Integrator::Euler { substeps } | Integrator::Rk4 { substeps }
+                if substeps > crate::MAX_SUBSTEPS =>
+            {
+                Err(Error::InvalidSetting {
+                    name: "substeps",
+                    value: format!("{substeps} (limit {})", crate::MAX_SUBSTEPS),
+                    reason: "more integration steps per sampling period than any integrator accepts",
+                })
+            }
             Integrator::Euler { substeps } | Integrator::Rk4 { substeps } if substeps == 0 => {
                 Err(Error::InvalidSetting {
                     name: "substeps",

@@ -100,7 +100,10 @@ pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed
 pub use number::Number;
 pub use report::{QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
-pub use settings::{Bounds, Formulation, HessianApproximation, IterationMode, Settings, Softening};
+pub use settings::{
+    Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode,
+    MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, Softening,
+};
 
 pub use nalgebra;
 pub use num_dual;

@@ -6,6 +6,24 @@ use nalgebra::SVector;
 
 use crate::Error;
 
+/// The longest prediction horizon a controller accepts, in samples.
+///
+/// Far beyond real-time horizons; it keeps every size computed from the
+/// horizon (rows, columns, non-zeros, bytes) clear of integer overflow.
+/// Within it, the memory estimate of [`Settings::memory_limit`] decides.
+pub const MAX_PREDICTION_HORIZON: usize = 100_000;
+
+/// The most integration steps per sampling period an integrator or a
+/// simulated plant accepts.
+///
+/// More steps than this per sample only spend time: a model that needs them
+/// is stiff, and an implicit integrator (or a shorter sampling time) serves
+/// it better.
+pub const MAX_SUBSTEPS: usize = 100_000;
+
+/// The default of [`Settings::memory_limit`]: 4 GiB.
+pub const DEFAULT_MEMORY_LIMIT: usize = 4 << 30;
+
 /// How the optimal control problem becomes a nonlinear program.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[non_exhaustive]
@@ -120,6 +138,12 @@ pub struct Settings {
     pub armijo: f64,
     /// The smallest line-search step before the iteration gives up, in (0, 1).
     pub min_step: f64,
+    /// The most memory, in bytes, that the solver's workspace may take: the
+    /// builder estimates the workspace from the horizons, the dimensions and
+    /// the constraint rows before it allocates anything, and refuses a
+    /// problem whose estimate exceeds this (default
+    /// [`DEFAULT_MEMORY_LIMIT`]).
+    pub memory_limit: usize,
 }
 
 impl Default for Settings {
@@ -139,6 +163,7 @@ impl Default for Settings {
             state_bound_softening: Softening::default(),
             armijo: 1.0e-4,
             min_step: 1.0e-3,
+            memory_limit: DEFAULT_MEMORY_LIMIT,
         }
     }
 }
@@ -171,6 +196,23 @@ impl Settings {
                 "prediction_horizon",
                 0,
                 "the prediction horizon must be at least 1",
+            ));
+        }
+        if self.prediction_horizon > MAX_PREDICTION_HORIZON {
+            return Err(Error::InvalidSetting {
+                name: "prediction_horizon",
+                value: format!(
+                    "{} (limit {MAX_PREDICTION_HORIZON})",
+                    self.prediction_horizon
+                ),
+                reason: "the prediction horizon exceeds the largest one the solver accepts",
+            });
+        }
+        if self.memory_limit == 0 {
+            return Err(invalid(
+                "memory_limit",
+                0,
+                "the workspace needs some memory: give a positive limit in bytes",
             ));
         }
         if self.control_horizon == 0 {
@@ -334,5 +376,85 @@ impl<const N: usize> Bounds<N> {
     /// Whether `v` lies within the bounds.
     pub fn contains(&self, v: &SVector<f64, N>) -> bool {
         (0..N).all(|i| v[i] >= self.lower[i] && v[i] <= self.upper[i])
+    }
+}
+
+/// The sizes of a problem that decide the solver's workspace, for
+/// [`Settings::workspace_estimate`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ProblemSize {
+    /// States per stage (`NX`).
+    pub states: usize,
+    /// Inputs per stage (`NU`).
+    pub inputs: usize,
+    /// Finite sides of the input bounds (each a QP row per free input).
+    pub input_bound_sides: usize,
+    /// Finite sides of the state bounds (each a QP row per stage).
+    pub state_bound_sides: usize,
+    /// Nonlinear constraint rows per stage ([`crate::Constraint::count`]).
+    pub constraints: usize,
+    /// Max terms per stage ([`crate::Cost::max_term_count`]).
+    pub max_terms: usize,
+    /// Least-squares residuals per stage ([`crate::Cost::residual_count`]).
+    pub residuals: usize,
+}
+
+impl Settings {
+    /// An upper estimate, in bytes, of the workspace a controller with these
+    /// settings allocates for a problem of this size: the QP's dense or
+    /// sparse matrices, Clarabel's copies and its factorisation, the
+    /// sensitivities, and the per-stage buffers. It errs on the large side
+    /// (it assumes a dense factor where the pattern is dense, and a banded
+    /// one where it is banded); the builder compares it with
+    /// [`Settings::memory_limit`] before allocating.
+    ///
+    /// Computed in `f64`, so that absurd sizes give a huge estimate instead
+    /// of an integer overflow.
+    pub fn workspace_estimate(&self, size: &ProblemSize) -> f64 {
+        let np = self.prediction_horizon as f64;
+        let nc = self.control_horizon.min(self.prediction_horizon) as f64;
+        let (nx, nu) = (size.states as f64, size.inputs as f64);
+        let (ng, nh) = (size.constraints as f64, size.max_terms as f64);
+        let nr = size.residuals as f64;
+        let sx = size.state_bound_sides as f64;
+        let nuf = nc * nu;
+        // One slack (or epigraph variable) per stage for each kind present.
+        let slacks = np * ((ng > 0.0) as u8 + (sx > 0.0) as u8 + (nh > 0.0) as u8) as f64;
+        let input_rows = nc * size.input_bound_sides as f64;
+        let stage_rows = np * (ng + sx + nh);
+        const F64: f64 = 8.0;
+        // A CSC entry: its value and its row index; Clarabel keeps the data,
+        // its scaled copy and the KKT matrix.
+        const ENTRY: f64 = 16.0;
+        const COPIES: f64 = 3.0;
+        match self.formulation {
+            Formulation::SingleShooting => {
+                let n = nuf + slacks;
+                let m = input_rows + stage_rows + slacks;
+                // The dense QP's Hessian and constraint matrix, the
+                // active-set method's KKT system (4 n^2), the condensed
+                // Hessian with its BFGS twin and scratch, the sensitivities
+                // and the constraint Jacobians.
+                let dense = 5.0 * n * n + m * n + 4.0 * nuf * nuf + np * (nx + ng + nh + nr) * nuf;
+                let nnz = nuf * nuf + m * nuf + 2.0 * slacks;
+                // The factor of the KKT system couples every row with the
+                // dense input columns.
+                let factor = nuf * (n + m) + n + m;
+                F64 * dense + ENTRY * (COPIES * nnz + factor)
+            }
+            Formulation::MultipleShooting => {
+                let n = np * nx + nuf + slacks;
+                let m = np * nx + input_rows + stage_rows + slacks;
+                let stage = nx + nu;
+                let vectors = np * (stage * stage + (ng + nh) * stage + 4.0 * nx) + 10.0 * (n + m);
+                let nnz = np * (stage * stage + nx * stage + nx + (ng + nh) * stage + sx)
+                    + input_rows
+                    + 2.0 * slacks;
+                // Banded: each stage couples with its neighbours only.
+                let band = 2.0 * nx + nu + ng + nh + sx;
+                let factor = np * band * band;
+                F64 * vectors + ENTRY * (COPIES * nnz + 2.0 * factor)
+            }
+        }
     }
 }

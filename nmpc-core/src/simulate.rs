@@ -32,8 +32,16 @@ impl<F> IntegratedPlant<F> {
     /// `substeps` RK4 steps per call of [`Plant::advance`].
     ///
     /// # Errors
-    /// [`Error::InvalidSetting`] when `substeps` is zero.
+    /// [`Error::InvalidSetting`] when `substeps` is zero or above
+    /// [`crate::MAX_SUBSTEPS`].
     pub fn new(dynamics: F, substeps: usize) -> Result<Self, Error> {
+        if substeps > crate::MAX_SUBSTEPS {
+            return Err(Error::InvalidSetting {
+                name: "plant_substeps",
+                value: format!("{substeps} (limit {})", crate::MAX_SUBSTEPS),
+                reason: "more integration steps per sample than the plant accepts",
+            });
+        }
         if substeps == 0 {
             return Err(Error::InvalidSetting {
                 name: "plant_substeps",
@@ -159,9 +167,31 @@ pub fn summarize(reports: &[Report]) -> Summary {
     }
 }
 
+/// When a closed loop gives up before its last step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LoopLimits {
+    /// Stop with [`Error::Fallbacks`] once this many consecutive steps fell
+    /// back to the shifted last plan (no SQP iteration succeeded); `None`
+    /// (the default) runs to the end whatever the solver reports. A
+    /// controller that falls back step after step is steering blind: a model
+    /// unstable under its integrator, or a prediction that overflows.
+    pub max_consecutive_fallbacks: Option<usize>,
+}
+
+impl LoopLimits {
+    /// Stop after `count` consecutive fallbacks.
+    pub fn max_consecutive_fallbacks(count: usize) -> Self {
+        Self {
+            max_consecutive_fallbacks: Some(count),
+        }
+    }
+}
+
 /// Runs `steps` control steps from `x0` at `t0`: measure, step the
 /// controller, apply the input to the plant for one sampling period.
 /// `observe` sees each record as it is made (for progress output).
+///
+/// The same as [`run_closed_loop_with`] without limits.
 ///
 /// # Errors
 /// Whatever [`Controller::step`] returns, and [`Error::NonFinite`] when the
@@ -172,6 +202,41 @@ pub fn run_closed_loop<const NX: usize, const NU: usize, M, C, S, G, P>(
     x0: SVector<f64, NX>,
     t0: f64,
     steps: usize,
+    observe: impl FnMut(&StepRecord<NX, NU, C::Weights>),
+) -> Result<ClosedLoop<NX, NU, C::Weights>, Error>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU>,
+    P: Plant<NX, NU>,
+{
+    run_closed_loop_with(
+        controller,
+        plant,
+        x0,
+        t0,
+        steps,
+        &LoopLimits::default(),
+        observe,
+    )
+}
+
+/// Runs `steps` control steps from `x0` at `t0` as [`run_closed_loop`]
+/// does, and stops early when `limits` say so.
+///
+/// # Errors
+/// Whatever [`Controller::step`] returns; [`Error::NonFinite`] when the
+/// plant's state becomes NaN or infinite; [`Error::Fallbacks`], naming the
+/// first step of the run and its status, when more consecutive steps fell
+/// back than [`LoopLimits::max_consecutive_fallbacks`] allows.
+pub fn run_closed_loop_with<const NX: usize, const NU: usize, M, C, S, G, P>(
+    controller: &mut Controller<NX, NU, M, C, S, G>,
+    plant: &mut P,
+    x0: SVector<f64, NX>,
+    t0: f64,
+    steps: usize,
+    limits: &LoopLimits,
     mut observe: impl FnMut(&StepRecord<NX, NU, C::Weights>),
 ) -> Result<ClosedLoop<NX, NU, C::Weights>, Error>
 where
@@ -183,7 +248,11 @@ where
 {
     let dt = controller.model().sample_time();
     let mut x = x0;
-    let mut records = Vec::with_capacity(steps);
+    // Records grow as the loop runs: a loop stopped early allocates only
+    // what it used.
+    let mut records = Vec::new();
+    // The first step of the current run of fallbacks, its time and status.
+    let mut fallback_run: Option<(usize, f64, crate::Status)> = None;
     for k in 0..steps {
         let t = t0 + k as f64 * dt;
         let step = controller.step(t, &x)?;
@@ -198,6 +267,24 @@ where
         };
         let u = step.input;
         observe(&record);
+        if record.report.fallback {
+            let (first_step, first_time, status) =
+                *fallback_run.get_or_insert((k, t, record.report.status));
+            let count = k + 1 - first_step;
+            if limits
+                .max_consecutive_fallbacks
+                .is_some_and(|max| count >= max)
+            {
+                return Err(Error::Fallbacks {
+                    first_step,
+                    first_time,
+                    count,
+                    status,
+                });
+            }
+        } else {
+            fallback_run = None;
+        }
         records.push(record);
         x = plant.advance(t, &x, &u, dt);
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {

@@ -62,6 +62,21 @@ pub enum Error {
         /// What is wrong with it.
         problem: String,
     },
+    /// A closed loop ran but its result is not one: the solver gave up on
+    /// it, or its numbers went non-finite.
+    #[error("{scenario} / {scheduler}: step {step} (t = {time} s): {problem}")]
+    Run {
+        /// The scenario's name.
+        scenario: String,
+        /// The scheduler's name.
+        scheduler: String,
+        /// The first step concerned (from 0).
+        step: usize,
+        /// Its time, s.
+        time: f64,
+        /// What went wrong.
+        problem: String,
+    },
     /// An error from nmpc-core (for example invalid bounds or settings).
     #[error(transparent)]
     Core(#[from] nmpc_core::Error),

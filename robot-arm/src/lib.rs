@@ -70,6 +70,7 @@ pub mod path;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod stiffness;
 
 #[cfg(test)]
 mod test_util;
@@ -86,4 +87,6 @@ pub use kinematics::{Segment, end_effector, joint_positions, link_segments, star
 pub use params::{ArmParams, ParamOverrides};
 pub use path::{Circle, Path, Polyline};
 pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, run_scenario};
-pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig, SolverConfig};
+pub use scenario::{
+    ControllerConfig, RunEstimate, Scenario, SchedulerKind, SimulationConfig, SolverConfig,
+};

@@ -2,7 +2,7 @@
 //! simulated arm, recorded step by step for reports and checks.
 
 use nalgebra::{SVector, Vector3};
-use nmpc_core::simulate::{IntegratedPlant, Plant};
+use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_with};
 use nmpc_core::{
     Constraint, Controller, Number, SchedulerContext, SchedulerError, Status, WeightScheduler,
 };
@@ -119,9 +119,15 @@ pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmC
 /// friction, RK4 with `plant_substeps` steps per sample). `progress` is called
 /// after each step with (steps done, steps in all).
 ///
+/// A run is a failure, not a result, when the solver gave up on it: after
+/// `simulation.max_consecutive_fallbacks` consecutive fallbacks, when every
+/// step fell back, or when an objective went NaN or infinite.
+///
 /// # Errors
 /// [`Error::Core`] when the controller or the plant fails (NaN state, a
-/// failing scheduler), and the errors of [`build_controller`].
+/// failing scheduler, too many consecutive fallbacks); [`Error::Run`] naming
+/// the first step whose objective is not finite, or the first step of a run
+/// in which every step fell back; and the errors of [`build_controller`].
 pub fn run_scenario(
     scenario: &Scenario,
     kind: SchedulerKind,
@@ -132,35 +138,75 @@ pub fn run_scenario(
         scenario.plant_dynamics(),
         scenario.simulation.plant_substeps,
     )?;
-    let dt = scenario.controller.sample_time;
     let steps = scenario.steps();
-    let mut x = scenario.initial_state();
-    let mut rows = Vec::with_capacity(steps);
-    let mut fallbacks = 0;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let step = controller.step(t, &x)?;
-        let report = step.report;
-        let input = step.input;
-        let weights = *step.weights;
-        if report.fallback {
-            fallbacks += 1;
-        }
-        rows.push(trace_row(scenario, t, &x, &input, &weights, &report));
-        x = plant.advance(t, &x, &input, dt);
-        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(Error::Core(nmpc_core::Error::NonFinite {
-                what: "plant state",
-                index: i,
-                value: x[i],
-            }));
-        }
-        progress(k + 1, steps);
+    let limits = LoopLimits {
+        max_consecutive_fallbacks: Some(scenario.simulation.max_consecutive_fallbacks),
+    };
+    let run_error = |step: usize, time: f64, problem: String| Error::Run {
+        scenario: scenario.name.clone(),
+        scheduler: kind.to_string(),
+        step,
+        time,
+        problem,
+    };
+    let log = run_closed_loop_with(
+        &mut controller,
+        &mut plant,
+        scenario.initial_state(),
+        0.0,
+        steps,
+        &limits,
+        |record| progress(record.step + 1, steps),
+    )
+    .map_err(|e| match e {
+        nmpc_core::Error::Fallbacks {
+            first_step,
+            first_time,
+            count,
+            status,
+        } => run_error(
+            first_step,
+            first_time,
+            format!(
+                "{count} consecutive steps fell back to the last plan (the limit is \
+                 simulation.max_consecutive_fallbacks = {}); the first: {status}",
+                scenario.simulation.max_consecutive_fallbacks
+            ),
+        ),
+        other => Error::Core(other),
+    })?;
+    if let Some(r) = log.records.iter().find(|r| !r.report.objective.is_finite()) {
+        return Err(run_error(
+            r.step,
+            r.time,
+            format!(
+                "the objective is {} ({}): the prediction or the cost overflowed",
+                r.report.objective, r.report.status
+            ),
+        ));
     }
+    if let Some(first) = log.records.first()
+        && log.records.iter().all(|r| r.report.fallback)
+    {
+        return Err(run_error(
+            0,
+            first.time,
+            format!(
+                "every step fell back to the last plan; the first: {}",
+                first.report.status
+            ),
+        ));
+    }
+    let rows = log
+        .records
+        .iter()
+        .map(|r| trace_row(scenario, r.time, &r.state, &r.input, &r.weights, &r.report))
+        .collect();
+    let fallbacks = log.records.iter().filter(|r| r.report.fallback).count();
     Ok(RunTrace {
         scenario: scenario.name.clone(),
         scheduler: kind.to_string(),
-        sample_time: dt,
+        sample_time: scenario.controller.sample_time,
         path: sample_path(scenario),
         obstacles: scenario
             .obstacles

@@ -16,6 +16,29 @@ use crate::geometry::{Obstacle, sphere_clearance};
 use crate::kinematics::{link_segments, start_pose};
 use crate::params::{ArmParams, ParamOverrides};
 use crate::path::{Circle, Path, Polyline};
+use crate::stiffness;
+
+/// The most control steps a scenario may simulate (`duration /
+/// sample_time`): a week of the paper's 0.5 s samples.
+pub const MAX_STEPS: usize = 1_200_000;
+
+/// The longest scenario name, in characters: the name becomes part of the
+/// report's file names, which file systems cap at 255 bytes.
+pub const MAX_NAME_CHARS: usize = 100;
+
+/// The largest cost weight `q` or `r`: the cost's terms are normalised to
+/// about 1, so a larger ratio between weights leaves the smaller term below
+/// the solver's tolerances, and larger weights overflow the objective's
+/// curvature.
+pub const MAX_WEIGHT: f64 = 1e6;
+
+/// The memory a scenario's closed loop may take (the solver's workspace plus
+/// the recorded trace), in bytes: 4 GiB.
+pub const MAX_RUN_BYTES: f64 = (4u64 << 30) as f64;
+
+/// The time a scenario's closed loop may be estimated to take on one core,
+/// in seconds: one hour ([`Scenario::estimate`]).
+pub const MAX_RUN_SECONDS: f64 = 3600.0;
 
 /// Which weight scheduler a scenario asks for.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
@@ -144,6 +167,23 @@ pub struct SimulationConfig {
     pub duration: f64,
     /// RK4 steps per sample in the simulated plant (default 50).
     pub plant_substeps: usize,
+    /// The run fails after this many consecutive control steps fell back to
+    /// the last plan (default 10, at least 1).
+    pub max_consecutive_fallbacks: usize,
+}
+
+/// What a scenario's closed loop is estimated to cost before it runs
+/// ([`Scenario::estimate`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunEstimate {
+    /// Control steps.
+    pub steps: usize,
+    /// Memory: the solver's workspace and the recorded trace, bytes (an upper
+    /// estimate).
+    pub bytes: f64,
+    /// Time on one core of a small x86-64 machine, seconds, when every step
+    /// takes the iteration cap (an upper estimate within a factor of a few).
+    pub seconds: f64,
 }
 
 /// A validated scenario, in SI units.
@@ -261,6 +301,7 @@ struct RawStart {
 struct RawSimulation {
     duration: Option<f64>,
     plant_substeps: Option<usize>,
+    max_consecutive_fallbacks: Option<usize>,
 }
 
 /// Builds scenario errors for one file.
@@ -307,15 +348,26 @@ impl Checker<'_> {
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(self.err(field, format!("{v}: must be positive and finite")))
+            Err(self.err(field, format!("{}: must be positive and finite", num(v))))
         }
+    }
+
+    fn weight(&self, field: &str, v: f64) -> Result<f64, Error> {
+        let v = self.non_negative(field, v)?;
+        if v > MAX_WEIGHT {
+            return Err(self.err(field, format!("{}: at most {MAX_WEIGHT:e}", num(v))));
+        }
+        Ok(v)
     }
 
     fn non_negative(&self, field: &str, v: f64) -> Result<f64, Error> {
         if v.is_finite() && v >= 0.0 {
             Ok(v)
         } else {
-            Err(self.err(field, format!("{v}: must be non-negative and finite")))
+            Err(self.err(
+                field,
+                format!("{}: must be non-negative and finite", num(v)),
+            ))
         }
     }
 
@@ -336,6 +388,57 @@ impl Checker<'_> {
         } else {
             Ok(())
         }
+    }
+}
+
+/// Refuses an obstacle whose motion over the run passes through the arm's
+/// fixed column (link 1), which no pose can avoid.
+fn check_base_crossing(
+    ck: &Checker<'_>,
+    k: usize,
+    o: &Obstacle,
+    robot: &ArmParams,
+    duration: f64,
+) -> Result<(), Error> {
+    if o.velocity == Vector3::zeros() {
+        return Ok(());
+    }
+    let column = link_segments(robot, &SVector::<f64, 4>::zeros())[0];
+    let gap = |t: f64| crate::geometry::point_segment_distance(&column, &o.center_at(t)) - o.radius;
+    // The distance from a point moving on a line to a segment is convex in
+    // time: golden-section search finds its minimum over the run.
+    let (mut a, mut b) = (0.0, duration);
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..200 {
+        let (c, d) = (b - g * (b - a), a + g * (b - a));
+        if gap(c) < gap(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    let t = (a + b) / 2.0;
+    if gap(t) <= 0.0 {
+        return Err(ck.err(
+            format!("obstacles[{k}].velocity"),
+            format!(
+                "the obstacle's motion runs it into the arm's fixed column (link 1) at t = {t:.3} s \
+                 (centre {}, radius {} m), which no pose can avoid",
+                fmt3(&o.center_at(t)),
+                o.radius
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A number for messages: plain where it reads well, in exponent form where
+/// it would run to hundreds of digits.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-4..1e9).contains(&v.abs()) || !v.is_finite() {
+        v.to_string()
+    } else {
+        format!("{v:e}")
     }
 }
 
@@ -378,6 +481,16 @@ impl Scenario {
         let ck = Checker { file };
         if raw.name.trim().is_empty() {
             return Err(ck.err("name", "must not be empty"));
+        }
+        let name_chars = raw.name.chars().count();
+        if name_chars > MAX_NAME_CHARS {
+            return Err(ck.err(
+                "name",
+                format!(
+                    "{name_chars} characters: at most {MAX_NAME_CHARS} (the name becomes part of \
+                     the report's file names)"
+                ),
+            ));
         }
         let controller = Self::controller(&ck, &raw.controller)?;
         let robot = raw.robot.apply(&ArmParams::default());
@@ -452,10 +565,35 @@ impl Scenario {
                         "0: at least one step per sample",
                     ));
                 }
+                Some(n) if n > nmpc_core::MAX_SUBSTEPS => {
+                    return Err(ck.err(
+                        "simulation.plant_substeps",
+                        format!("{n}: at most {} steps per sample", nmpc_core::MAX_SUBSTEPS),
+                    ));
+                }
                 Some(n) => n,
                 None => 50,
             },
+            max_consecutive_fallbacks: match raw.simulation.max_consecutive_fallbacks {
+                Some(0) => {
+                    return Err(ck.err("simulation.max_consecutive_fallbacks", "0: at least 1"));
+                }
+                Some(n) => n,
+                None => 10,
+            },
         };
+        let steps = simulation.duration / controller.sample_time;
+        if steps > MAX_STEPS as f64 {
+            return Err(ck.err(
+                "simulation.duration",
+                format!(
+                    "{} s: {steps:.3e} control steps of controller.sample_time = {} s, \
+                     at most {MAX_STEPS}",
+                    num(simulation.duration),
+                    num(controller.sample_time)
+                ),
+            ));
+        }
         if simulation.duration < controller.sample_time {
             return Err(ck.err(
                 "simulation.duration",
@@ -465,7 +603,10 @@ impl Scenario {
                 ),
             ));
         }
-        Ok(Self {
+        for (k, o) in obstacles.iter().enumerate() {
+            check_base_crossing(&ck, k, o, &robot, simulation.duration)?;
+        }
+        let scenario = Self {
             name: raw.name,
             source: file.to_string(),
             controller,
@@ -475,6 +616,166 @@ impl Scenario {
             simulation,
             robot,
             plant,
+        };
+        scenario.check_stiffness(&ck)?;
+        scenario.check_resources(&ck)?;
+        Ok(scenario)
+    }
+
+    /// Refuses a model or plant whose fastest mode the RK4 steps cannot
+    /// follow, and a plant whose Coulomb friction would chatter.
+    fn check_stiffness(&self, ck: &Checker<'_>) -> Result<(), Error> {
+        let start: [f64; 4] = self.start_q.into();
+        let dt = self.controller.sample_time;
+        for (table, dynamics, substeps, field) in [
+            (
+                "robot",
+                ArmDynamics::model(self.robot.clone()),
+                self.controller.prediction_substeps,
+                "controller.prediction_substeps",
+            ),
+            (
+                "plant",
+                ArmDynamics::plant(self.plant.clone()),
+                self.simulation.plant_substeps,
+                "simulation.plant_substeps",
+            ),
+        ] {
+            let Some(mode) = stiffness::fastest_mode(&dynamics, &start) else {
+                return Err(ck.err(
+                    table,
+                    "the parameters overflow the dynamics (a mode of the linearised dynamics is \
+                     not finite): check gravity, the friction and the motor constants",
+                ));
+            };
+            let h = dt / substeps as f64;
+            if !stiffness::rk4_stable(mode.eigenvalue, h) {
+                let culprit = stiffness::culprit(&dynamics, &start, &mode);
+                let need = match stiffness::min_substeps(&mode, dt, nmpc_core::MAX_SUBSTEPS) {
+                    Some(n) => format!("{field} >= {n}"),
+                    None => format!("more than {} substeps", nmpc_core::MAX_SUBSTEPS),
+                };
+                return Err(ck.err(
+                    format!("{table}.{culprit}"),
+                    format!(
+                        "makes the dynamics too stiff for RK4 with {field} = {substeps}: the \
+                         fastest mode ({:.4e} /s at q = {:?} rad) times the step ({h:.3e} s) is \
+                         outside RK4's stability region; it would take {need}",
+                        mode.eigenvalue.norm(),
+                        mode.q
+                    ),
+                ));
+            }
+            if table == "plant" {
+                let inertia = stiffness::smallest_joint_inertia(&dynamics, &start);
+                let p = &dynamics.params;
+                if let Some(j) =
+                    (0..4).find(|&j| p.coulomb_friction * h / inertia[j] > p.velocity_limit)
+                {
+                    return Err(ck.err(
+                        "plant.coulomb_friction",
+                        format!(
+                            "{} N m: within one plant substep ({h:.3e} s) it would stop joint {} \
+                             (inertia {:.4e} kg m^2) from the velocity limit, so the exact-sign \
+                             friction would chatter; raise {field} or lower the friction",
+                            p.coulomb_friction,
+                            j + 1,
+                            inertia[j]
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Refuses a run whose estimate exceeds [`MAX_RUN_BYTES`] or
+    /// [`MAX_RUN_SECONDS`].
+    fn check_resources(&self, ck: &Checker<'_>) -> Result<(), Error> {
+        let e = self.estimate().map_err(|e| ck.rebase("controller.", e))?;
+        let drivers = format!(
+            "controller.prediction_horizon = {}, controller.control_horizon = {}, \
+             controller.prediction_substeps = {}, simulation.plant_substeps = {}, {} steps",
+            self.controller.prediction_horizon,
+            self.controller.control_horizon,
+            self.controller.prediction_substeps,
+            self.simulation.plant_substeps,
+            e.steps
+        );
+        if e.bytes > MAX_RUN_BYTES {
+            return Err(ck.err(
+                "controller.prediction_horizon",
+                format!(
+                    "the run would take about {:.1} GiB of memory, above the limit of {:.0} GiB \
+                     ({drivers})",
+                    e.bytes / (1u64 << 30) as f64,
+                    MAX_RUN_BYTES / (1u64 << 30) as f64
+                ),
+            ));
+        }
+        if e.seconds > MAX_RUN_SECONDS {
+            return Err(ck.err(
+                "simulation.duration",
+                format!(
+                    "the run could take about {:.0} s on one core, above the limit of {MAX_RUN_SECONDS:.0} s \
+                     ({drivers})",
+                    e.seconds
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Estimates the closed loop's memory and time before it runs.
+    ///
+    /// Memory is the solver's workspace
+    /// ([`nmpc_core::Settings::workspace_estimate`]) plus the recorded trace;
+    /// time counts the plant's RK4 steps, the prediction's dual-number RK4
+    /// steps and the QPs when every step takes the iteration cap, at rates of
+    /// a small x86-64 core. Both err on the large side.
+    ///
+    /// # Errors
+    /// [`Error::Core`] when the settings are invalid, and the errors of
+    /// building the cost and the bounds.
+    pub fn estimate(&self) -> Result<RunEstimate, Error> {
+        let settings = self.settings();
+        settings.validate()?;
+        let builder = nmpc_core::Controller::builder(
+            self.model()?,
+            self.cost()?,
+            nmpc_core::Fixed(self.controller.weights),
+        )
+        .settings(settings.clone())
+        .input_bounds(self.input_bounds()?)
+        .state_bounds(self.state_bounds()?)
+        .constraints(crate::run::OptionalClearance(self.clearance_constraint()?));
+        let size = builder.problem_size();
+        let steps = self.steps();
+        let np = settings.prediction_horizon as f64;
+        // A trace row, and a step record with its predicted states.
+        let per_step = 400.0 + np * 8.0 * 8.0;
+        let bytes = builder.workspace_estimate() + steps as f64 * per_step;
+        // Seconds per RK4 step of the arm: in f64 for the plant, with the
+        // 8 + 4 dual directions of a linearisation for the prediction.
+        const PLANT_STEP: f64 = 0.5e-6;
+        const DUAL_STEP: f64 = 2.0e-6;
+        // Seconds per floating-point operation of a dense QP solve.
+        const FLOP: f64 = 1e-9;
+        let nuf = (settings.control_horizon * 4) as f64;
+        let rows = (size.input_bound_sides * settings.control_horizon) as f64
+            + np * (size.state_bound_sides + size.constraints + size.max_terms) as f64;
+        let qp = match settings.formulation {
+            nmpc_core::Formulation::SingleShooting => 20.0 * (nuf + np).powi(2) * (nuf + np + rows),
+            // Multiple shooting's sparse, banded QP.
+            _ => 20.0 * np * 24.0f64.powi(3),
+        } * FLOP;
+        let iteration = np * self.controller.prediction_substeps as f64 * DUAL_STEP * 2.0 + qp;
+        let per_sample = self.simulation.plant_substeps as f64 * PLANT_STEP
+            + settings.max_iterations as f64 * iteration;
+        Ok(RunEstimate {
+            steps,
+            bytes,
+            seconds: steps as f64 * per_sample,
         })
     }
 
@@ -487,6 +788,15 @@ impl Scenario {
         let control_horizon = c.control_horizon.unwrap_or(1);
         if control_horizon == 0 {
             return Err(ck.err("controller.control_horizon", "0: must be at least 1"));
+        }
+        if prediction_horizon > nmpc_core::MAX_PREDICTION_HORIZON {
+            return Err(ck.err(
+                "controller.prediction_horizon",
+                format!(
+                    "{prediction_horizon}: at most {}",
+                    nmpc_core::MAX_PREDICTION_HORIZON
+                ),
+            ));
         }
         if control_horizon > prediction_horizon {
             return Err(ck.err(
@@ -504,8 +814,17 @@ impl Scenario {
                 "0: at least one step per sample",
             ));
         }
-        let q = ck.non_negative("controller.q", c.q.unwrap_or(10.0))?;
-        let r = ck.non_negative("controller.r", c.r.unwrap_or(0.8))?;
+        if prediction_substeps > nmpc_core::MAX_SUBSTEPS {
+            return Err(ck.err(
+                "controller.prediction_substeps",
+                format!(
+                    "{prediction_substeps}: at most {} steps per sample",
+                    nmpc_core::MAX_SUBSTEPS
+                ),
+            ));
+        }
+        let q = ck.weight("controller.q", c.q.unwrap_or(10.0))?;
+        let r = ck.weight("controller.r", c.r.unwrap_or(0.8))?;
         let clearance_constraint = match c.clearance_constraint {
             None | Some(RawClearance::Switch(false)) => None,
             Some(RawClearance::Switch(true)) => {
@@ -528,6 +847,17 @@ impl Scenario {
             "controller.tracking_smoothing",
             c.tracking_smoothing.unwrap_or(1e-3),
         )?;
+        let width = ranges.path[1] - ranges.path[0];
+        if tracking_smoothing > width {
+            return Err(ck.err(
+                "controller.tracking_smoothing",
+                format!(
+                    "{} m: longer than the path distance range ({width} m), it would smooth the \
+                     whole tracking term away",
+                    num(tracking_smoothing)
+                ),
+            ));
+        }
         let d = SolverConfig::default();
         let max_iterations = c.max_iterations.unwrap_or(d.max_iterations);
         if max_iterations == 0 {
@@ -783,3 +1113,6 @@ impl Scenario {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod limit_tests;
