@@ -270,3 +270,54 @@ fn sample_path(scenario: &Scenario) -> Vec<[f64; 3]> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LINE: &str = r#"
+name = "line"
+[path]
+kind = "polyline"
+points = [[0.6, -0.3, 0.2], [0.6, 0.3, 0.2]]
+speed = 0.04
+[simulation]
+duration = 10.0
+max_consecutive_fallbacks = 3
+"#;
+
+    #[test]
+    fn a_loop_whose_solver_gives_up_is_a_failure_naming_its_first_step() {
+        let mut s = Scenario::from_str(LINE, "line.toml").unwrap();
+        // Past validation: a model without joint 4's rotor, whose fastest
+        // mode (about 400 /s) RK4 steps of 0.1 s cannot follow, so every
+        // prediction overflows and every step falls back.
+        s.robot.motor_inertia[3] = 0.0;
+        let err = run_scenario(&s, SchedulerKind::Fixed, |_, _| {}).unwrap_err();
+        match &err {
+            Error::Run { step, problem, .. } => {
+                assert_eq!(*step, 0, "{err}");
+                assert!(problem.contains("3 consecutive steps fell back"), "{err}");
+                assert!(
+                    problem.contains("simulation.max_consecutive_fallbacks = 3"),
+                    "{err}"
+                );
+            }
+            other => panic!("expected a run failure, got {other:?}"),
+        }
+        assert!(
+            err.to_string()
+                .starts_with("line / fixed: step 0 (t = 0 s)"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_healthy_loop_runs_to_the_end() {
+        let s = Scenario::from_str(LINE, "line.toml").unwrap();
+        let trace = run_scenario(&s, SchedulerKind::Fixed, |_, _| {}).unwrap();
+        assert_eq!(trace.rows.len(), s.steps());
+        assert!(trace.rows.iter().all(|r| r.objective.is_finite()));
+        assert_eq!(trace.fallbacks, 0);
+    }
+}
