@@ -37,6 +37,22 @@ pub enum Error {
         /// The component.
         index: usize,
     },
+    /// A lower bound is `+inf` or an upper bound `-inf`: no finite value
+    /// satisfies it.
+    #[error(
+        "invalid {kind} bounds at index {index}: [{lower}, {upper}] admits no finite value \
+         (a lower bound of +inf or an upper bound of -inf)"
+    )]
+    InfiniteBound {
+        /// `"input"` or `"state"`.
+        kind: &'static str,
+        /// The component.
+        index: usize,
+        /// The lower bound.
+        lower: f64,
+        /// The upper bound.
+        upper: f64,
+    },
     /// A measurement or time is NaN or infinite.
     #[error("non-finite {what} at index {index}: {value}")]
     NonFinite {

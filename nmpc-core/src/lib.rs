@@ -111,6 +111,9 @@ pub use num_dual;
 #[cfg(feature = "derive")]
 pub use nmpc_derive::Model;
 
+#[doc(hidden)]
+pub mod fuzzing;
+
 /// Items the derive's expansion refers to. Not a public API: it may change in
 /// any release.
 #[doc(hidden)]

@@ -313,7 +313,9 @@ impl<const N: usize> Bounds<N> {
     ///
     /// # Errors
     /// [`Error::InvalidBounds`] when a lower bound exceeds its upper bound,
-    /// [`Error::NanBound`] when a bound is NaN.
+    /// [`Error::NanBound`] when a bound is NaN, [`Error::InfiniteBound`] when
+    /// a lower bound is `+inf` or an upper bound `-inf` (no finite value
+    /// satisfies it).
     pub fn new(
         kind: &'static str,
         lower: SVector<f64, N>,
@@ -322,6 +324,14 @@ impl<const N: usize> Bounds<N> {
         for i in 0..N {
             if lower[i].is_nan() || upper[i].is_nan() {
                 return Err(Error::NanBound { kind, index: i });
+            }
+            if lower[i] == f64::INFINITY || upper[i] == f64::NEG_INFINITY {
+                return Err(Error::InfiniteBound {
+                    kind,
+                    index: i,
+                    lower: lower[i],
+                    upper: upper[i],
+                });
             }
             if lower[i] > upper[i] {
                 return Err(Error::InvalidBounds {
