@@ -52,7 +52,7 @@ struct Args {
 enum Scheduler {
     /// Fixed weights Q, R from the scenario file.
     Fixed,
-    /// The fuzzy system of the paper (spec section 6).
+    /// The fuzzy system of the paper (robot-arm/docs/model.md#fuzzy-weights).
     Fuzzy,
 }
 

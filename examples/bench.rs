@@ -142,7 +142,8 @@ fn empty_report() -> Report {
 }
 
 /// The arm with Np = Nc = `horizon` on the obstacles-near scenario, `steps`
-/// closed-loop steps from the start pose (the plant is the spec's).
+/// closed-loop steps from the start pose (the plant is the scenario's: the
+/// model's arm, robot-arm/docs/model.md#parameters).
 fn arm_long(
     horizon: usize,
     steps: usize,

@@ -1,5 +1,6 @@
-//! The paper's claims, checked on the shipped scenarios with the spec's
-//! parameters (closed loops on the simulated plant).
+//! The paper's claims, checked on the shipped scenarios with the default
+//! parameters (closed loops on the simulated plant; the model, the
+//! scenarios and the claims are in robot-arm/docs/model.md#scenarios).
 //!
 //! - No run touches an obstacle (minimum clearance > 0 at every step).
 //! - On the obstacle-on-path scenario, fuzzy tuning tracks the path more

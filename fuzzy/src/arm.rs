@@ -1,4 +1,5 @@
-//! The robot arm's fuzzy weight tuning (spec `arm-model.md`, section 6).
+//! The robot arm's fuzzy weight tuning (described in
+//! `robot-arm/docs/model.md#fuzzy-weights`).
 //!
 //! The rule base is `systems/arm_weights.fcl` (embedded as [`ArmWeights::FCL`]):
 //! inputs `Do` (minimum distance to an obstacle, m) and `dDo` (its rate,

@@ -146,7 +146,7 @@ fn expected_value(key: &str) -> &'static str {
     }
 }
 
-/// Reads and checks the derive input. On success returns the spec; on failure
+/// Reads and checks the derive input. On success returns the `ModelSpec`; on failure
 /// the errors and whatever could be read.
 pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)> {
     let mut errors = Errors::default();

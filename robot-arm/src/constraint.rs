@@ -9,7 +9,8 @@ use crate::error::{Error, invalid};
 use crate::geometry::{Obstacle, pair_clearances};
 
 /// The optional hard clearance constraint `Do >= min_clearance` at every
-/// predicted step (spec section 5; off in the paper's reproduction).
+/// predicted step (robot-arm/docs/model.md#constraints; off in the paper's
+/// reproduction).
 ///
 /// One row per link and obstacle, `min_clearance - dist(link, obstacle) <= 0`,
 /// so that the minimum's kink never enters the problem: `4 * obstacles` rows,

@@ -1,4 +1,4 @@
-//! The paper's normalised cost (spec section 5).
+//! The paper's normalised cost (robot-arm/docs/model.md#cost).
 
 use nalgebra::SVector;
 use nmpc_core::{Cost, Number};
@@ -255,7 +255,8 @@ impl Cost<8, 4> for ArmCost {
         out: &mut [D],
     ) {
         if weights.r == 0.0 {
-            // No obstacle term at all (spec section 5): constant zero terms.
+            // R = 0: no obstacle term at all (robot-arm/docs/model.md#cost):
+            // constant zero terms.
             out.fill(D::from(0.0));
             return;
         }

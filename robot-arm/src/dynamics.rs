@@ -1,7 +1,8 @@
-//! Rigid-body and DC-motor dynamics (spec sections 2 and 3).
+//! Rigid-body and DC-motor dynamics (described in
+//! robot-arm/docs/model.md#dynamics and #motors).
 //!
 //! `M(q) q'' + C(q, q') + D(q') + G(q) = tau`, with the motors through their
-//! gears in the spec's recommended symmetric form
+//! gears in the symmetric form of robot-arm/docs/model.md#state-equation
 //!
 //! ```text
 //! (diag(Jm / r^2) + M(q)) q'' = diag(KT / (Ra r)) V - diag((Bm + KE KT / Ra) / r^2) q' - C - G - D
@@ -70,7 +71,8 @@ fn trig<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Trig<D> {
 }
 
 /// The pitch block of `M` (rows and columns of joints 2..4) as
-/// `A + c3 P3 + c34 P34 + c4 P4` (spec section 2): the constant part
+/// `A + c3 P3 + c34 P34 + c4 P4` (robot-arm/docs/model.md#mass-matrix): the
+/// constant part
 /// `A = [[a22, a23, a24], [a23, a23, a24], [a24, a24, a24]]` and the
 /// constant patterns
 /// `P3 = b3 [[1, 1/2, 0], [1/2, 0, 0], [0, 0, 0]]`,
@@ -156,8 +158,8 @@ fn mass_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Matrix4<D> {
     )
 }
 
-/// The rigid-body inertia matrix `M(q)` of spec section 2 (kg m^2), without
-/// the motors' reflected inertia.
+/// The rigid-body inertia matrix `M(q)` (kg m^2), without the motors'
+/// reflected inertia (robot-arm/docs/model.md#mass-matrix).
 pub fn mass_matrix<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Matrix4<D> {
     mass_from_trig(params, &trig(params, q))
 }
@@ -206,7 +208,7 @@ fn gravity_from_trig<D: Number>(params: &ArmParams, t: &Trig<D>) -> Vector4<D> {
     Vector4::new(zero(), g2, g3, g4)
 }
 
-/// The gravity torques `G(q) = dV/dq` of spec section 2, N m.
+/// The gravity torques `G(q) = dV/dq`, N m (robot-arm/docs/model.md#gravity).
 pub fn gravity<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Vector4<D> {
     gravity_from_trig(params, &trig(params, q))
 }
@@ -512,8 +514,9 @@ impl ServoArm {
     }
 }
 
-/// The prediction model of the spec: [`ArmDynamics::model`] discretised over
-/// `sample_time` seconds by RK4 with `substeps` steps (the spec's default is 5).
+/// The prediction model (robot-arm/docs/model.md#discretisation):
+/// [`ArmDynamics::model`] discretised over `sample_time` seconds by RK4 with
+/// `substeps` steps (scenarios default to 5).
 ///
 /// # Errors
 /// [`nmpc_core::Error::InvalidSetting`] for a non-positive sampling time or

@@ -105,7 +105,8 @@ pub fn sphere_clearance<D: Number>(segment: &Segment<D>, center: &Vector3<D>, ra
 pub struct Clearance<D> {
     /// The clearance, m (negative when the link and the obstacle intersect).
     pub distance: D,
-    /// The link, numbered as in the spec: 1 is the column `P0-P1`, 4 the last.
+    /// The link, numbered as in robot-arm/docs/model.md#kinematics: 1 is the
+    /// column `P0-P1`, 4 the last.
     pub link: usize,
     /// The obstacle's index in the slice given.
     pub obstacle: usize,

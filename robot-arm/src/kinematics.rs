@@ -1,5 +1,5 @@
-//! Forward kinematics (spec section 1) and the inverse kinematics of the
-//! start pose.
+//! Forward kinematics and the inverse kinematics of the start pose
+//! (robot-arm/docs/model.md#kinematics, #start-pose).
 //!
 //! Every function is generic over [`Number`], so that the same code gives
 //! positions (`f64`) and their exact derivatives (dual numbers).
@@ -72,8 +72,8 @@ fn bent_reach(l: [f64; 3], b: f64) -> (f64, f64) {
 }
 
 /// The inverse kinematics of the start pose: the end-effector on `target`,
-/// elbow up, with equal elbow and wrist bends `q3 = q4 <= 0` (the spec's
-/// section 8 pose). Returns `q` in radians.
+/// elbow up, with equal elbow and wrist bends `q3 = q4 <= 0`
+/// (robot-arm/docs/model.md#start-pose). Returns `q` in radians.
 ///
 /// `q1 = atan2(y, x)` points the arm's plane at the target (0 on the yaw
 /// axis). In that plane the shoulder-to-tip distance depends on the common
@@ -188,7 +188,7 @@ mod tests {
 
     #[test]
     fn start_pose_is_the_spec_pose() {
-        // Spec section 8: the rectangle's first corner.
+        // The rectangle's first corner (robot-arm/docs/model.md#start-pose).
         let p = ArmParams::default();
         let target = Vector3::new(0.6, -0.3, 0.2);
         let q = start_pose(&p, &target).unwrap();
@@ -197,7 +197,7 @@ mod tests {
         for i in 0..4 {
             assert!(
                 (deg[i] - want[i]).abs() < 1e-4,
-                "q{} = {} deg, spec {}",
+                "q{} = {} deg, expected {}",
                 i + 1,
                 deg[i],
                 want[i]

@@ -5,6 +5,10 @@
 //! SI units inside (m, kg, s, rad, V); degrees only at the edges (scenario
 //! files), and always labelled.
 //!
+//! The model is written out, with its equations, default parameters, fuzzy
+//! rule base and the choices made where the paper is unreadable, in
+//! `robot-arm/docs/model.md` (in the repository).
+//!
 //! ```
 //! use nmpc_core::{Cost, Model};
 //! use robot_arm::{CostWeights, Scenario, end_effector, min_clearance};
@@ -46,7 +50,7 @@
 //! ```
 //!
 //! The pieces:
-//! - [`ArmParams`]: every physical parameter, spec defaults, validation.
+//! - [`ArmParams`]: every physical parameter, defaults, validation.
 //! - [`kinematics`]: joint positions, end-effector (Eq. 1), link segments,
 //!   the start pose's inverse kinematics ([`start_pose`]).
 //! - [`dynamics`]: `M(q)`, its exact partials, `C`, `G`, friction, the motors,

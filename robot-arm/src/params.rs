@@ -1,4 +1,4 @@
-//! The arm's physical parameters (spec section 4).
+//! The arm's physical parameters (robot-arm/docs/model.md#parameters).
 
 use serde::{Deserialize, Serialize};
 
@@ -6,8 +6,9 @@ use crate::error::{Error, invalid};
 
 /// Every physical parameter of the arm and its motors, in SI units.
 ///
-/// [`Default`] gives the spec's values: the paper's Table 3 for the motors and
-/// the spec's chosen link data. Arrays are per joint (or per link), index 0
+/// [`Default`] gives the values of robot-arm/docs/model.md#parameters: the
+/// paper's Table 3 for the motors and the project's choice of link data
+/// (model.md#choices). Arrays are per joint (or per link), index 0
 /// being joint (link) 1.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -249,7 +250,7 @@ mod tests {
         let p = ArmParams::default();
         p.validate().unwrap();
         assert_eq!(p.reach(), 1.2);
-        // Spec section 5, "what to expect": reflected inertia 2000, 2000, 20, 20.
+        // Jm / r^2 = 0.2 / 0.01^2 and 0.2 / 0.1^2 (robot-arm/docs/model.md#motors).
         let j = p.reflected_inertia();
         for (got, want) in j.iter().zip([2000.0, 2000.0, 20.0, 20.0]) {
             approx::assert_relative_eq!(*got, want, max_relative = 1e-12);

@@ -1,6 +1,6 @@
 //! Reference paths with their time law: traversed once at constant speed from
-//! their first point at `t = 0`, staying at their end afterwards (spec
-//! section 5).
+//! their first point at `t = 0`, staying at their end afterwards
+//! (robot-arm/docs/model.md#path).
 
 use nalgebra::Vector3;
 
@@ -270,7 +270,8 @@ mod tests {
 
     #[test]
     fn rectangle_reference_at_known_times() {
-        // Spec section 8: perimeter 2 m at 0.04 m/s, 50 s.
+        // The rectangle of robot-arm/docs/model.md#scenarios: perimeter 2 m
+        // at 0.04 m/s, 50 s.
         let path = rectangle();
         assert_relative_eq!(path.length(), 2.0, epsilon = 1e-12);
         assert_relative_eq!(path.duration(), 50.0, epsilon = 1e-10);

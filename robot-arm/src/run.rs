@@ -15,9 +15,9 @@ use crate::{
 };
 
 /// The weights of the paper's cost, chosen once per control step: fixed, or
-/// by the fuzzy system of spec section 6 from the measured clearance and its
-/// exact rate (the clearance's gradient along the joint velocities, plus the
-/// obstacles' own motion).
+/// by the fuzzy system of robot-arm/docs/model.md#fuzzy-weights from the
+/// measured clearance and its exact rate (the clearance's gradient along the
+/// joint velocities, plus the obstacles' own motion).
 pub struct ArmScheduler {
     kind: SchedulerKind,
     fixed: CostWeights,

@@ -24,7 +24,7 @@ pub enum SchedulerKind {
     /// Fixed weights `q`, `r` from the file.
     #[default]
     Fixed,
-    /// The fuzzy system of spec section 6.
+    /// The fuzzy system of robot-arm/docs/model.md#fuzzy-weights.
     Fuzzy,
 }
 
@@ -774,7 +774,7 @@ impl Scenario {
     }
 
     /// The number of control steps: `duration / sample_time`, rounded up
-    /// (110 for the spec's 55 s at 0.5 s).
+    /// (110 for the paper scenarios' 55 s at 0.5 s).
     pub fn steps(&self) -> usize {
         let n = self.simulation.duration / self.controller.sample_time;
         (n - 1e-9).ceil().max(1.0) as usize

@@ -1,4 +1,4 @@
-//! Spec section 7's checks of the dynamics.
+//! The checks of the dynamics listed in robot-arm/docs/model.md#checks.
 
 use super::*;
 use crate::test_util::{central_jacobian, random_q, uniform};
@@ -199,9 +199,10 @@ fn spd_solve_matches_lu() {
 
 #[test]
 fn motor_constants_give_the_spec_numbers() {
-    // Spec section 5, "what to expect": no-load speed at 24 V, 17.6 deg/s on
-    // joints 1 and 2 and 175.6 deg/s on joints 3 and 4; time constant 3.3 s
-    // (to the spec's last digit: the exact values are 17.555 and 175.55 deg/s).
+    // robot-arm/docs/model.md#expected-behaviour: no-load speed at 24 V,
+    // 17.6 deg/s on joints 1 and 2 and 175.6 deg/s on joints 3 and 4; time
+    // constant 3.3 s (to one decimal: the exact values are 17.555 and
+    // 175.55 deg/s).
     let p = ArmParams::default();
     let gain = p.voltage_gain();
     let damping = p.reflected_damping();

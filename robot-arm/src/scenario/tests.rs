@@ -154,7 +154,8 @@ fn negative_radius_is_refused() {
 
 #[test]
 fn obstacle_intersecting_the_arm_at_the_start_is_refused() {
-    // The spec's start pose has its elbow at about (0.405, -0.203, 0.473).
+    // The default start pose (robot-arm/docs/model.md#start-pose) has its
+    // elbow at about (0.405, -0.203, 0.473).
     let msg = message(&format!(
         "{RECTANGLE}\n[[obstacles]]\ncenter = [0.4, -0.2, 0.45]\nradius = 0.05\n"
     ));
