@@ -87,6 +87,13 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         Some(Scheduler::Fuzzy) => vec![SchedulerKind::Fuzzy],
         None => vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy],
     };
+    // A report directory that cannot be made fails before the runs, not after.
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        format!(
+            "cannot create the report directory {}: {e}",
+            args.out.display()
+        )
+    })?;
     let runs = scenarios.len() * kinds.len();
     if args.trace.is_some() && runs != 1 {
         return Err(format!(

@@ -13,7 +13,11 @@ struct Bytes<'a>(&'a [u8]);
 
 impl Bytes<'_> {
     fn u8(&mut self) -> u8 {
-        let (first, rest) = self.0.split_first().map_or((0, &[][..]), |(f, r)| (*f, r));
+        // Past the end of the input every choice takes its default.
+        let (first, rest) = self
+            .0
+            .split_first()
+            .map_or((u8::MAX, &[][..]), |(f, r)| (*f, r));
         self.0 = rest;
         first
     }
@@ -23,12 +27,12 @@ impl Bytes<'_> {
     fn f64_or(&mut self, default: f64) -> f64 {
         let tag = self.u8();
         let mut b = [0u8; 8];
-        if tag % 8 < 3 {
+        if tag % 16 < 3 {
             for v in &mut b {
                 *v = self.u8();
             }
         }
-        match tag % 8 {
+        match tag % 16 {
             0 => f64::from_le_bytes(b),
             1 => f64::from(i16::from_le_bytes([b[0], b[1]])) / 64.0,
             2 => default * (1.0 + f64::from(b[0]) / 32.0),
@@ -38,11 +42,11 @@ impl Bytes<'_> {
 
     fn usize(&mut self, max: usize) -> usize {
         let v = u32::from_le_bytes([self.u8(), self.u8(), self.u8(), self.u8()]) as usize;
-        match self.u8() % 8 {
+        match self.u8() % 16 {
             0 => v,
+            15 => 1 + v % max,
             _ => v % (max + 1),
         }
-        .max(usize::from(self.0.is_empty()))
     }
 }
 

@@ -21,6 +21,12 @@ pub const MAX_PREDICTION_HORIZON: usize = 100_000;
 /// it better.
 pub const MAX_SUBSTEPS: usize = 100_000;
 
+/// The largest iteration cap of a control step ([`Settings::max_iterations`]).
+///
+/// A solve that has not converged in this many SQP iterations will not; a
+/// larger cap only turns a failing step into an apparent hang.
+pub const MAX_ITERATIONS: usize = 10_000;
+
 /// The default of [`Settings::memory_limit`]: 4 GiB.
 pub const DEFAULT_MEMORY_LIMIT: usize = 4 << 30;
 
@@ -230,6 +236,13 @@ impl Settings {
                     self.control_horizon, self.prediction_horizon
                 ),
                 reason: "the control horizon cannot exceed the prediction horizon",
+            });
+        }
+        if self.max_iterations > MAX_ITERATIONS {
+            return Err(Error::InvalidSetting {
+                name: "max_iterations",
+                value: format!("{} (limit {MAX_ITERATIONS})", self.max_iterations),
+                reason: "more SQP iterations per step than the solver accepts",
             });
         }
         if self.max_iterations == 0 {

@@ -6,7 +6,7 @@
 use proptest::prelude::*;
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(400))]
+    #![proptest_config(ProptestConfig::with_cases(2000))]
 
     #[test]
     fn arbitrary_bytes_never_panic(data in proptest::collection::vec(any::<u8>(), 0..160)) {
@@ -29,4 +29,12 @@ fn regressions() {
     )
     .unwrap_err();
     assert!(err.to_string().contains("admits no finite value"), "{err}");
+    // An iteration cap of billions: a failing step iterated for minutes.
+    let err = nmpc_core::Settings {
+        max_iterations: 4_000_000_000,
+        ..nmpc_core::Settings::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(err.to_string().contains("`max_iterations`"), "{err}");
 }

@@ -76,6 +76,9 @@ pub mod run;
 pub mod scenario;
 pub mod stiffness;
 
+#[doc(hidden)]
+pub mod fuzzing;
+
 #[cfg(test)]
 mod test_util;
 

@@ -41,6 +41,8 @@ fn horizons_and_substeps_have_named_limits() {
         let msg = refused(&format!("[controller]\nprediction_horizon = {np}"));
         assert_names(&msg, &["`controller.prediction_horizon`", "at most 100000"]);
     }
+    let msg = refused("[controller]\nmax_iterations = 4000000000");
+    assert_names(&msg, &["`max_iterations`", "limit 10000"]);
     let msg = refused("[controller]\nprediction_substeps = 18446744073709551615");
     assert_names(
         &msg,
