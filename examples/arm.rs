@@ -3,23 +3,28 @@
 //!
 //! With no arguments, runs both paper scenarios with both schedulers, prints
 //! a comparison table and writes a report (CSV traces, SVG plots,
-//! `summary.json`, `index.html`) to `out/`. `--help` lists the options.
+//! stroboscopic stills, comparisons, `summary.json`, `index.html` with a 3-D
+//! view of each run) to `out/`. `--help` lists the options.
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use robot_arm::report::{self, RunSummary, RunTrace};
 use robot_arm::{Scenario, SchedulerKind, run_scenario};
 
 /// Path tracking and obstacle avoidance of a 4-DOF redundant servo arm by
 /// (fuzzy) NMPC.
+///
+/// What runs: every scenario file with the scheduler its `scheduler` key
+/// names; a file without that key runs with both the fixed and the fuzzy
+/// scheduler, side by side. `--scheduler` overrides the files. The paper's
+/// two scenarios name no scheduler, so the default runs four closed loops.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about = None)]
+#[command(version, about, long_about)]
 struct Args {
     /// Scenario files (TOML, see scenarios/README.md); default: the paper's
     /// two scenarios, scenarios/obstacles-near-path.toml and
@@ -27,9 +32,11 @@ struct Args {
     #[arg(long = "scenario", value_name = "FILE", num_args = 1..)]
     scenarios: Vec<PathBuf>,
 
-    /// Run only this scheduler (overrides the files); default: both.
-    #[arg(long, value_enum)]
-    scheduler: Option<Scheduler>,
+    /// Run these schedulers on every scenario, whatever the files say
+    /// (repeat the option for several); default: each file's `scheduler`,
+    /// or fixed and fuzzy for a file that names none.
+    #[arg(long, value_enum, value_name = "KIND")]
+    scheduler: Vec<Scheduler>,
 
     /// Directory of the report (created if missing).
     #[arg(long, value_name = "DIR", default_value = "out")]
@@ -48,7 +55,7 @@ struct Args {
     quiet: bool,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum Scheduler {
     /// Fixed weights Q, R from the scenario file.
     Fixed,
@@ -82,63 +89,65 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(Scenario::load)
         .collect::<Result<Vec<_>, _>>()?;
-    let kinds: Vec<SchedulerKind> = match args.scheduler {
-        Some(Scheduler::Fixed) => vec![SchedulerKind::Fixed],
-        Some(Scheduler::Fuzzy) => vec![SchedulerKind::Fuzzy],
-        None => vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy],
-    };
-    let runs = scenarios.len() * kinds.len();
+    let chosen: Vec<SchedulerKind> = args
+        .scheduler
+        .iter()
+        .map(|s| match s {
+            Scheduler::Fixed => SchedulerKind::Fixed,
+            Scheduler::Fuzzy => SchedulerKind::Fuzzy,
+        })
+        .fold(Vec::new(), |mut kinds, k| {
+            if !kinds.contains(&k) {
+                kinds.push(k);
+            }
+            kinds
+        });
+    let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
+        .iter()
+        .flat_map(|s| {
+            let kinds = if !chosen.is_empty() {
+                chosen.clone()
+            } else if let Some(kind) = s.controller.scheduler {
+                vec![kind]
+            } else {
+                vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy]
+            };
+            kinds.into_iter().map(move |k| (s, k))
+        })
+        .collect();
+    let runs = jobs.len();
     if args.trace.is_some() && runs != 1 {
         return Err(format!(
             "--trace writes one run's trace, but {runs} runs were asked for: give one --scenario and one --scheduler"
         )
         .into());
     }
-    // The runs are independent: one worker per core takes them in order, so
-    // each closed loop has a core to itself (its solve times stay those of a
-    // single run) and the report is written after all have finished.
-    let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
-        .iter()
-        .flat_map(|s| kinds.iter().map(move |&k| (s, k)))
-        .collect();
+    // The runs are independent: rayon gives each a core of its own (one
+    // thread per core), so each closed loop's solve times stay those of a
+    // single run, and the report is written after all have finished.
     let total_steps: usize = jobs.iter().map(|(s, _)| s.steps()).sum();
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(jobs.len());
-    let next = AtomicUsize::new(0);
-    let steps_done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<RunTrace, String>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(scenario, kind)) = jobs.get(i) else {
-                        break;
-                    };
-                    let trace = run_scenario(scenario, kind, |_, _| {
-                        let done = steps_done.fetch_add(1, Ordering::Relaxed) + 1;
-                        if !args.quiet && (done.is_multiple_of(20) || done == total_steps) {
-                            eprint!("\r{runs} closed loops on {workers} cores: step {done:>4}/{total_steps}");
-                            let _ = std::io::stderr().flush();
-                        }
-                    })
-                    .map_err(|e| format!("{} / {kind}: {e}", scenario.name));
-                    results.lock().expect("no worker panicked")[i] = Some(trace);
-                }
-            });
-        }
-    });
-    if !args.quiet {
-        eprintln!();
-    }
-    let traces: Vec<RunTrace> = results
-        .into_inner()
-        .expect("no worker panicked")
-        .into_iter()
-        .map(|r| r.expect("every job ran"))
+    let progress = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total_steps as u64)
+    };
+    progress.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] step {pos}/{len}")
+            .expect("the template is valid")
+            .progress_chars("=> "),
+    );
+    progress.set_message(format!(
+        "{runs} closed loops on {} cores",
+        rayon::current_num_threads().min(runs.max(1))
+    ));
+    let traces: Vec<RunTrace> = jobs
+        .par_iter()
+        .map(|&(scenario, kind)| {
+            run_scenario(scenario, kind, |_, _| progress.inc(1))
+                .map_err(|e| format!("{} / {kind}: {e}", scenario.name))
+        })
         .collect::<Result<_, _>>()?;
+    progress.finish_and_clear();
     let files = report::write_report(&args.out, &traces)?;
     let summaries: Vec<RunSummary> = files.summaries();
     if let Some(path) = &args.summary_json {

@@ -90,6 +90,7 @@ mod settings;
 mod shooting;
 pub mod simulate;
 mod sqp;
+pub mod stats;
 
 pub use constraint::{Constraint, NoConstraints};
 pub use controller::{Controller, ControllerBuilder, Step};

@@ -129,25 +129,11 @@ impl<const NX: usize, const NU: usize, W> ClosedLoop<NX, NU, W> {
 pub fn summarize(reports: &[Report]) -> Summary {
     let mut times: Vec<Duration> = reports.iter().map(|r| r.solve_time).collect();
     times.sort();
-    let pick = |q: f64| -> Duration {
-        if times.is_empty() {
-            Duration::ZERO
-        } else {
-            let rank = ((q * times.len() as f64).ceil() as usize).clamp(1, times.len());
-            times[rank - 1]
-        }
-    };
     let n = reports.len();
     Summary {
         steps: n,
-        solve_time_median: if n == 0 {
-            Duration::ZERO
-        } else if n % 2 == 1 {
-            times[n / 2]
-        } else {
-            (times[n / 2 - 1] + times[n / 2]) / 2
-        },
-        solve_time_p95: pick(0.95),
+        solve_time_median: crate::stats::median(&times).unwrap_or_default(),
+        solve_time_p95: crate::stats::nearest_rank(&times, 95).unwrap_or_default(),
         solve_time_max: times.last().copied().unwrap_or_default(),
         sqp_iterations_mean: if n == 0 {
             0.0

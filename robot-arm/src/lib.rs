@@ -57,6 +57,9 @@
 //! - [`ArmCost`]: the paper's normalised cost, an [`nmpc_core::Cost`].
 //! - [`ClearanceConstraint`], [`input_bounds`], [`state_bounds`].
 //! - [`Scenario`]: TOML scenario files (see `scenarios/README.md`).
+//! - [`run_scenario`]: a closed-loop run, recorded as a [`RunTrace`].
+//! - `report` (feature `report`, on by default): CSV, JSON, SVG plots, the
+//!   HTML page with a 3-D view of each run, the terminal table.
 #![warn(missing_docs)]
 
 pub mod constraint;
@@ -67,9 +70,11 @@ pub mod geometry;
 pub mod kinematics;
 pub mod params;
 pub mod path;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod trace;
 
 #[cfg(test)]
 mod test_util;
@@ -87,3 +92,4 @@ pub use params::{ArmParams, ParamOverrides};
 pub use path::{Circle, Path, Polyline};
 pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, run_scenario};
 pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig, SolverConfig};
+pub use trace::{LeastClearance, ObstacleTrace, RunSummary, RunTrace, SolveTimeSummary, TraceRow};

@@ -7,8 +7,8 @@ use nmpc_core::{
     Constraint, Controller, Number, SchedulerContext, SchedulerError, Status, WeightScheduler,
 };
 
-use crate::report::{ObstacleTrace, RunTrace, TraceRow};
 use crate::scenario::SchedulerKind;
+use crate::trace::{ObstacleTrace, RunTrace, TraceRow};
 use crate::{
     ArmParams, ClearanceConstraint, CostWeights, Error, Obstacle, Scenario, clearance_rate,
     end_effector, min_clearance,
@@ -173,6 +173,7 @@ pub fn run_scenario(
             .collect(),
         rows,
         fallbacks,
+        arm: scenario.plant.clone(),
     })
 }
 

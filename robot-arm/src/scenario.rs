@@ -48,8 +48,10 @@ pub struct ControllerConfig {
     pub control_horizon: usize,
     /// RK4 steps per sample in the prediction model (default 5).
     pub prediction_substeps: usize,
-    /// Fixed or fuzzy weights (default fixed).
-    pub scheduler: SchedulerKind,
+    /// The weight scheduler the file names (`scheduler = "fixed"` or
+    /// `"fuzzy"`), or `None` when it names none: then the runner chooses
+    /// (the arm example runs the fixed and the fuzzy scheduler side by side).
+    pub scheduler: Option<SchedulerKind>,
     /// The fixed weights `Q`, `R` (default 10, 0.8); used when the scheduler
     /// is fixed.
     pub weights: CostWeights,
@@ -572,7 +574,7 @@ impl Scenario {
             prediction_horizon,
             control_horizon,
             prediction_substeps,
-            scheduler: c.scheduler.unwrap_or_default(),
+            scheduler: c.scheduler,
             weights: CostWeights { q, r },
             clearance_constraint,
             ranges,

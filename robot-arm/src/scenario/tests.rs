@@ -48,7 +48,7 @@ fn the_paper_scenarios_load_with_the_spec_values() {
         (5, 1)
     );
     assert_eq!(s.controller.sample_time, 0.5);
-    assert_eq!(s.controller.scheduler, SchedulerKind::Fixed);
+    assert_eq!(s.controller.scheduler, None);
     assert_eq!(s.controller.clearance_constraint, None);
     assert_eq!(s.steps(), 110);
     assert_eq!(s.simulation.plant_substeps, 50);
@@ -76,8 +76,9 @@ fn the_paper_scenarios_load_with_the_spec_values() {
 fn the_other_shipped_scenarios_load() {
     let s = Scenario::load(shipped("moving-obstacle.toml")).unwrap();
     assert_eq!(s.obstacles[0].velocity, Vector3::new(0.0, 0.0, -0.012));
-    assert_eq!(s.controller.scheduler, SchedulerKind::Fuzzy);
+    assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fuzzy));
     let s = Scenario::load(shipped("circle.toml")).unwrap();
+    assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fixed));
     assert!(matches!(s.path, Path::Circle(_)));
     assert_relative_eq!(s.path.start(), Vector3::new(0.6, 0.0, 0.2), epsilon = 1e-12);
     assert_eq!(s.plant.link_masses, [2.0, 1.65, 1.1, 0.55]);
@@ -333,7 +334,7 @@ fn options_are_read() {
         s.clearance_constraint().unwrap().unwrap().min_clearance(),
         0.02
     );
-    assert_eq!(s.controller.scheduler, SchedulerKind::Fuzzy);
+    assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fuzzy));
     assert_relative_eq!(
         s.start_q,
         SVector::<f64, 4>::new(0.0, 90f64.to_radians(), -90f64.to_radians(), 0.0)
