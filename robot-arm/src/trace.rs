@@ -269,3 +269,151 @@ impl RunTrace {
         best
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(t: f64, err: f64, clearance: f64, solve_us: f64, iters: usize) -> TraceRow {
+        TraceRow {
+            t,
+            tracking_error: err,
+            clearance,
+            solve_us,
+            sqp_iterations: iters,
+            weight_q: 10.0,
+            status: "converged".into(),
+            ..TraceRow::default()
+        }
+    }
+
+    fn hand_trace() -> RunTrace {
+        // Errors 3, 4, 0, 0 -> RMS = sqrt(25 / 4) = 2.5; max 4.
+        // Clearances 0.5, 0.2, 0.1, 0.3 -> min 0.1, no contact.
+        // Solve times 40, 10, 30, 20 -> sorted 10 20 30 40: median 25,
+        // p95 rank ceil(3.8) = 4 -> 40, max 40. Iterations 1 2 3 6 -> 3.
+        RunTrace {
+            scenario: "hand".into(),
+            scheduler: "fixed".into(),
+            sample_time: 0.5,
+            rows: vec![
+                row(0.0, 3.0, 0.5, 40.0, 1),
+                row(0.5, 4.0, 0.2, 10.0, 2),
+                row(1.0, 0.0, 0.1, 30.0, 3),
+                row(1.5, 0.0, 0.3, 20.0, 6),
+            ],
+            fallbacks: 2,
+            ..RunTrace::default()
+        }
+    }
+
+    #[test]
+    fn summary_statistics_match_hand_computed_values() {
+        let s = RunSummary::from_trace(&hand_trace());
+        assert_eq!(s.steps, 4);
+        assert!((s.rms_tracking_error_m - 2.5).abs() < 1e-12);
+        assert_eq!(s.max_tracking_error_m, 4.0);
+        assert_eq!(s.min_clearance_m, 0.1);
+        assert!(!s.contact);
+        assert_eq!(s.solve_time_us.median, 25.0);
+        assert_eq!(s.solve_time_us.p95, 40.0);
+        assert_eq!(s.solve_time_us.max, 40.0);
+        assert_eq!(s.sqp_iterations_mean, 3.0);
+        assert_eq!(s.fallbacks, 2);
+    }
+
+    #[test]
+    fn contact_flag_includes_zero_clearance() {
+        let mut t = hand_trace();
+        t.rows[2].clearance = 0.0;
+        assert!(RunSummary::from_trace(&t).contact);
+        t.rows[2].clearance = -0.01;
+        let s = RunSummary::from_trace(&t);
+        assert!(s.contact);
+        assert_eq!(s.min_clearance_m, -0.01);
+    }
+
+    #[test]
+    fn odd_count_takes_the_middle_solve_time() {
+        // 3 rows: times 40, 10, 30 -> sorted 10 30 40: median 30; p95 rank
+        // ceil(2.85) = 3 -> 40.
+        let mut t = hand_trace();
+        t.rows.pop();
+        let s = RunSummary::from_trace(&t);
+        assert_eq!(s.solve_time_us.median, 30.0);
+        assert_eq!(s.solve_time_us.p95, 40.0);
+    }
+
+    #[test]
+    fn empty_trace_gives_nan_statistics() {
+        let s = RunSummary::from_trace(&RunTrace::default());
+        assert_eq!(s.steps, 0);
+        assert!(s.rms_tracking_error_m.is_nan());
+        assert!(s.solve_time_us.median.is_nan());
+        assert!(!s.contact);
+    }
+
+    #[test]
+    fn joint_positions_follow_the_link_lengths() {
+        // Default links 0.3, 0.5, 0.4, 0.3: stretched along x at q = 0,
+        // along y after q1 = 90 deg, the column below the shoulder.
+        let trace = RunTrace::default();
+        let straight = trace.joint_positions(&TraceRow::default());
+        let want = [
+            [0.0, 0.0, -0.3],
+            [0.0, 0.0, 0.0],
+            [0.5, 0.0, 0.0],
+            [0.9, 0.0, 0.0],
+            [1.2, 0.0, 0.0],
+        ];
+        for (p, w) in straight.iter().zip(want) {
+            for k in 0..3 {
+                assert!((p[k] - w[k]).abs() < 1e-12, "{straight:?}");
+            }
+        }
+        let turned = trace.joint_positions(&TraceRow {
+            q: [std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0],
+            ..TraceRow::default()
+        });
+        assert!((turned[4][0]).abs() < 1e-12 && (turned[4][1] - 1.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn least_clearance_finds_the_row_link_and_obstacle() {
+        // The arm stretched along x (links 2..4 cover x in [0, 0.5],
+        // [0.5, 0.9], [0.9, 1.2]); a sphere of radius 0.05 above x = 0.6
+        // sinks at 0.1 m/s from z = 0.2: link 3 is closest, its clearance
+        // 0.2 - 0.05 = 0.15 m at t = 0 and 0.1 - 0.05 = 0.05 m at t = 1.
+        let trace = RunTrace {
+            rows: vec![
+                TraceRow::default(),
+                TraceRow {
+                    t: 1.0,
+                    ..TraceRow::default()
+                },
+            ],
+            obstacles: vec![
+                ObstacleTrace {
+                    center: [0.0, 2.0, 0.0],
+                    radius: 0.1,
+                    velocity: [0.0; 3],
+                },
+                ObstacleTrace {
+                    center: [0.6, 0.0, 0.2],
+                    radius: 0.05,
+                    velocity: [0.0, 0.0, -0.1],
+                },
+            ],
+            ..RunTrace::default()
+        };
+        let least = trace.least_clearance().unwrap();
+        assert_eq!((least.row, least.t), (1, 1.0));
+        assert_eq!((least.clearance.link, least.clearance.obstacle), (3, 1));
+        assert!((least.clearance.distance - 0.05).abs() < 1e-12);
+        let without = RunTrace {
+            obstacles: Vec::new(),
+            ..trace
+        };
+        assert_eq!(without.least_clearance(), None);
+    }
+}

@@ -7,12 +7,14 @@ use serde::Serialize;
 
 use crate::trace::RunTrace;
 
-/// Positions are rounded to this many metres (10 µm): far below a pixel,
-/// and it keeps the page small.
-const POSITION_STEP: f64 = 1e-5;
+/// Positions are rounded to 1 / this many metres (10 µm): far below a
+/// pixel, and it keeps the page small.
+const STEPS_PER_METRE: f64 = 1e5;
 
+/// Rounds to the nearest 10 µm; dividing (not multiplying by 1e-5) gives
+/// the decimal's nearest double, which JSON writes short.
 fn round(x: f64) -> f64 {
-    (x / POSITION_STEP).round() * POSITION_STEP
+    (x * STEPS_PER_METRE).round() / STEPS_PER_METRE
 }
 
 fn round3(p: [f64; 3]) -> [f64; 3] {

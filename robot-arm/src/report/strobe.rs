@@ -263,18 +263,29 @@ fn draw_view(area: &Area<'_>, trace: &RunTrace, camera: Camera, title: &str) -> 
         }
     }
 
-    // Label the tips of the first and the last pose with their times.
-    let style = TextStyle::from((FONT, LEGEND_SIZE - 2).into_font())
-        .color(&BLACK)
-        .pos(Pos::new(HPos::Left, VPos::Bottom));
-    for &i in [rows.first(), rows.last()].into_iter().flatten() {
+    // Label the tips of the first and the last pose with their times, the
+    // first above and the last below (on a closed path both tips meet).
+    let label = |vpos: VPos| {
+        TextStyle::from((FONT, LEGEND_SIZE - 2).into_font())
+            .color(&BLACK)
+            .pos(Pos::new(HPos::Left, vpos))
+    };
+    let ends = [
+        (rows.first(), VPos::Bottom, -6),
+        (rows.last(), VPos::Top, 6),
+    ];
+    for (row, vpos, dy) in ends {
+        let Some(&i) = row else { continue };
         let tip = proj(trace.rows[i].ee);
         let (x, y) = px(tip.0, tip.1);
         area.draw(&Text::new(
             format!("t = {:.0} s", trace.rows[i].t),
-            (x + 6, y - 6),
-            style.clone(),
+            (x + 6, y + dy),
+            label(vpos),
         ))?;
+        if rows.len() < 2 {
+            break;
+        }
     }
     Ok(())
 }
