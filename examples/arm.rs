@@ -105,14 +105,9 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
         .iter()
         .flat_map(|s| {
-            let kinds = if !chosen.is_empty() {
-                chosen.clone()
-            } else if let Some(kind) = s.controller.scheduler {
-                vec![kind]
-            } else {
-                vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy]
-            };
-            kinds.into_iter().map(move |k| (s, k))
+            s.schedulers_to_run(&chosen, &[SchedulerKind::Fixed, SchedulerKind::Fuzzy])
+                .into_iter()
+                .map(move |k| (s, k))
         })
         .collect();
     let runs = jobs.len();

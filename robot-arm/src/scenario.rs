@@ -775,6 +775,24 @@ impl Scenario {
         SVector::from_fn(|i, _| if i < 4 { self.start_q[i] } else { 0.0 })
     }
 
+    /// The schedulers to run this scenario with: `chosen` when it is not
+    /// empty (a command line's choice overrides the file), else the one the
+    /// file names (`[controller] scheduler`), else `unnamed` (the runner's
+    /// default for a file that names none).
+    pub fn schedulers_to_run(
+        &self,
+        chosen: &[SchedulerKind],
+        unnamed: &[SchedulerKind],
+    ) -> Vec<SchedulerKind> {
+        if !chosen.is_empty() {
+            chosen.to_vec()
+        } else if let Some(kind) = self.controller.scheduler {
+            vec![kind]
+        } else {
+            unnamed.to_vec()
+        }
+    }
+
     /// The number of control steps: `duration / sample_time`, rounded up
     /// (110 for the spec's 55 s at 0.5 s).
     pub fn steps(&self) -> usize {

@@ -255,9 +255,7 @@ impl RunTrace {
         let obstacles = self.geometry_obstacles();
         let mut best: Option<LeastClearance> = None;
         for (i, row) in self.rows.iter().enumerate() {
-            let Some(c) = min_clearance(&self.arm, &SVector::from(row.q), &obstacles, row.t) else {
-                return None;
-            };
+            let c = min_clearance(&self.arm, &SVector::from(row.q), &obstacles, row.t)?;
             if best.is_none_or(|b| c.distance < b.clearance.distance) {
                 best = Some(LeastClearance {
                     row: i,

@@ -59,7 +59,7 @@ pub fn row_cells(s: &RunSummary) -> [String; NUM_COLUMNS] {
 
 /// Formats the runs as a table for the terminal, one line per run, with the
 /// [`COLUMNS`] and the cells of [`row_cells`]: text columns left-aligned,
-/// numbers right-aligned, no line wider than the cells need (the table does
+/// `contact` centred, numbers right-aligned, no line wider than the cells need (the table does
 /// not wrap to the terminal's width). Every line ends with `\n`.
 pub fn format_table(runs: &[RunSummary]) -> String {
     let mut table = Table::new();
@@ -71,10 +71,10 @@ pub fn format_table(runs: &[RunSummary]) -> String {
         table.add_row(row_cells(run));
     }
     for (i, column) in table.column_iter_mut().enumerate() {
-        column.set_cell_alignment(if i < 2 {
-            CellAlignment::Left
-        } else {
-            CellAlignment::Right
+        column.set_cell_alignment(match i {
+            0 | 1 => CellAlignment::Left,
+            5 => CellAlignment::Center,
+            _ => CellAlignment::Right,
         });
     }
     let mut text = table.to_string();

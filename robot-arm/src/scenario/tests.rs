@@ -460,3 +460,16 @@ fn every_field_loads_and_is_documented() {
         assert!(documented, "scenarios/README.md does not document `{k}`");
     }
 }
+
+#[test]
+fn the_command_line_then_the_file_then_the_default_choose_the_schedulers() {
+    use SchedulerKind::{Fixed, Fuzzy};
+    let both = [Fixed, Fuzzy];
+    let unnamed = Scenario::load(shipped("obstacle-on-path.toml")).unwrap();
+    assert_eq!(unnamed.schedulers_to_run(&[], &both), both);
+    assert_eq!(unnamed.schedulers_to_run(&[Fuzzy], &both), [Fuzzy]);
+    let fuzzy = Scenario::load(shipped("moving-obstacle.toml")).unwrap();
+    assert_eq!(fuzzy.schedulers_to_run(&[], &both), [Fuzzy]);
+    assert_eq!(fuzzy.schedulers_to_run(&[Fixed], &both), [Fixed]);
+    assert_eq!(fuzzy.schedulers_to_run(&both, &[]), both);
+}
