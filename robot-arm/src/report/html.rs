@@ -41,6 +41,7 @@ tr:nth-child(even) td { background-color: #fafafa; }
 figure { margin: 1em 0; }
 figure img { width: 100%; max-width: 1400px; border: 1px solid #e4e4e4; background: #fff; }
 figure.wide { grid-column: 1 / -1; }
+figure.compare img { max-width: 880px; }
 .pair { display: grid; grid-template-columns: repeat(auto-fit, minmax(560px, 1fr)); gap: 1em; }
 .view3d canvas { border: 1px solid #d0d0d0; max-width: 100%; cursor: grab; background: #fff; }
 .view3d-controls { display: flex; gap: 0.6em; align-items: center; margin: 0.4em 0; }
