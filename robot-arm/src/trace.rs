@@ -2,7 +2,7 @@
 //! run as a whole ([`RunTrace`]) and its statistics ([`RunSummary`]).
 //!
 //! Units are SI throughout (rad, rad/s, V, m, s; solve times in µs).
-//! The reports ([`crate::report`]) read these types; they do not depend on
+//! The reports (the `report` module) read these types; they do not depend on
 //! any output format.
 
 use nalgebra::{SVector, Vector3};

@@ -96,8 +96,12 @@ fn blend(a: RGBColor, b: RGBColor, s: f64) -> RGBColor {
 
 /// Something to draw, at its depth (painter's algorithm: farthest first).
 enum Shape {
+    /// A link: its ends on screen (m), colour, stroke width (px).
     Link([(f64, f64); 2], RGBColor, u32),
+    /// A joint: centre on screen (m), colour, radius (px).
     Joint((f64, f64), RGBColor, u32),
+    /// An obstacle: centre on screen and radius (m), opacity (0..1), and
+    /// whether it is the one of least clearance (drawn as a red ring).
     Sphere((f64, f64), f64, f64, bool),
 }
 
@@ -110,13 +114,10 @@ fn draw_view(area: &Area<'_>, trace: &RunTrace, camera: Camera, title: &str) -> 
 
     // Fit everything into the area with equal scaling.
     let mut points: Vec<(f64, f64, f64)> = Vec::new();
-    points.extend(
-        trace
-            .path
-            .iter()
-            .map(|&p| (proj(p), 0.0))
-            .map(|(p, r)| (p.0, p.1, r)),
-    );
+    points.extend(trace.path.iter().map(|&p| {
+        let q = proj(p);
+        (q.0, q.1, 0.0)
+    }));
     for &i in &rows {
         for p in trace.joint_positions(&trace.rows[i]) {
             let q = proj(p);

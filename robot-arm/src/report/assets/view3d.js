@@ -173,6 +173,10 @@
     ctx.fillStyle = "#ffffff";
     ctx.fillRect(0, 0, cam.width, cam.height);
     ctx.lineCap = "round";
+    if (scene.t.length === 0) {
+      this.label.textContent = "no samples";
+      return;
+    }
     const P = (p) => project(cam, p);
 
     // Floor grid under the scene, 0.1 m spacing.
