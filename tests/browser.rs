@@ -6,9 +6,11 @@
 //! to the report (`target/tmp/browser-report/screenshot.png`).
 //!
 //! Without Chromium the test is skipped with a notice; under `CI=true` a
-//! missing browser fails it (`.ci/run` installs the package).
+//! missing browser fails it (`.ci/run` installs the package). The variable
+//! `CHROMIUM` names another browser binary than `/usr/bin/chromium`.
 
 use std::fs;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -23,15 +25,21 @@ const BROWSER_TIMEOUT: Duration = Duration::from_secs(90);
 
 /// The browser, or `None` (after a notice) when the test is to be skipped.
 fn chromium() -> Option<PathBuf> {
-    let path = Path::new(CHROMIUM);
+    let path = std::env::var_os("CHROMIUM").map_or_else(|| PathBuf::from(CHROMIUM), PathBuf::from);
     if path.is_file() {
-        return Some(path.to_path_buf());
+        return Some(path);
     }
+    let path = path.display();
     assert!(
         std::env::var("CI").as_deref() != Ok("true"),
-        "{CHROMIUM} is missing under CI=true: .ci/run installs Debian's chromium package"
+        "{path} is missing under CI=true: .ci/run installs Debian's chromium package"
     );
-    eprintln!("browser test skipped: {CHROMIUM} is missing (apt-get install chromium)");
+    // Written to stderr itself, not through `eprintln!`, so that the test
+    // harness does not capture the notice of a passing test.
+    let _ = writeln!(
+        std::io::stderr(),
+        "browser test skipped: {path} is missing (apt-get install chromium)"
+    );
     None
 }
 
