@@ -292,7 +292,9 @@ fn draw_view(area: &Area<'_>, trace: &RunTrace, camera: Camera, title: &str) -> 
 }
 
 /// Writes the stroboscopic still of a run as SVG: the arm's links and
-/// joints at the times of [`strobe_rows`] (lighter early, darker late), the
+/// joints every few seconds (the round interval, 1, 2 or 5 times a power of
+/// ten, that gives about eight poses, plus the last row; lighter early,
+/// darker late), the
 /// reference path, the end-effector's track and the obstacles (moving ones
 /// at each pose's time), in an oblique view and from above. The pose of
 /// least clearance is added, its closest link and obstacle in red.
