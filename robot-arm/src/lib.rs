@@ -61,6 +61,9 @@
 //! - [`ArmCost`]: the paper's normalised cost, an [`nmpc_core::Cost`].
 //! - [`ClearanceConstraint`], [`input_bounds`], [`state_bounds`].
 //! - [`Scenario`]: TOML scenario files (see `scenarios/README.md`).
+//! - [`run_scenario`]: a closed-loop run, recorded as a [`RunTrace`].
+//! - `report` (feature `report`, on by default): CSV, JSON, SVG plots, the
+//!   HTML page with a 3-D view of each run, the terminal table.
 #![warn(missing_docs)]
 
 pub mod constraint;
@@ -71,6 +74,7 @@ pub mod geometry;
 pub mod kinematics;
 pub mod params;
 pub mod path;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod run;
 pub mod scenario;
@@ -78,6 +82,7 @@ pub mod stiffness;
 
 #[doc(hidden)]
 pub mod fuzzing;
+pub mod trace;
 
 #[cfg(test)]
 mod test_util;
@@ -97,3 +102,4 @@ pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, 
 pub use scenario::{
     ControllerConfig, RunEstimate, Scenario, SchedulerKind, SimulationConfig, SolverConfig,
 };
+pub use trace::{LeastClearance, ObstacleTrace, RunSummary, RunTrace, SolveTimeSummary, TraceRow};

@@ -71,8 +71,10 @@ pub struct ControllerConfig {
     pub control_horizon: usize,
     /// RK4 steps per sample in the prediction model (default 5).
     pub prediction_substeps: usize,
-    /// Fixed or fuzzy weights (default fixed).
-    pub scheduler: SchedulerKind,
+    /// The weight scheduler the file names (`scheduler = "fixed"` or
+    /// `"fuzzy"`), or `None` when it names none: then the runner chooses
+    /// (the arm example runs the fixed and the fuzzy scheduler side by side).
+    pub scheduler: Option<SchedulerKind>,
     /// The fixed weights `Q`, `R` (default 10, 0.8); used when the scheduler
     /// is fixed.
     pub weights: CostWeights,
@@ -902,7 +904,7 @@ impl Scenario {
             prediction_horizon,
             control_horizon,
             prediction_substeps,
-            scheduler: c.scheduler.unwrap_or_default(),
+            scheduler: c.scheduler,
             weights: CostWeights { q, r },
             clearance_constraint,
             ranges,
@@ -1101,6 +1103,24 @@ impl Scenario {
     /// The initial state: the start pose at rest.
     pub fn initial_state(&self) -> SVector<f64, 8> {
         SVector::from_fn(|i, _| if i < 4 { self.start_q[i] } else { 0.0 })
+    }
+
+    /// The schedulers to run this scenario with: `chosen` when it is not
+    /// empty (a command line's choice overrides the file), else the one the
+    /// file names (`[controller] scheduler`), else `unnamed` (the runner's
+    /// default for a file that names none).
+    pub fn schedulers_to_run(
+        &self,
+        chosen: &[SchedulerKind],
+        unnamed: &[SchedulerKind],
+    ) -> Vec<SchedulerKind> {
+        if !chosen.is_empty() {
+            chosen.to_vec()
+        } else if let Some(kind) = self.controller.scheduler {
+            vec![kind]
+        } else {
+            unnamed.to_vec()
+        }
     }
 
     /// The number of control steps: `duration / sample_time`, rounded up
