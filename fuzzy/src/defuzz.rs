@@ -2,6 +2,7 @@
 //! closed form, adaptive Gauss-Kronrod elsewhere) or fuzzylite-style sampled.
 
 use crate::engine::{Integration, OutputDef};
+use crate::limits::MAX_QUADRATURE_INTERVALS;
 use crate::norm::{SNorm, TNorm};
 use crate::variable::Defuzzifier;
 
@@ -13,7 +14,8 @@ pub(crate) struct Act {
     pub implication: TNorm,
 }
 
-/// Preallocated buffers of one output.
+/// Preallocated buffers of one output, linear in the number of its
+/// activations (rule conclusions).
 #[derive(Debug, Clone)]
 pub(crate) struct Work {
     merged: Vec<Act>,
@@ -37,12 +39,12 @@ impl Work {
             merged: Vec::with_capacity(n_acts),
             breaks: Vec::with_capacity(2 + n_acts * (2 * max_len + 1)),
             lines: Vec::with_capacity(n_acts),
-            cuts: Vec::with_capacity(3 + n_acts * n_acts.saturating_sub(1) / 2),
+            // the upper envelope of n lines has at most n pieces
+            cuts: Vec::with_capacity(n_acts + 2),
             cursors: Vec::with_capacity(n_acts),
             samples: Vec::with_capacity((EVENT_CELLS + 1) * n_acts),
-            events: Vec::with_capacity(
-                2 + EVENT_CELLS * (n_acts + n_acts * n_acts.saturating_sub(1) / 2),
-            ),
+            // per cell: one clipping point per activation, one change of the maximum
+            events: Vec::with_capacity(2 + EVENT_CELLS * (n_acts + 1)),
         }
     }
 }
@@ -58,12 +60,33 @@ fn agg(def: &OutputDef, acts: &[Act], x: f64) -> f64 {
 }
 
 /// The crisp value, or `None` if the set is empty (no area / no maximum).
+/// A value that is not finite means the set was not finite somewhere (see
+/// [`non_finite_term`]).
 pub(crate) fn defuzzify(def: &OutputDef, acts: &[Act], work: &mut Work) -> Option<f64> {
-    let v = match def.integration {
+    match def.integration {
         Integration::Sampled { resolution } => sampled(def, acts, resolution),
         Integration::Exact => exact(def, acts, work),
-    };
-    v.filter(|v| v.is_finite())
+    }
+}
+
+/// After a set came out not finite: an activation whose implied membership
+/// is not finite at a probe of the range (a grid, and the term's
+/// parameters), as `(term, x, value)`.
+pub(crate) fn non_finite_term(def: &OutputDef, acts: &[Act]) -> Option<(usize, f64, f64)> {
+    const PROBES: usize = 1024;
+    let (lo, hi) = (def.lo, def.hi);
+    for a in acts {
+        let term = &def.terms[a.term];
+        let grid = (0..=PROBES).map(|i| lo + (hi - lo) * i as f64 / PROBES as f64);
+        let own = term.term.shape().parameters().into_iter().chain(term.kinks.iter().copied());
+        for x in grid.chain(own.filter(|x| (lo..=hi).contains(x))) {
+            let v = a.implication.apply(term.membership(x), a.degree);
+            if !v.is_finite() {
+                return Some((a.term, x, v));
+            }
+        }
+    }
+    None
 }
 
 // ---- fuzzylite-compatible sampling ----------------------------------------
@@ -95,6 +118,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 m += y * x;
                 a += y;
             }
@@ -114,6 +140,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
                     ra += agg(def, acts, xr);
                     right += 1;
                 }
+                if !(la + ra).is_finite() {
+                    return Some(la + ra);
+                }
             }
             (la + ra > 0.0).then(|| (la * xr + ra * xl) / (la + ra))
         }
@@ -122,6 +151,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_gt(y, ymax) {
                     ymax = y;
                     xs = x;
@@ -134,6 +166,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_ge(y, ymax) {
                     ymax = y;
                     xl = x;
@@ -146,6 +181,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_gt(y, ymax) {
                     ymax = y;
                     xs = x;
@@ -307,16 +345,22 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
                 let (a, m) = seg_integrals(&ctx, s);
                 area += a;
                 moment += m;
-                true
+                area.is_finite() && moment.is_finite()
             });
+            if !(area.is_finite() && moment.is_finite()) {
+                return Some(area + moment);
+            }
             (area > 0.0).then(|| moment / area)
         }
         Defuzzifier::Bisector => {
             let mut total = 0.0;
             walk(&ctx, breaks, &mut bufs, |s| {
                 total += seg_integrals(&ctx, s).0;
-                true
+                total.is_finite()
             });
+            if !total.is_finite() {
+                return Some(total);
+            }
             if total <= 0.0 {
                 return None;
             }
@@ -359,19 +403,31 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
         Defuzzifier::SmallestOfMaximum
         | Defuzzifier::MeanOfMaximum
         | Defuzzifier::LargestOfMaximum => {
-            let mut ymax: f64 = 0.0;
+            // f64::max ignores NaN: look for values that are not finite as well
+            let (mut ymax, mut bad): (f64, f64) = (0.0, 0.0);
             walk(&ctx, breaks, &mut bufs, |s| {
                 match s {
-                    Seg::Linear { ya, yb, .. } => ymax = ymax.max(ya).max(yb),
+                    Seg::Linear { ya, yb, .. } => {
+                        ymax = ymax.max(ya).max(yb);
+                        bad = ya + yb;
+                    }
                     Seg::Smooth { a, b } => {
                         for i in 0..=SAMPLES {
                             let x = a + (b - a) * i as f64 / SAMPLES as f64;
-                            ymax = ymax.max(agg(def, acts, x));
+                            let y = agg(def, acts, x);
+                            ymax = ymax.max(y);
+                            if !y.is_finite() {
+                                bad = y;
+                                break;
+                            }
                         }
                     }
                 }
-                true
+                bad.is_finite()
             });
+            if !(bad.is_finite() && ymax.is_finite()) {
+                return Some(bad + ymax);
+            }
             if ymax <= 0.0 {
                 return None;
             }
@@ -435,6 +491,51 @@ fn seg_integrals(ctx: &Ctx<'_>, s: Seg) -> (f64, f64) {
     }
 }
 
+/// The kinks of the maximum of lines `(value at 0, value at 1)` on `[0, 1]`,
+/// with 0 and 1, in order: from the line on top at 0, follow the first
+/// steeper line that crosses it, and so on. The slope grows at each step,
+/// so there are at most as many kinks as lines.
+fn upper_envelope(lines: &[(f64, f64)], cuts: &mut Vec<f64>) {
+    let slope = |i: usize| lines[i].1 - lines[i].0;
+    cuts.clear();
+    cuts.push(0.0);
+    // on top at 0; of equals, the steepest
+    let mut cur = (0..lines.len()).fold(0, |best, i| {
+        let (a, b) = (lines[i].0, lines[best].0);
+        if a > b || (a == b && slope(i) > slope(best)) {
+            i
+        } else {
+            best
+        }
+    });
+    let mut at = 0.0;
+    loop {
+        let mut next: Option<(usize, f64)> = None;
+        for k in 0..lines.len() {
+            let rise = slope(k) - slope(cur);
+            if !(rise > 0.0) {
+                continue;
+            }
+            // where line k meets the current one
+            let s = ((lines[cur].0 - lines[k].0) / rise).max(at);
+            if s < 1.0
+                && next.is_none_or(|(j, sj)| s < sj || (s == sj && slope(k) > slope(j)))
+            {
+                next = Some((k, s));
+            }
+        }
+        let Some((k, s)) = next else {
+            break;
+        };
+        if s > at {
+            cuts.push(s);
+        }
+        cur = k;
+        at = s;
+    }
+    cuts.push(1.0);
+}
+
 /// Visits the pieces of the aggregated set between consecutive breakpoints;
 /// `visit` returns false to stop.
 fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMut(Seg) -> bool) {
@@ -472,6 +573,16 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
             }
             let value = |i: usize, m: f64| acts[i].implication.apply(m, acts[i].degree);
             let mu = |i: usize, t: f64| def.terms[acts[i].term].membership(t);
+            // the activation on top at sample k (under max aggregation)
+            let top = |k: usize| {
+                (0..n).fold(0, |best, i| {
+                    if value(i, samples[k * n + i]) > value(best, samples[k * n + best]) {
+                        i
+                    } else {
+                        best
+                    }
+                })
+            };
             events.clear();
             events.push(x0);
             for k in 0..EVENT_CELLS {
@@ -482,18 +593,19 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                     if acts[i].implication == TNorm::Minimum && (ma - d) * (mb - d) < 0.0 {
                         events.push(bisect(|t| mu(i, t) - d, ta, tb));
                     }
-                    if def.aggregation == SNorm::Maximum {
-                        for j in i + 1..n {
-                            let da = value(i, ma) - value(j, samples[k * n + j]);
-                            let db = value(i, mb) - value(j, samples[(k + 1) * n + j]);
-                            if da * db < 0.0 {
-                                events.push(bisect(
-                                    |t| value(i, mu(i, t)) - value(j, mu(j, t)),
-                                    ta,
-                                    tb,
-                                ));
-                            }
-                        }
+                }
+                // The maximum has a kink where the activation on top changes;
+                // crossings below the maximum are not kinks of the set.
+                if def.aggregation == SNorm::Maximum && n > 1 {
+                    let (i, j) = (top(k), top(k + 1));
+                    let da = value(i, samples[k * n + i]) - value(j, samples[k * n + j]);
+                    let db = value(i, samples[(k + 1) * n + i]) - value(j, samples[(k + 1) * n + j]);
+                    if i != j && da * db < 0.0 {
+                        events.push(bisect(
+                            |t| value(i, mu(i, t)) - value(j, mu(j, t)),
+                            ta,
+                            tb,
+                        ));
                     }
                 }
             }
@@ -547,21 +659,7 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                     }
                     continue;
                 }
-                cuts.clear();
-                cuts.push(0.0);
-                cuts.push(1.0);
-                for i in 0..lines.len() {
-                    for k in i + 1..lines.len() {
-                        let d0 = lines[i].0 - lines[k].0;
-                        let d1 = lines[i].1 - lines[k].1;
-                        if d0 * d1 < 0.0 {
-                            cuts.push(d0 / (d0 - d1));
-                        }
-                    }
-                }
-                if cuts.len() > 2 {
-                    cuts.sort_unstable_by(f64::total_cmp);
-                }
+                upper_envelope(lines, cuts);
                 let ymax = |s: f64| {
                     lines
                         .iter()
@@ -693,12 +791,23 @@ fn adaptive_fn(f: &impl Fn(f64) -> f64, a: f64, b: f64, scale: f64, width: f64) 
     let mut n = 1;
     stack[0] = (a, b, 0);
     let (mut area, mut moment) = (0.0, 0.0);
+    // Depth-first, so at most DEPTH + 1 intervals wait when the budget runs
+    // out; they are then accepted unsplit.
+    let mut intervals = 0;
     while n > 0 {
         n -= 1;
         let (l, r, d) = stack[n];
         let (ar, mo, ea, em) = gk15(f, l, r);
+        intervals += 1;
+        if !(ar.is_finite() && mo.is_finite()) {
+            return (ar, mo);
+        }
         let tol = TOLERANCE * (r - l);
-        if (ea <= tol && em <= tol * scale) || d >= DEPTH || r - l <= 1e-15 * width {
+        if (ea <= tol && em <= tol * scale)
+            || d >= DEPTH
+            || r - l <= 1e-15 * width
+            || intervals >= MAX_QUADRATURE_INTERVALS
+        {
             area += ar;
             moment += mo;
         } else {

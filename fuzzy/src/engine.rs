@@ -2,6 +2,7 @@
 
 use crate::defuzz::{self, Act, Work};
 use crate::error::{Error, Result};
+use crate::limits::{MAX_RULE_DEPTH, MAX_RULES};
 use crate::norm::{Hedge, SNorm, TNorm};
 use crate::rule::Antecedent;
 use crate::system::System;
@@ -135,6 +136,9 @@ pub struct Engine {
     memberships: Vec<f64>,
     rules: Vec<CRule>,
     outputs: Vec<OutputDef>,
+    /// The order in which outputs are computed: each after the outputs its
+    /// `Function` terms read.
+    order: Vec<usize>,
     work: Vec<Work>,
     acts: Vec<Vec<Act>>,
     inputs: Vec<f64>,
@@ -158,9 +162,21 @@ impl Engine {
     /// if the system is inconsistent: an unknown name in a rule, a
     /// Takagi-Sugeno term on a Mamdani output or the reverse, a `Linear`
     /// term with the wrong number of coefficients, a `Function` naming an
-    /// unknown variable.
+    /// unknown variable, `Function` terms that read their own output or
+    /// outputs that read each other, more than
+    /// [`MAX_RULES`](crate::limits::MAX_RULES) rules, and ([`Error::Rule`])
+    /// a condition deeper than [`MAX_RULE_DEPTH`](crate::limits::MAX_RULE_DEPTH).
+    ///
+    /// Outputs are computed in the system's order, except that an output
+    /// whose `Function` terms read other outputs comes after them.
     pub fn new(system: System) -> Result<Engine> {
         let n_in = system.inputs().len();
+        let n_rules = system.rule_count();
+        if n_rules > MAX_RULES {
+            return Err(invalid(format!(
+                "the system has {n_rules} rules, more than MAX_RULES ({MAX_RULES})"
+            )));
+        }
         let find = |name: &str| -> Option<VarRef> {
             system
                 .input_index(name)
@@ -237,6 +253,14 @@ impl Engine {
                     ts: ts_value,
                 });
             }
+            if let NoFire::Default(d) | NoFire::HoldPrevious(d) = v.no_fire()
+                && d.is_infinite()
+            {
+                return Err(invalid(format!(
+                    "output `{}`: the default value {d} is infinite (NaN or a finite value only)",
+                    v.name()
+                )));
+            }
             let (lo, hi) = v.range();
             let aggregation = v.aggregation().unwrap_or(SNorm::Maximum);
             outputs.push(OutputDef {
@@ -254,12 +278,23 @@ impl Engine {
                 integration: Integration::Exact,
             });
         }
+        let order = output_order(&system, &outputs)?;
         // rules
         let mut rules = Vec::new();
         let mut n_concl = vec![0usize; outputs.len()];
         for block in system.rule_blocks() {
             for rule in &block.rules {
                 let number = rules.len() + 1;
+                let depth = rule.antecedent.depth();
+                if depth > MAX_RULE_DEPTH {
+                    return Err(Error::Rule {
+                        rule: number,
+                        column: 1,
+                        message: format!(
+                            "the condition nests {depth} levels deep, deeper than MAX_RULE_DEPTH ({MAX_RULE_DEPTH})"
+                        ),
+                    });
+                }
                 let antecedent = compile(&rule.antecedent, &system, number)?;
                 let mut conclusions = Vec::new();
                 for c in &rule.conclusions {
@@ -321,6 +356,7 @@ impl Engine {
             memberships: vec![0.0; total],
             rules,
             outputs,
+            order,
             work,
             acts,
             inputs: vec![f64::NAN; n_in],
@@ -433,8 +469,12 @@ impl Engine {
     /// result is in its output order.
     ///
     /// # Errors
-    /// [`Error::InputCount`], [`Error::NanInput`], or [`Error::NoRuleFired`]
-    /// for an output whose policy is [`NoFire::Error`].
+    /// [`Error::InputCount`], [`Error::NanInput`], [`Error::InfiniteInput`]
+    /// (inputs must be finite), [`Error::NoRuleFired`] for an output whose
+    /// policy is [`NoFire::Error`], or [`Error::NonFinite`] naming a
+    /// membership, a rule's degree, a term or an output whose value is not
+    /// finite. Outputs are then finite, except an explicit
+    /// `NoFire::Default(f64::NAN)` (fuzzylite's `DEFAULT := nan`).
     pub fn evaluate(&mut self, inputs: &[f64]) -> Result<&[f64]> {
         if inputs.len() != self.inputs.len() {
             return Err(Error::InputCount {
@@ -442,9 +482,15 @@ impl Engine {
                 got: inputs.len(),
             });
         }
-        if let Some(i) = inputs.iter().position(|x| x.is_nan()) {
-            return Err(Error::NanInput {
-                variable: self.system.inputs()[i].name().to_string(),
+        if let Some(i) = inputs.iter().position(|x| !x.is_finite()) {
+            let variable = self.system.inputs()[i].name().to_string();
+            return Err(if inputs[i].is_nan() {
+                Error::NanInput { variable }
+            } else {
+                Error::InfiniteInput {
+                    variable,
+                    value: inputs[i],
+                }
             });
         }
         self.inputs.copy_from_slice(inputs);
@@ -455,7 +501,18 @@ impl Engine {
             let x = self.inputs[i];
             let base = self.offsets[i];
             for (t, term) in terms.iter().enumerate() {
-                self.memberships[base + t] = term.membership(x);
+                let m = term.membership(x);
+                if !m.is_finite() {
+                    return Err(Error::NonFinite {
+                        what: format!(
+                            "the membership of term `{}` of input `{}` at {x}",
+                            term.name(),
+                            self.system.inputs()[i].name()
+                        ),
+                        value: m,
+                    });
+                }
+                self.memberships[base + t] = m;
             }
         }
         let env = Env {
@@ -465,6 +522,12 @@ impl Engine {
         };
         for (r, rule) in self.rules.iter().enumerate() {
             let d = rule.weight * degree(&rule.antecedent, rule, &env, &self.acts);
+            if !d.is_finite() {
+                return Err(Error::NonFinite {
+                    what: format!("the degree of rule {}", r + 1),
+                    value: d,
+                });
+            }
             self.strengths[r] = d;
             if d > self.threshold {
                 let mut carried = d;
@@ -474,6 +537,16 @@ impl Engine {
                         ConsequentHedges::Cumulative => carried,
                     };
                     let deg = hedges.iter().rev().fold(base, |v, h| h.apply(v));
+                    if !deg.is_finite() {
+                        return Err(Error::NonFinite {
+                            what: format!(
+                                "the degree of rule {} for its conclusion on output `{}` (after its hedges)",
+                                r + 1,
+                                self.system.outputs()[*o].name()
+                            ),
+                            value: deg,
+                        });
+                    }
                     carried = deg;
                     self.acts[*o].push(Act {
                         term: *t,
@@ -483,7 +556,7 @@ impl Engine {
                 }
             }
         }
-        for o in 0..self.outputs.len() {
+        for &o in &self.order {
             let def = &self.outputs[o];
             let acts = &self.acts[o];
             let computed = if acts.is_empty() {
@@ -511,6 +584,16 @@ impl Engine {
                         }
                         TsValue::None => f64::NAN,
                     };
+                    if !z.is_finite() {
+                        return Err(Error::NonFinite {
+                            what: format!(
+                                "the value of term `{}` of output `{}`",
+                                def.terms[a.term].term.name(),
+                                self.system.outputs()[o].name()
+                            ),
+                            value: z,
+                        });
+                    }
                     sum += a.degree * z;
                     weights += a.degree;
                 }
@@ -522,6 +605,28 @@ impl Engine {
             } else {
                 defuzz::defuzzify(def, acts, &mut self.work[o])
             };
+            if let Some(v) = computed
+                && !v.is_finite()
+            {
+                let name = self.system.outputs()[o].name();
+                let what = if def.defuzzifier.is_takagi_sugeno() {
+                    format!("output `{name}` (the weighted sum of its terms' values)")
+                } else if let Some((t, x, value)) = defuzz::non_finite_term(def, acts) {
+                    return Err(Error::NonFinite {
+                        what: format!(
+                            "the implied membership of term `{}` of output `{name}` at {x}",
+                            def.terms[t].term.name()
+                        ),
+                        value,
+                    });
+                } else {
+                    format!(
+                        "output `{name}` (its fuzzy set, aggregated with {})",
+                        def.aggregation.fcl_name()
+                    )
+                };
+                return Err(Error::NonFinite { what, value: v });
+            }
             let value = match computed {
                 Some(v) => {
                     self.defaulted[o] = false;
@@ -553,6 +658,92 @@ impl Engine {
         }
         Ok(&self.values)
     }
+}
+
+/// The order in which to compute the outputs: the system's order, except
+/// that an output comes after the outputs its `Function` terms read (Kahn's
+/// algorithm, taking the first ready output each time).
+///
+/// # Errors
+/// [`Error::InvalidSystem`] naming the term when an output reads itself, or
+/// the outputs and terms of a cycle.
+fn output_order(system: &System, outputs: &[OutputDef]) -> Result<Vec<usize>> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let n = outputs.len();
+    let name = |o: usize| system.outputs()[o].name();
+    // reads[o]: (output read, the term of `o` that reads it)
+    let mut reads: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+    let mut readers: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (o, def) in outputs.iter().enumerate() {
+        for (t, term) in def.terms.iter().enumerate() {
+            let TsValue::Function(vars) = &term.ts else {
+                continue;
+            };
+            for v in vars {
+                if let VarRef::Output(k) = *v {
+                    if k == o {
+                        return Err(invalid(format!(
+                            "output `{}`: Function term `{}` reads its own output",
+                            name(o),
+                            term.term.name()
+                        )));
+                    }
+                    reads[o].push((k, t));
+                    readers[k].push(o);
+                }
+            }
+        }
+    }
+    let mut waiting: Vec<usize> = reads.iter().map(Vec::len).collect();
+    let mut ready: BinaryHeap<Reverse<usize>> =
+        (0..n).filter(|&o| waiting[o] == 0).map(Reverse).collect();
+    let mut done = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    while let Some(Reverse(o)) = ready.pop() {
+        done[o] = true;
+        order.push(o);
+        for &r in &readers[o] {
+            waiting[r] -= 1;
+            if waiting[r] == 0 {
+                ready.push(Reverse(r));
+            }
+        }
+    }
+    if order.len() == n {
+        return Ok(order);
+    }
+    // Every output left reads another one left: follow the reads to a cycle.
+    let mut path: Vec<(usize, usize)> = Vec::new();
+    let mut at = (0..n).find(|&o| !done[o]).unwrap_or(0);
+    loop {
+        if let Some(p) = path.iter().position(|&(o, _)| o == at) {
+            path.drain(..p);
+            break;
+        }
+        let Some(&(next, t)) = reads[at].iter().find(|&&(k, _)| !done[k]) else {
+            break;
+        };
+        path.push((at, t));
+        at = next;
+    }
+    let cycle: Vec<String> = path
+        .iter()
+        .enumerate()
+        .map(|(i, &(o, t))| {
+            let next = path[(i + 1) % path.len()].0;
+            format!(
+                "output `{}` (Function term `{}`) reads `{}`",
+                name(o),
+                outputs[o].terms[t].term.name(),
+                name(next)
+            )
+        })
+        .collect();
+    Err(invalid(format!(
+        "outputs read each other through Function terms: {}",
+        cycle.join(", ")
+    )))
 }
 
 fn compile(a: &Antecedent, system: &System, number: usize) -> Result<Node> {

@@ -69,6 +69,28 @@ pub enum Error {
         /// The input variable's name.
         variable: String,
     },
+    /// An input value is infinite. Inputs must be finite numbers (finite
+    /// values outside a variable's range are used as given).
+    #[error("input `{variable}` is {value}: inputs must be finite")]
+    InfiniteInput {
+        /// The input variable's name.
+        variable: String,
+        /// The value given (`inf` or `-inf`).
+        value: f64,
+    },
+    /// Evaluation met a value that is not a finite number: a term's
+    /// membership, a rule's degree, a Takagi-Sugeno term's value, an
+    /// aggregated fuzzy set or an output (an overflow, a division by zero,
+    /// a function outside its domain such as `sqrt` of a degree above 1
+    /// made negative by `NOT`).
+    #[error("{what} is not finite ({value})")]
+    NonFinite {
+        /// What it is, naming the variable and the term or the rule
+        /// (for example "the value of term `fx` of output `trueFx` at inputX = 0").
+        what: String,
+        /// The value (NaN or an infinity).
+        value: f64,
+    },
     /// No rule fired for an output whose policy is [`crate::NoFire::Error`].
     #[error("no rule fired for output `{output}`")]
     NoRuleFired {

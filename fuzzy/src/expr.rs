@@ -18,8 +18,7 @@
 //! variable, bound to a system's input or output when an engine is built.
 
 use crate::error::{Error, Result};
-
-const MAX_STACK: usize = 64;
+use crate::limits::{MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_STACK as MAX_STACK};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Op {
@@ -139,13 +138,18 @@ struct Parser<'a> {
     pos: usize,
     ops: Vec<Op>,
     variables: Vec<String>,
+    /// `unary` calls active: every nesting (parenthesis, call, sign, power) passes one.
+    depth: usize,
 }
 
 impl Expression {
     /// Parses an expression.
     ///
     /// # Errors
-    /// [`Error::Expression`] with the column of the offending token.
+    /// [`Error::Expression`] with the column of the offending token, also
+    /// for an expression nesting deeper than
+    /// [`MAX_EXPRESSION_DEPTH`](crate::limits::MAX_EXPRESSION_DEPTH) or
+    /// needing more than [`MAX_EXPRESSION_STACK`](crate::limits::MAX_EXPRESSION_STACK) values at once.
     pub fn parse(text: &str) -> Result<Expression> {
         let toks = tokenize(text)?;
         let mut p = Parser {
@@ -154,6 +158,7 @@ impl Expression {
             pos: 0,
             ops: Vec::new(),
             variables: Vec::new(),
+            depth: 0,
         };
         if p.toks.is_empty() {
             return Err(p.err(1, "empty expression".into()));
@@ -174,7 +179,12 @@ impl Expression {
             max_depth = max_depth.max(depth);
         }
         if max_depth > MAX_STACK {
-            return Err(p.err(1, format!("expression nests deeper than {MAX_STACK}")));
+            return Err(p.err(
+                1,
+                format!(
+                    "expression needs more than {MAX_STACK} values at once (MAX_EXPRESSION_STACK)"
+                ),
+            ));
         }
         Ok(Expression {
             text: text.trim().to_string(),
@@ -382,6 +392,21 @@ impl Parser<'_> {
     }
 
     fn unary(&mut self) -> Result<()> {
+        if self.depth >= MAX_EXPRESSION_DEPTH {
+            return Err(self.err(
+                self.column(),
+                format!(
+                    "expression nests deeper than {MAX_EXPRESSION_DEPTH} levels (MAX_EXPRESSION_DEPTH)"
+                ),
+            ));
+        }
+        self.depth += 1;
+        let r = self.unary_inner();
+        self.depth -= 1;
+        r
+    }
+
+    fn unary_inner(&mut self) -> Result<()> {
         match self.peek_sym() {
             Some('-') => {
                 self.pos += 1;

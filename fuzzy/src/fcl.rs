@@ -25,6 +25,7 @@
 
 use crate::error::{Error, Result};
 use crate::expr::Expression;
+use crate::limits::MAX_RULES;
 use crate::norm::{SNorm, TNorm};
 use crate::rule::{Rule, Scope, parse_at};
 use crate::system::{RuleBlock, System};
@@ -388,11 +389,11 @@ impl Parser {
         let b = self.number()?;
         self.expect_sym(")")?;
         self.expect_sym(";")?;
-        if !(a.is_finite() && b.is_finite() && a < b) {
+        if !((b - a).is_finite() && a < b) {
             return Err(fcl_err(
                 l,
                 c,
-                format!("RANGE needs finite min < max, got ({a} .. {b})"),
+                format!("RANGE needs finite min < max and a finite width max - min, got ({a} .. {b})"),
             ));
         }
         Ok((a, b))
@@ -543,7 +544,15 @@ impl Parser {
             } else if is_kw(&t.tok, "DEFAULT") {
                 self.advance()?;
                 self.expect_sym(":=")?;
+                let (l, c) = (self.look.line, self.look.col);
                 let value = self.number()?;
+                if value.is_infinite() {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("DEFAULT {value} is infinite: a finite number or nan"),
+                    ));
+                }
                 let mut policy = NoFire::Default(value);
                 if self.look.tok == Tok::Sym("|") {
                     self.advance()?;
@@ -590,7 +599,7 @@ impl Parser {
         Ok(r)
     }
 
-    fn ruleblock(&mut self, name: Option<String>) -> Result<RawBlock> {
+    fn ruleblock(&mut self, name: Option<String>, rules_before: usize) -> Result<RawBlock> {
         let mut b = RawBlock {
             block: RuleBlock {
                 name,
@@ -618,6 +627,12 @@ impl Parser {
                 b.accu = Some(self.snorm("ACCU")?);
             } else if is_kw(&t.tok, "RULE") {
                 // RULE label : text   (the lexer is one token ahead: the label)
+                if rules_before + b.rules.len() >= MAX_RULES {
+                    return Err(self.err_here(format!(
+                        "rule {}: more than MAX_RULES ({MAX_RULES}) rules",
+                        rules_before + b.rules.len() + 1
+                    )));
+                }
                 self.advance()?;
                 match self.look.tok {
                     Tok::Num(_) | Tok::Ident(_) => {}
@@ -707,7 +722,8 @@ pub fn load(text: &str) -> Result<System> {
         } else if is_kw(&t.tok, "RULEBLOCK") {
             p.advance()?;
             let name = p.name_on_line(t.line)?;
-            blocks.push(p.ruleblock(name)?);
+            let before = blocks.iter().map(|b| b.rules.len()).sum();
+            blocks.push(p.ruleblock(name, before)?);
         } else {
             return Err(p.err_here(format!(
                 "expected `VAR_INPUT`, `VAR_OUTPUT`, `FUZZIFY`, `DEFUZZIFY`, `RULEBLOCK` or `END_FUNCTION_BLOCK`, found {}",

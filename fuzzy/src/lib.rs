@@ -63,6 +63,9 @@ mod engine;
 mod error;
 pub mod expr;
 pub mod fcl;
+#[doc(hidden)]
+pub mod fuzz;
+pub mod limits;
 pub mod norm;
 pub mod rule;
 #[cfg(feature = "nmpc")]

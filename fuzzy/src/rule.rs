@@ -15,6 +15,7 @@
 //! is the aggregated activation of that term by the rules evaluated before.
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_RULE_DEPTH;
 use crate::norm::Hedge;
 use crate::variable::{InputVariable, OutputVariable};
 
@@ -131,6 +132,8 @@ struct Parser<'a> {
     pos: usize,
     end_col: usize,
     scope: Scope<'a>,
+    /// Parentheses and `NOT`s open at the current position.
+    open: usize,
 }
 
 type PResult<T> = core::result::Result<T, (usize, String)>;
@@ -202,7 +205,7 @@ impl Parser<'_> {
             self.pos += 1;
         }
         self.expect_kw("IF")?;
-        let antecedent = self.or()?;
+        let (antecedent, _) = self.or()?;
         self.expect_kw("THEN")?;
         let mut conclusions = vec![self.conclusion()?];
         while self.is_kw("AND") || self.peek() == Some(&Tok::Sym(',')) {
@@ -238,38 +241,78 @@ impl Parser<'_> {
         })
     }
 
-    fn or(&mut self) -> PResult<Antecedent> {
-        let mut left = self.and()?;
+    /// Refuses a parenthesis or `NOT` at `col` that would nest deeper than the limit.
+    fn open_level(&mut self, col: usize) -> PResult<()> {
+        self.open += 1;
+        if self.open > MAX_RULE_DEPTH {
+            return Err((
+                col,
+                format!(
+                    "the condition nests deeper than {MAX_RULE_DEPTH} parentheses and NOTs (MAX_RULE_DEPTH)"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The depth of a node over children of the given depths, refused past the limit.
+    fn node_depth(col: usize, children: usize) -> PResult<usize> {
+        let depth = children + 1;
+        if depth > MAX_RULE_DEPTH {
+            return Err((
+                col,
+                format!(
+                    "the condition nests deeper than {MAX_RULE_DEPTH} levels (MAX_RULE_DEPTH; each AND / OR \
+                     of a chain is one level)"
+                ),
+            ));
+        }
+        Ok(depth)
+    }
+
+    fn or(&mut self) -> PResult<(Antecedent, usize)> {
+        let (mut left, mut depth) = self.and()?;
         while self.is_kw("OR") {
+            let col = self.col();
             self.pos += 1;
-            let right = self.and()?;
+            let (right, d) = self.and()?;
+            depth = Self::node_depth(col, depth.max(d))?;
             left = Antecedent::Or(Box::new(left), Box::new(right));
         }
-        Ok(left)
+        Ok((left, depth))
     }
 
-    fn and(&mut self) -> PResult<Antecedent> {
-        let mut left = self.unary()?;
+    fn and(&mut self) -> PResult<(Antecedent, usize)> {
+        let (mut left, mut depth) = self.unary()?;
         while self.is_kw("AND") {
+            let col = self.col();
             self.pos += 1;
-            let right = self.unary()?;
+            let (right, d) = self.unary()?;
+            depth = Self::node_depth(col, depth.max(d))?;
             left = Antecedent::And(Box::new(left), Box::new(right));
         }
-        Ok(left)
+        Ok((left, depth))
     }
 
-    fn unary(&mut self) -> PResult<Antecedent> {
+    fn unary(&mut self) -> PResult<(Antecedent, usize)> {
         if self.is_kw("NOT") {
+            let col = self.col();
+            self.open_level(col)?;
             self.pos += 1;
-            return Ok(Antecedent::Not(Box::new(self.unary()?)));
+            let (inner, d) = self.unary()?;
+            self.open -= 1;
+            return Ok((Antecedent::Not(Box::new(inner)), Self::node_depth(col, d)?));
         }
         if self.peek() == Some(&Tok::Sym('(')) {
+            let col = self.col();
+            self.open_level(col)?;
             self.pos += 1;
             let inner = self.or()?;
             if self.peek() != Some(&Tok::Sym(')')) {
                 return Err((self.col(), format!("expected `)`, found {}", self.found())));
             }
             self.pos += 1;
+            self.open -= 1;
             return Ok(inner);
         }
         let (variable, col) = self.word("a variable")?;
@@ -279,11 +322,14 @@ impl Parser<'_> {
             .ok_or((col, format!("unknown variable `{variable}`")))?;
         self.expect_kw("IS")?;
         let (hedges, term) = self.hedges_and_term(&variable, &terms, true)?;
-        Ok(Antecedent::Is {
-            variable,
-            hedges,
-            term,
-        })
+        Ok((
+            Antecedent::Is {
+                variable,
+                hedges,
+                term,
+            },
+            1,
+        ))
     }
 
     fn hedges_and_term(
@@ -363,6 +409,7 @@ pub(crate) fn parse_at(text: &str, scope: Scope<'_>) -> PResult<Rule> {
         pos: 0,
         end_col: text.chars().count() + 1,
         scope,
+        open: 0,
     };
     p.rule()
 }
@@ -375,41 +422,87 @@ fn prec(a: &Antecedent) -> u8 {
     }
 }
 
-impl core::fmt::Display for Antecedent {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        let side = |f: &mut core::fmt::Formatter<'_>, a: &Antecedent, paren: bool| {
-            if paren {
-                write!(f, "({a})")
-            } else {
-                write!(f, "{a}")
-            }
-        };
-        match self {
-            Antecedent::Is {
-                variable,
-                hedges,
-                term,
-            } => {
-                write!(f, "{variable} IS")?;
-                for h in hedges {
-                    write!(f, " {}", h.name())?;
+impl Antecedent {
+    /// The depth of the condition's tree: 1 for `variable IS term`, one more
+    /// for each `AND`, `OR` or `NOT` above it. Computed without recursion, so
+    /// that a tree built in code deeper than [`MAX_RULE_DEPTH`] can be refused.
+    pub fn depth(&self) -> usize {
+        let mut deepest = 0;
+        let mut stack = vec![(self, 1usize)];
+        while let Some((a, d)) = stack.pop() {
+            deepest = deepest.max(d);
+            match a {
+                Antecedent::Is { .. } => {}
+                Antecedent::And(l, r) | Antecedent::Or(l, r) => {
+                    stack.push((l, d + 1));
+                    stack.push((r, d + 1));
                 }
-                if let Some(t) = term {
-                    write!(f, " {t}")?;
-                }
-                Ok(())
-            }
-            Antecedent::And(l, r) | Antecedent::Or(l, r) => {
-                let p = prec(self);
-                side(f, l, prec(l) < p)?;
-                f.write_str(if p == 2 { " AND " } else { " OR " })?;
-                side(f, r, prec(r) <= p)
-            }
-            Antecedent::Not(a) => {
-                f.write_str("NOT ")?;
-                side(f, a, prec(a) < 3 || matches!(**a, Antecedent::Not(_)))
+                Antecedent::Not(x) => stack.push((x, d + 1)),
             }
         }
+        deepest
+    }
+}
+
+/// A piece of a condition still to print.
+enum Piece<'a> {
+    Node(&'a Antecedent),
+    Text(&'static str),
+}
+
+/// Prints without recursion (a condition of any depth prints).
+impl core::fmt::Display for Antecedent {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        fn side<'a>(stack: &mut Vec<Piece<'a>>, a: &'a Antecedent, paren: bool) {
+            if paren {
+                stack.push(Piece::Text(")"));
+                stack.push(Piece::Node(a));
+                stack.push(Piece::Text("("));
+            } else {
+                stack.push(Piece::Node(a));
+            }
+        }
+        let mut stack = vec![Piece::Node(self)];
+        while let Some(piece) = stack.pop() {
+            let node = match piece {
+                Piece::Text(t) => {
+                    f.write_str(t)?;
+                    continue;
+                }
+                Piece::Node(a) => a,
+            };
+            match node {
+                Antecedent::Is {
+                    variable,
+                    hedges,
+                    term,
+                } => {
+                    write!(f, "{variable} IS")?;
+                    for h in hedges {
+                        write!(f, " {}", h.name())?;
+                    }
+                    if let Some(t) = term {
+                        write!(f, " {t}")?;
+                    }
+                }
+                Antecedent::And(l, r) | Antecedent::Or(l, r) => {
+                    // pushed in reverse: left, operator, right
+                    let p = prec(node);
+                    side(&mut stack, r, prec(r) <= p);
+                    stack.push(Piece::Text(if p == 2 { " AND " } else { " OR " }));
+                    side(&mut stack, l, prec(l) < p);
+                }
+                Antecedent::Not(a) => {
+                    side(
+                        &mut stack,
+                        a,
+                        prec(a) < 3 || matches!(**a, Antecedent::Not(_)),
+                    );
+                    stack.push(Piece::Text("NOT "));
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -94,11 +94,12 @@ impl PartialEq for NoFire {
 }
 
 fn check_range(name: &str, range: (f64, f64)) -> Result<()> {
-    if !(range.0.is_finite() && range.1.is_finite() && range.0 < range.1) {
+    // The width must be finite too: integration and sampling divide it.
+    if !((range.1 - range.0).is_finite() && range.0 < range.1) {
         return Err(Error::InvalidVariable {
             variable: name.to_string(),
             reason: format!(
-                "range must be finite with min < max, got ({}, {})",
+                "range must be finite with min < max and a finite width max - min, got ({}, {})",
                 range.0, range.1
             ),
         });

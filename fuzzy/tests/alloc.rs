@@ -1,16 +1,29 @@
 //! Evaluation allocates nothing once the engine is built: counted with a
-//! global allocator (this test binary only).
+//! global allocator (this test binary only), per thread, so that the test
+//! harness's own threads do not count.
 
 use fuzzy::{Engine, Integration, fcl};
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+thread_local! {
+    // const-initialised without a destructor: reading it never allocates
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -19,7 +32,7 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -62,7 +75,7 @@ fn evaluation_does_not_allocate() {
     let points: Vec<[f64; 2]> = (0..50)
         .map(|i| [i as f64 / 49.0, ((i * 7) % 50) as f64 / 49.0])
         .collect();
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let before = allocations();
     let mut sum = 0.0;
     for p in &points {
         sum += arm.evaluate(&[0.2 * p[0], 0.2 * p[1] - 0.1]).unwrap()[0];
@@ -70,7 +83,7 @@ fn evaluation_does_not_allocate() {
         sum += sampled.evaluate(p).unwrap()[1];
         sum += arm.fired_rules().map(|r| r.1).sum::<f64>();
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
+    let after = allocations();
     assert!(sum.is_finite());
     assert_eq!(
         after - before,

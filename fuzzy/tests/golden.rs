@@ -22,11 +22,16 @@
 //!    the whole maximal set (as MATLAB and scikit-fuzzy do), so Laundry's
 //!    `Detergent` differs where two terms are clipped at the same height.
 //!
+//! Where fuzzylite computes NaN (`takagi-sugeno/approximation` at
+//! `inputX = 0`: `sin(0)/0`), this crate refuses the evaluation with
+//! [`fuzzy::Error::NonFinite`] naming the output: such a row counts as
+//! agreeing when fuzzylite's value of that output is NaN.
+//!
 //! Expected not to load: `takagi-sugeno/matlab/juggler`, whose output has
 //! the empty range `(0 .. 0)` and nine terms all named `out1mf` (fuzzylite
 //! silently uses the first); this crate rejects both.
 
-use fuzzy::{Defuzzifier, Engine, Integration, Shape};
+use fuzzy::{Defuzzifier, Engine, Error, Integration, Shape};
 use std::path::{Path, PathBuf};
 
 fn data_dir() -> PathBuf {
@@ -111,6 +116,19 @@ struct Outcome {
     exact_max_rel: f64,
     exact_bad: usize,
     exact_mom_differs: usize,
+    refused_where_nan: usize,
+}
+
+/// Whether `e` refuses a value that is NaN in fuzzylite's row: a
+/// [`Error::NonFinite`] naming an output whose expected value is NaN.
+fn refused_where_nan(e: &Error, names: &[String], want: &[f64]) -> bool {
+    let Error::NonFinite { what, .. } = e else {
+        return false;
+    };
+    names
+        .iter()
+        .zip(want)
+        .any(|(n, w)| w.is_nan() && what.contains(&format!("output `{n}`")))
 }
 
 fn run(path: &Path, dir: &Path) -> Result<Outcome, String> {
@@ -196,10 +214,19 @@ fn run(path: &Path, dir: &Path) -> Result<Outcome, String> {
         exact_max_rel: 0.0,
         exact_bad: 0,
         exact_mom_differs: 0,
+        refused_where_nan: 0,
     };
+    let out_names = &fld.names[n_in..];
     for (r, x) in grid.iter().enumerate() {
         let want = &fld.rows[r][n_in..];
-        let got = sampled.evaluate(x).map_err(|e| format!("row {r}: {e}"))?;
+        let got = match sampled.evaluate(x) {
+            Ok(got) => got,
+            Err(e) if refused_where_nan(&e, out_names, want) => {
+                out.refused_where_nan += 1;
+                continue;
+            }
+            Err(e) => return Err(format!("row {r}: {e}")),
+        };
         for j in 0..n_out {
             if !close(got[j], want[j], 1e-8) {
                 if out.sampled_bad < 3 {
@@ -216,7 +243,14 @@ fn run(path: &Path, dir: &Path) -> Result<Outcome, String> {
                 out.sampled_max = out.sampled_max.max((got[j] - want[j]).abs());
             }
         }
-        let got = exact.evaluate(x).map_err(|e| format!("row {r}: {e}"))?;
+        let got = match exact.evaluate(x) {
+            Ok(got) => got,
+            Err(e) if refused_where_nan(&e, out_names, want) => {
+                out.refused_where_nan += 1;
+                continue;
+            }
+            Err(e) => return Err(format!("row {r}: {e}")),
+        };
         for j in 0..n_out {
             if is_mom[j] {
                 let (lo, hi) = system.outputs()[j].range();
@@ -269,6 +303,12 @@ fn fuzzylite_examples() {
                     "{:45} {:5} rows  sampled {:.1e} ({} bad)  exact {:.2} of tol ({} bad)",
                     o.name, o.rows, o.sampled_max, o.sampled_bad, o.exact_max_rel, o.exact_bad
                 );
+                if o.refused_where_nan > 0 {
+                    println!(
+                        "{:45} note: {} evaluations refused as not finite where fuzzylite prints nan",
+                        "", o.refused_where_nan
+                    );
+                }
                 if o.exact_mom_differs > 0 {
                     println!(
                         "{:45} note: exact mean of maximum (whole maximal set) differs from fuzzylite's \

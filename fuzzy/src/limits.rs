@@ -1,0 +1,43 @@
+//! Limits on what a system may hold, so that broken or hostile input (an
+//! FCL file, a rule, an expression, a system built in code) is refused with
+//! an error naming the limit, before any work starts, instead of exhausting
+//! the stack, the memory or the time.
+//!
+//! The readers check these as they go (the FCL reader names the line and
+//! column, [`crate::Rule::parse`] the rule and column,
+//! [`crate::Expression::parse`] the column); [`crate::Engine::new`] checks
+//! them again for systems built in code.
+//!
+//! Evaluation is bounded too: the adaptive quadrature of curved Mamdani
+//! sets stops after [`MAX_QUADRATURE_INTERVALS`] intervals per piece, and a
+//! value that is not finite (a membership, a rule's degree, a term's value, an
+//! output) is refused with [`crate::Error::NonFinite`], naming it.
+
+/// The most rules a system may have, over all its rule blocks.
+///
+/// Evaluation's memory grows linearly with the number of rules; this bounds
+/// it and the time of one evaluation.
+pub const MAX_RULES: usize = 100_000;
+
+/// The deepest a rule's condition may nest.
+///
+/// Two depths are checked against it: the nesting of parentheses and `NOT`s
+/// while a rule is read, and the depth of the condition's tree, where each
+/// `AND` / `OR` operand of a chain is one level below the previous one
+/// (`a AND b AND c` is `(a AND b) AND c`, of depth 3). Every function that
+/// walks a condition (compiling, evaluating, printing, dropping) recurses
+/// at most this deep.
+pub const MAX_RULE_DEPTH: usize = 256;
+
+/// The deepest an expression of a `Function` term may nest: parentheses,
+/// function calls, unary signs and powers each count one level.
+pub const MAX_EXPRESSION_DEPTH: usize = 64;
+
+/// The most values an expression's evaluation may hold at once (its stack
+/// is a fixed array of this size, so evaluating allocates nothing).
+pub const MAX_EXPRESSION_STACK: usize = 64;
+
+/// The most intervals the adaptive quadrature of one piece of a curved
+/// Mamdani set may use. Smooth sets converge in far fewer; past this the
+/// estimates of the intervals not yet split are accepted as they are.
+pub const MAX_QUADRATURE_INTERVALS: usize = 10_000;
