@@ -54,7 +54,12 @@ fn agg(def: &OutputDef, acts: &[Act], x: f64) -> f64 {
     let mut mu = 0.0;
     for a in acts {
         let m = def.terms[a.term].membership(x);
-        mu = def.aggregation.apply(mu, a.implication.apply(m, a.degree));
+        let implied = a.implication.apply(m, a.degree);
+        // f64::max would drop a NaN: report it instead
+        if implied.is_nan() {
+            return implied;
+        }
+        mu = def.aggregation.apply(mu, implied);
     }
     mu
 }
@@ -78,7 +83,12 @@ pub(crate) fn non_finite_term(def: &OutputDef, acts: &[Act]) -> Option<(usize, f
     for a in acts {
         let term = &def.terms[a.term];
         let grid = (0..=PROBES).map(|i| lo + (hi - lo) * i as f64 / PROBES as f64);
-        let own = term.term.shape().parameters().into_iter().chain(term.kinks.iter().copied());
+        let own = term
+            .term
+            .shape()
+            .parameters()
+            .into_iter()
+            .chain(term.kinks.iter().copied());
         for x in grid.chain(own.filter(|x| (lo..=hi).contains(x))) {
             let v = a.implication.apply(term.membership(x), a.degree);
             if !v.is_finite() {
@@ -513,14 +523,13 @@ fn upper_envelope(lines: &[(f64, f64)], cuts: &mut Vec<f64>) {
         let mut next: Option<(usize, f64)> = None;
         for k in 0..lines.len() {
             let rise = slope(k) - slope(cur);
-            if !(rise > 0.0) {
+            // lines are finite here, so `rise` is not NaN
+            if rise <= 0.0 {
                 continue;
             }
             // where line k meets the current one
             let s = ((lines[cur].0 - lines[k].0) / rise).max(at);
-            if s < 1.0
-                && next.is_none_or(|(j, sj)| s < sj || (s == sj && slope(k) > slope(j)))
-            {
+            if s < 1.0 && next.is_none_or(|(j, sj)| s < sj || (s == sj && slope(k) > slope(j))) {
                 next = Some((k, s));
             }
         }
@@ -599,13 +608,10 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                 if def.aggregation == SNorm::Maximum && n > 1 {
                     let (i, j) = (top(k), top(k + 1));
                     let da = value(i, samples[k * n + i]) - value(j, samples[k * n + j]);
-                    let db = value(i, samples[(k + 1) * n + i]) - value(j, samples[(k + 1) * n + j]);
+                    let db =
+                        value(i, samples[(k + 1) * n + i]) - value(j, samples[(k + 1) * n + j]);
                     if i != j && da * db < 0.0 {
-                        events.push(bisect(
-                            |t| value(i, mu(i, t)) - value(j, mu(j, t)),
-                            ta,
-                            tb,
-                        ));
+                        events.push(bisect(|t| value(i, mu(i, t)) - value(j, mu(j, t)), ta, tb));
                     }
                 }
             }
@@ -818,4 +824,57 @@ fn adaptive_fn(f: &impl Fn(f64) -> f64, a: f64, b: f64, scale: f64, width: f64) 
         }
     }
     (area, moment)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    #[test]
+    fn quadrature_stops_after_its_budget_whatever_the_integrand() {
+        // Noise never meets the tolerance: without a budget every branch
+        // would split to depth 50 (2^50 intervals).
+        let calls = Cell::new(0usize);
+        let noisy = |x: f64| {
+            calls.set(calls.get() + 1);
+            let h = (x * 1e9).sin() * 43_758.545_3;
+            h - h.floor()
+        };
+        let (area, _) = adaptive_fn(&noisy, 0.0, 1.0, 1.0, 1.0);
+        assert!(area.is_finite());
+        // 15 points per interval; at most DEPTH + 2 intervals wait when the budget runs out
+        assert!(
+            calls.get() <= 15 * (MAX_QUADRATURE_INTERVALS + 52),
+            "{} evaluations",
+            calls.get()
+        );
+        // a NaN stops it at once
+        calls.set(0);
+        let nan = |x: f64| {
+            calls.set(calls.get() + 1);
+            if x > 0.5 { f64::NAN } else { x }
+        };
+        assert!(adaptive_fn(&nan, 0.0, 1.0, 1.0, 1.0).0.is_nan());
+        assert!(calls.get() <= 15 * 52);
+        // a smooth integrand is exact well within it: ∫ x^2 on [0, 1] = 1/3, ∫ x^3 = 1/4
+        let (a, m) = adaptive_fn(&|x: f64| x * x, 0.0, 1.0, 1.0, 1.0);
+        assert!((a - 1.0 / 3.0).abs() < 1e-14 && (m - 0.25).abs() < 1e-14);
+    }
+
+    #[test]
+    fn upper_envelope_by_hand() {
+        let mut cuts = Vec::new();
+        // y = 1 - s, y = s, y = 0.2: the max is 1 - s up to 1/2, then s
+        upper_envelope(&[(1.0, 0.0), (0.0, 1.0), (0.2, 0.2)], &mut cuts);
+        assert_eq!(cuts, [0.0, 0.5, 1.0]);
+        // a line that crosses another below the max adds no kink:
+        // y = 0.9 stays on top of 0.1 + 0.4 s and of 0.5 - 0.4 s (which cross at 1/2)
+        upper_envelope(&[(0.1, 0.5), (0.9, 0.9), (0.5, 0.1)], &mut cuts);
+        assert_eq!(cuts, [0.0, 1.0]);
+        // three pieces: 1 - 2s, 0.4, then 2s - 1 (kinks at 0.3 and 0.7)
+        upper_envelope(&[(0.4, 0.4), (-1.0, 1.0), (1.0, -1.0)], &mut cuts);
+        assert_eq!(cuts.len(), 4);
+        assert!((cuts[1] - 0.3).abs() < 1e-15 && (cuts[2] - 0.7).abs() < 1e-15);
+    }
 }

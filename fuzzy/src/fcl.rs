@@ -393,7 +393,9 @@ impl Parser {
             return Err(fcl_err(
                 l,
                 c,
-                format!("RANGE needs finite min < max and a finite width max - min, got ({a} .. {b})"),
+                format!(
+                    "RANGE needs finite min < max and a finite width max - min, got ({a} .. {b})"
+                ),
             ));
         }
         Ok((a, b))

@@ -29,7 +29,10 @@ pub fn fcl_text(text: &str) {
     };
     let written = fcl::write(&system);
     match fcl::load(&written) {
-        Ok(again) => assert_eq!(again, system, "the written FCL reads back differently:\n{written}"),
+        Ok(again) => assert_eq!(
+            again, system,
+            "the written FCL reads back differently:\n{written}"
+        ),
         Err(e) => panic!("the written FCL does not load: {e}\n{written}"),
     }
     evaluate_probes(system);
@@ -128,7 +131,10 @@ pub fn rule_text(text: &str) {
     };
     let printed = rule.to_string();
     match Rule::parse(&printed, &inputs, &outputs, 1) {
-        Ok(again) => assert_eq!(again, rule, "`{text}` prints as `{printed}`, which reads back differently"),
+        Ok(again) => assert_eq!(
+            again, rule,
+            "`{text}` prints as `{printed}`, which reads back differently"
+        ),
         Err(e) => panic!("`{text}` prints as `{printed}`, which does not parse: {e}"),
     }
     let mut system = System::new("rule");

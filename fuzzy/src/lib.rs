@@ -54,6 +54,25 @@
 //! - [`fcl`]: read and write FCL.
 //! - [`arm`]: the robot arm's weight-tuning rule base.
 //! - `scheduler` (feature `nmpc`): `FuzzyScheduler`, an nmpc-core `WeightScheduler`.
+//!
+//! # Bad input
+//!
+//! Reading, building and evaluating never panic, overflow the stack or
+//! hang on bad input: they end in an [`Error`] that names the line and
+//! column, the rule, the term or the variable, and the limit broken (see
+//! [`limits`]: rules, nesting of conditions and expressions, quadrature).
+//!
+//! - Inputs must be finite: NaN is refused ([`Error::NanInput`]) and so is
+//!   an infinity ([`Error::InfiniteInput`]), rather than clamped to the
+//!   range. Finite inputs outside a variable's range are used as given.
+//! - A value that comes out not finite during evaluation (a membership, a
+//!   rule's degree, a Takagi-Sugeno term's value such as `sin(x)/x` at 0,
+//!   an aggregated fuzzy set, an output) is refused with
+//!   [`Error::NonFinite`] naming it. Outputs are then finite, except an
+//!   explicit `NoFire::Default(f64::NAN)` (fuzzylite's `DEFAULT := nan`).
+//! - `Function` terms that read their own output, or outputs that read each
+//!   other, are refused by [`Engine::new`]; an output is computed after
+//!   the outputs its `Function` terms read.
 
 #![warn(missing_docs)]
 

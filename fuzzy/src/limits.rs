@@ -21,10 +21,11 @@ pub const MAX_RULES: usize = 100_000;
 
 /// The deepest a rule's condition may nest.
 ///
-/// Two depths are checked against it: the nesting of parentheses and `NOT`s
-/// while a rule is read, and the depth of the condition's tree, where each
-/// `AND` / `OR` operand of a chain is one level below the previous one
-/// (`a AND b AND c` is `(a AND b) AND c`, of depth 3). Every function that
+/// Two depths are checked: the depth of the condition's tree, at most this,
+/// where each `AND` / `OR` operand of a chain is one level below the
+/// previous one (`a AND b AND c` is `(a AND b) AND c`, of depth 3); and,
+/// while a rule is read, the parentheses and `NOT`s open at once, at most
+/// twice this (a printed condition opens up to one of each per level). Every function that
 /// walks a condition (compiling, evaluating, printing, dropping) recurses
 /// at most this deep.
 pub const MAX_RULE_DEPTH: usize = 256;

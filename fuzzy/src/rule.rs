@@ -243,12 +243,14 @@ impl Parser<'_> {
 
     /// Refuses a parenthesis or `NOT` at `col` that would nest deeper than the limit.
     fn open_level(&mut self, col: usize) -> PResult<()> {
+        // A printed condition opens up to a parenthesis and a NOT per level of its tree.
         self.open += 1;
-        if self.open > MAX_RULE_DEPTH {
+        if self.open > 2 * MAX_RULE_DEPTH {
             return Err((
                 col,
                 format!(
-                    "the condition nests deeper than {MAX_RULE_DEPTH} parentheses and NOTs (MAX_RULE_DEPTH)"
+                    "the condition nests deeper than {} parentheses and NOTs (2 x MAX_RULE_DEPTH, {MAX_RULE_DEPTH})",
+                    2 * MAX_RULE_DEPTH
                 ),
             ));
         }

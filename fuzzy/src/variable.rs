@@ -163,7 +163,8 @@ impl InputVariable {
     pub fn name(&self) -> &str {
         &self.name
     }
-    /// The range `(min, max)`. Inputs outside it are used as given (not clamped).
+    /// The range `(min, max)`. Finite inputs outside it are used as given
+    /// (not clamped); infinite ones are refused by [`crate::Engine::evaluate`].
     pub fn range(&self) -> (f64, f64) {
         self.range
     }
