@@ -3,10 +3,10 @@
 //! file, small systems covering every part of the reader, and the fuzzylite
 //! example systems when `../../shared/testdata/fuzzylite` is present (read
 //! at test time, never copied). Mutations insert, delete, duplicate and
-//! swap tokens, replace numbers by huge or tiny ones, and nest rules and
-//! expressions deeply.
+//! swap tokens, replace numbers by huge or tiny ones, repeat lines up to
+//! 2,000 times, and nest rules and expressions deeply.
 //!
-//! `FUZZ_PROPS_CASES` sets the number of cases per property (default 256).
+//! `FUZZ_PROPS_CASES` sets the number of cases per property (default 1024).
 
 use fuzzy::fuzz::{expression_text, fcl_text, rule_text};
 use proptest::prelude::*;
@@ -301,7 +301,7 @@ fn config() -> ProptestConfig {
     let cases = std::env::var("FUZZ_PROPS_CASES")
         .ok()
         .and_then(|c| c.parse().ok())
-        .unwrap_or(256);
+        .unwrap_or(1024);
     ProptestConfig {
         cases,
         failure_persistence: None,
@@ -338,6 +338,17 @@ proptest! {
     }
 
     #[test]
+    fn repeated_lines(seed in any::<usize>(), line in any::<usize>(), times in prop::sample::select(&[2usize, 50, 2_000][..])) {
+        let seeds = seeds();
+        let lines: Vec<&str> = seeds[seed % seeds.len()].lines().collect();
+        let k = line % lines.len();
+        let mut out: Vec<&str> = lines[..k].to_vec();
+        out.extend(std::iter::repeat_n(lines[k], times));
+        out.extend(&lines[k + 1..]);
+        fcl_text(&out.join("\n"));
+    }
+
+    #[test]
     fn rules(words in prop::collection::vec(
         prop::sample::select(&[
             "IF", "THEN", "AND", "OR", "NOT", "IS", "WITH", "(", ")", ",", ";", ":", "RULE", "1",
@@ -364,8 +375,18 @@ proptest! {
     }
 }
 
-/// Inputs the fuzzers found, kept with what they used to do.
+/// Inputs the fuzzing found, kept with what they did.
 #[test]
 fn regressions() {
-    // (none yet)
+    // Found by `deeply_nested_rules_and_terms` while the reader allowed only
+    // MAX_RULE_DEPTH parentheses and NOTs open at once: 200 chained NOTs
+    // (a tree 201 deep) loaded, but their written form `NOT (NOT (...))`
+    // opens 399 and did not load back. `fcl_text` asserts that it does.
+    let arm = ARM.replacen(" IF ", &format!(" IF {}", "NOT ".repeat(200)), 1);
+    assert_ne!(arm, ARM);
+    fcl_text(&arm);
+    let system = fuzzy::fcl::load(&arm).expect("200 NOTs are within the limits");
+    let written = fuzzy::fcl::write(&system);
+    assert!(written.contains(&"NOT (".repeat(199)));
+    assert_eq!(fuzzy::fcl::load(&written).expect("reads back"), system);
 }
