@@ -19,7 +19,11 @@ pub(crate) struct Act {
 #[derive(Debug, Clone)]
 pub(crate) struct Work {
     merged: Vec<Act>,
+    /// Per term: its kinks are among the breakpoints already.
+    seen: Vec<bool>,
     breaks: Vec<f64>,
+    raw: Vec<(f64, f64)>,
+    clips: Vec<f64>,
     lines: Vec<(f64, f64)>,
     cuts: Vec<f64>,
     cursors: Vec<usize>,
@@ -28,16 +32,16 @@ pub(crate) struct Work {
 }
 
 impl Work {
+    /// Buffers for `n_acts` activations.
     pub fn new(def: &OutputDef, n_acts: usize) -> Work {
-        let max_len = def
-            .terms
-            .iter()
-            .map(|t| t.pl.as_ref().map_or(0, Vec::len).max(t.kinks.len()))
-            .max()
-            .unwrap_or(0);
+        let kinks: usize = def.terms.iter().map(|t| t.kinks.len()).sum();
         Work {
             merged: Vec::with_capacity(n_acts),
-            breaks: Vec::with_capacity(2 + n_acts * (2 * max_len + 1)),
+            seen: vec![false; def.terms.len()],
+            // the range's ends and each term's kinks once
+            breaks: Vec::with_capacity(2 + kinks),
+            raw: Vec::with_capacity(n_acts),
+            clips: Vec::with_capacity(n_acts + 2),
             lines: Vec::with_capacity(n_acts),
             // the upper envelope of n lines has at most n pieces
             cuts: Vec::with_capacity(n_acts + 2),
@@ -241,6 +245,8 @@ struct Ctx<'a> {
 
 /// Buffers of [`walk`].
 struct Bufs<'a> {
+    raw: &'a mut Vec<(f64, f64)>,
+    clips: &'a mut Vec<f64>,
     lines: &'a mut Vec<(f64, f64)>,
     cuts: &'a mut Vec<f64>,
     cursors: &'a mut Vec<usize>,
@@ -272,7 +278,10 @@ fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
 fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     let Work {
         merged,
+        seen,
         breaks,
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -315,24 +324,14 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     breaks.clear();
     breaks.push(lo);
     breaks.push(hi);
+    seen.fill(false);
     for a in acts {
         let t = &def.terms[a.term];
-        for &k in &t.kinks {
-            if k > lo && k < hi {
-                breaks.push(k);
-            }
-        }
-        if a.implication == TNorm::Minimum
-            && let Some(p) = &t.pl
-        {
-            let d = a.degree;
-            for w in p.windows(2) {
-                let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-                if x1 > x0 && (y0 - d) * (y1 - d) < 0.0 {
-                    let xc = x0 + (d - y0) / (y1 - y0) * (x1 - x0);
-                    if xc > lo && xc < hi {
-                        breaks.push(xc);
-                    }
+        if !seen[a.term] {
+            seen[a.term] = true;
+            for &k in &t.kinks {
+                if k > lo && k < hi {
+                    breaks.push(k);
                 }
             }
         }
@@ -342,6 +341,8 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     let ctx = Ctx { def, acts, pl };
     let breaks: &[f64] = breaks;
     let mut bufs = Bufs {
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -550,6 +551,8 @@ fn upper_envelope(lines: &[(f64, f64)], cuts: &mut Vec<f64>) {
 fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMut(Seg) -> bool) {
     let def = ctx.def;
     let Bufs {
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -629,13 +632,13 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
         // Each activated term is linear on (x0, x1), within one segment of
         // its points (all its points are breakpoints): interpolate there,
         // keeping a cursor per term as the sweep moves right.
-        lines.clear();
+        raw.clear();
         for (a, cur) in ctx.acts.iter().zip(cursors.iter_mut()) {
             let p = def.terms[a.term].pl.as_deref().unwrap_or(&[]);
             while *cur < p.len() && p[*cur].0 <= x0 {
                 *cur += 1;
             }
-            let (va, vb) = if *cur == 0 {
+            raw.push(if *cur == 0 {
                 (p[0].1, p[0].1)
             } else if *cur == p.len() {
                 (p[p.len() - 1].1, p[p.len() - 1].1)
@@ -644,85 +647,127 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                 let (xb, yb) = p[*cur];
                 let s = (yb - ya) / (xb - xa);
                 (ya + s * (x0 - xa), ya + s * (x1 - xa))
-            };
-            lines.push(if a.implication == TNorm::Minimum {
-                (va.min(a.degree), vb.min(a.degree))
-            } else {
-                (va * a.degree, vb * a.degree)
             });
         }
-        match def.aggregation {
-            SNorm::Maximum => {
-                if lines.len() == 1 {
-                    let (ya, yb) = lines[0];
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: x1,
-                        ya,
-                        yb,
-                    }) {
-                        return;
-                    }
+        // A term clipped by min implication kinks where it crosses its
+        // level: split there (at most once per activation).
+        clips.clear();
+        clips.push(0.0);
+        for (a, &(va, vb)) in ctx.acts.iter().zip(raw.iter()) {
+            let d = a.degree;
+            if a.implication == TNorm::Minimum && (va - d) * (vb - d) < 0.0 {
+                clips.push((d - va) / (vb - va));
+            }
+        }
+        clips.push(1.0);
+        if clips.len() > 2 {
+            clips.sort_unstable_by(f64::total_cmp);
+        }
+        for c in clips.windows(2) {
+            let (sa, sb) = (c[0], c[1]);
+            if sb <= sa {
+                continue;
+            }
+            let at = |v: (f64, f64), s: f64| {
+                if s == 0.0 {
+                    v.0
+                } else if s == 1.0 {
+                    v.1
+                } else {
+                    v.0 + (v.1 - v.0) * s
+                }
+            };
+            lines.clear();
+            for (a, &v) in ctx.acts.iter().zip(raw.iter()) {
+                let (ya, yb) = (at(v, sa), at(v, sb));
+                lines.push(if a.implication == TNorm::Minimum {
+                    (ya.min(a.degree), yb.min(a.degree))
+                } else {
+                    (ya * a.degree, yb * a.degree)
+                });
+            }
+            let xa = if sa == 0.0 { x0 } else { x0 + sa * h };
+            let xb = if sb == 1.0 { x1 } else { x0 + sb * h };
+            if !linear_pieces(def.aggregation, xa, xb, lines, cuts, &mut visit) {
+                return;
+            }
+        }
+    }
+}
+
+/// Visits the aggregated set on `[x0, x1]`, where every activation is the
+/// line `lines[i]` (values at `x0` and `x1`); returns false when `visit` did.
+fn linear_pieces(
+    aggregation: SNorm,
+    x0: f64,
+    x1: f64,
+    lines: &[(f64, f64)],
+    cuts: &mut Vec<f64>,
+    visit: &mut impl FnMut(Seg) -> bool,
+) -> bool {
+    let h = x1 - x0;
+    match aggregation {
+        SNorm::Maximum => {
+            if lines.len() == 1 {
+                let (ya, yb) = lines[0];
+                return visit(Seg::Linear {
+                    a: x0,
+                    b: x1,
+                    ya,
+                    yb,
+                });
+            }
+            upper_envelope(lines, cuts);
+            let ymax = |s: f64| {
+                lines
+                    .iter()
+                    .fold(0.0f64, |m, &(ya, yb)| m.max(ya + (yb - ya) * s))
+            };
+            for c in cuts.windows(2) {
+                if c[1] <= c[0] {
                     continue;
                 }
-                upper_envelope(lines, cuts);
-                let ymax = |s: f64| {
-                    lines
-                        .iter()
-                        .fold(0.0f64, |m, &(ya, yb)| m.max(ya + (yb - ya) * s))
+                let seg = Seg::Linear {
+                    a: x0 + c[0] * h,
+                    b: if c[1] == 1.0 { x1 } else { x0 + c[1] * h },
+                    ya: ymax(c[0]),
+                    yb: ymax(c[1]),
                 };
-                for c in cuts.windows(2) {
-                    if c[1] <= c[0] {
-                        continue;
-                    }
-                    let seg = Seg::Linear {
-                        a: x0 + c[0] * h,
-                        b: if c[1] == 1.0 { x1 } else { x0 + c[1] * h },
-                        ya: ymax(c[0]),
-                        yb: ymax(c[1]),
-                    };
-                    if !visit(seg) {
-                        return;
-                    }
+                if !visit(seg) {
+                    return false;
                 }
             }
-            _ => {
-                let ya: f64 = lines.iter().map(|l| l.0).sum();
-                let yb: f64 = lines.iter().map(|l| l.1).sum();
-                if def.aggregation == SNorm::BoundedSum && (ya - 1.0) * (yb - 1.0) < 0.0 {
-                    let s = (1.0 - ya) / (yb - ya);
-                    let xm = x0 + s * h;
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: xm,
-                        ya: ya.min(1.0),
-                        yb: 1.0,
-                    }) {
-                        return;
-                    }
-                    if !visit(Seg::Linear {
-                        a: xm,
-                        b: x1,
-                        ya: 1.0,
-                        yb: yb.min(1.0),
-                    }) {
-                        return;
-                    }
+            true
+        }
+        _ => {
+            let ya: f64 = lines.iter().map(|l| l.0).sum();
+            let yb: f64 = lines.iter().map(|l| l.1).sum();
+            if aggregation == SNorm::BoundedSum && (ya - 1.0) * (yb - 1.0) < 0.0 {
+                let s = (1.0 - ya) / (yb - ya);
+                let xm = x0 + s * h;
+                visit(Seg::Linear {
+                    a: x0,
+                    b: xm,
+                    ya: ya.min(1.0),
+                    yb: 1.0,
+                }) && visit(Seg::Linear {
+                    a: xm,
+                    b: x1,
+                    ya: 1.0,
+                    yb: yb.min(1.0),
+                })
+            } else {
+                let cap = if aggregation == SNorm::BoundedSum {
+                    1.0
                 } else {
-                    let cap = if def.aggregation == SNorm::BoundedSum {
-                        1.0
-                    } else {
-                        f64::INFINITY
-                    };
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: x1,
-                        ya: ya.min(cap),
-                        yb: yb.min(cap),
-                    }) {
-                        return;
-                    }
-                }
+                    f64::INFINITY
+                };
+                visit(Seg::Linear {
+                    a: x0,
+                    b: x1,
+                    ya: ya.min(cap),
+                    yb: yb.min(cap),
+                })
             }
         }
     }

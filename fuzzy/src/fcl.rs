@@ -25,7 +25,7 @@
 
 use crate::error::{Error, Result};
 use crate::expr::Expression;
-use crate::limits::MAX_RULES;
+use crate::limits::{MAX_RULES, MAX_TERMS, MAX_VARIABLES};
 use crate::norm::{SNorm, TNorm};
 use crate::rule::{Rule, Scope, parse_at};
 use crate::system::{RuleBlock, System};
@@ -370,6 +370,13 @@ impl Parser {
                     format!("variable `{name}` declared twice"),
                 ));
             }
+            if out.len() >= MAX_VARIABLES {
+                return Err(fcl_err(
+                    t.line,
+                    t.col,
+                    format!("variable `{name}`: more than MAX_VARIABLES ({MAX_VARIABLES})"),
+                ));
+            }
             self.expect_sym(":")?;
             self.ident("a type such as `REAL`")?;
             // tolerate a RANGE in the declaration: `x : REAL; RANGE := (a .. b);` is handled in blocks
@@ -489,6 +496,13 @@ impl Parser {
             } else if is_kw(&t.tok, "TERM") {
                 self.advance()?;
                 let (l, c) = (self.look.line, self.look.col);
+                if v.terms.len() >= MAX_TERMS {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("`{}`: more than MAX_TERMS ({MAX_TERMS}) terms", v.name),
+                    ));
+                }
                 let term = self.term()?;
                 if v.terms.iter().any(|x| x.name() == term.name()) {
                     return Err(fcl_err(
@@ -519,6 +533,13 @@ impl Parser {
             } else if is_kw(&t.tok, "TERM") {
                 self.advance()?;
                 let (l, c) = (self.look.line, self.look.col);
+                if v.terms.len() >= MAX_TERMS {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("`{}`: more than MAX_TERMS ({MAX_TERMS}) terms", v.name),
+                    ));
+                }
                 let term = self.term()?;
                 if v.terms.iter().any(|x| x.name() == term.name()) {
                     return Err(fcl_err(

@@ -42,3 +42,13 @@ pub const MAX_EXPRESSION_STACK: usize = 64;
 /// Mamdani set may use. Smooth sets converge in far fewer; past this the
 /// estimates of the intervals not yet split are accepted as they are.
 pub const MAX_QUADRATURE_INTERVALS: usize = 10_000;
+
+/// The most variables (inputs and outputs together) a system may have.
+pub const MAX_VARIABLES: usize = 1_000;
+
+/// The most terms a variable may have.
+pub const MAX_TERMS: usize = 1_000;
+
+/// The most points a piecewise-linear shape (`Shape::Points`, FCL
+/// `(x, y) ...` or `Discrete`) may have.
+pub const MAX_POINTS: usize = 10_000;

@@ -2,6 +2,7 @@
 //! read one from FCL ([`crate::fcl`]), then make an [`crate::Engine`] of it.
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_VARIABLES;
 use crate::norm::{SNorm, TNorm};
 use crate::rule::Rule;
 use crate::term::check_name;
@@ -89,6 +90,12 @@ impl System {
 
     fn check_new_name(&self, name: &str) -> Result<()> {
         check_name(name)?;
+        if self.inputs.len() + self.outputs.len() >= MAX_VARIABLES {
+            return Err(Error::InvalidVariable {
+                variable: name.to_string(),
+                reason: format!("one more than MAX_VARIABLES ({MAX_VARIABLES}) inputs and outputs"),
+            });
+        }
         if self.inputs.iter().any(|v| v.name() == name)
             || self.outputs.iter().any(|v| v.name() == name)
         {

@@ -2,6 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::expr::Expression;
+use crate::limits::MAX_POINTS;
 
 /// The shape of a membership function, with its parameters.
 ///
@@ -740,6 +741,12 @@ impl Shape {
 fn points_problem(pts: &[(f64, f64)]) -> Option<String> {
     if pts.len() < 2 {
         return Some("needs at least two points".into());
+    }
+    if pts.len() > MAX_POINTS {
+        return Some(format!(
+            "has {} points, more than MAX_POINTS ({MAX_POINTS})",
+            pts.len()
+        ));
     }
     for (i, &(x, y)) in pts.iter().enumerate() {
         if !x.is_finite() || !(0.0..=1.0).contains(&y) {

@@ -1,6 +1,7 @@
 //! Linguistic variables: a range and named terms.
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_TERMS;
 use crate::norm::SNorm;
 use crate::term::{Term, check_name};
 
@@ -108,6 +109,15 @@ fn check_range(name: &str, range: (f64, f64)) -> Result<()> {
 }
 
 fn add_term(name: &str, terms: &mut Vec<Term>, term: Term) -> Result<()> {
+    if terms.len() >= MAX_TERMS {
+        return Err(Error::InvalidVariable {
+            variable: name.to_string(),
+            reason: format!(
+                "term `{}` would be one more than MAX_TERMS ({MAX_TERMS})",
+                term.name()
+            ),
+        });
+    }
     if terms.iter().any(|t| t.name() == term.name()) {
         return Err(Error::InvalidVariable {
             variable: name.to_string(),

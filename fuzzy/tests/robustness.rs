@@ -436,3 +436,105 @@ fn rules_parsed_alone_name_the_limit() {
     }
     assert!(s.add_rule(&text).is_err());
 }
+
+// The breakpoints of an output used to include every clipped term's
+// crossings of its level, preallocated as rules x points (20,000 rules
+// concluding a 10,000-point term asked for 3.2 GB); they are now found
+// piece by piece. The centroid of the clipped zigzag is checked against
+// midpoint integration, and 2,000 copies of the rule under USUM scale the
+// set without moving its centroid.
+#[test]
+fn clipped_many_point_terms_match_numerical_integration() {
+    let n = 50;
+    let points: Vec<(f64, f64)> = (0..=n)
+        .map(|i| {
+            (
+                10.0 * i as f64 / n as f64,
+                if i % 2 == 0 { 0.1 } else { 0.9 },
+            )
+        })
+        .collect();
+    let zigzag: String = points.iter().map(|(x, y)| format!("({x}, {y}) ")).collect();
+    let system = |rules: usize, accu: &str| {
+        let mut text = format!(
+            "FUNCTION_BLOCK z
+VAR_INPUT x : REAL; END_VAR
+VAR_OUTPUT y : REAL; END_VAR
+FUZZIFY x RANGE := (0 .. 1); TERM a := Triangle 0 1 2; END_FUZZIFY
+DEFUZZIFY y RANGE := (0 .. 10); TERM z := {zigzag}; METHOD : COG; ACCU : {accu}; END_DEFUZZIFY
+RULEBLOCK r
+"
+        );
+        for i in 1..=rules {
+            text.push_str(&format!("RULE {i} : IF x IS a THEN y IS z;\n"));
+        }
+        text.push_str("END_RULEBLOCK\nEND_FUNCTION_BLOCK\n");
+        Engine::new(fcl::load(&text).unwrap()).unwrap()
+    };
+    let mut one = system(1, "MAX");
+    let mut many = system(2_000, "USUM");
+    let mu = |x: f64| {
+        let k = (x / 10.0 * n as f64).floor().min(n as f64 - 1.0) as usize;
+        let (x0, y0) = points[k];
+        let (x1, y1) = points[k + 1];
+        y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+    };
+    for d in [0.3, 0.55, 0.8] {
+        // x = d gives degree d
+        let samples = 1_000_000;
+        let (mut m, mut a) = (0.0, 0.0);
+        for i in 0..samples {
+            let x = 10.0 * (i as f64 + 0.5) / samples as f64;
+            let y = mu(x).min(d);
+            m += x * y;
+            a += y;
+        }
+        let want = m / a;
+        let got = one.evaluate(&[d]).unwrap()[0];
+        assert!((got - want).abs() < 1e-6, "d = {d}: {got} vs {want}");
+        let scaled = many.evaluate(&[d]).unwrap()[0];
+        assert!((scaled - got).abs() < 1e-9, "d = {d}: {scaled} vs {got}");
+    }
+}
+
+#[test]
+fn too_many_terms_variables_or_points_are_refused_with_line_and_limit() {
+    use fuzzy::limits::{MAX_POINTS, MAX_TERMS, MAX_VARIABLES};
+    // terms: refused at the first one past the limit
+    let terms: String = (0..=MAX_TERMS)
+        .map(|i| format!("TERM t{i} := Triangle 0 0.5 1;\n"))
+        .collect();
+    let text = format!(
+        "FUNCTION_BLOCK t\nVAR_INPUT x : REAL; END_VAR\nFUZZIFY x RANGE := (0 .. 1);\n{terms}END_FUZZIFY\nEND_FUNCTION_BLOCK\n"
+    );
+    let (line, column, message) = fcl_error(&text);
+    assert_eq!((line, column), (4 + MAX_TERMS, 6));
+    assert!(
+        message.contains("MAX_TERMS") && message.contains(&MAX_TERMS.to_string()),
+        "{message}"
+    );
+    // variables
+    let vars: String = (0..=MAX_VARIABLES)
+        .map(|i| format!("v{i} : REAL;\n"))
+        .collect();
+    let text = format!("FUNCTION_BLOCK t\nVAR_INPUT\n{vars}END_VAR\nEND_FUNCTION_BLOCK\n");
+    let (line, column, message) = fcl_error(&text);
+    assert_eq!((line, column), (3 + MAX_VARIABLES, 1));
+    assert!(
+        message.contains(&format!("v{MAX_VARIABLES}")) && message.contains("MAX_VARIABLES"),
+        "{message}"
+    );
+    // points
+    let pts: String = (0..=MAX_POINTS).map(|i| format!("({i}, 0.5) ")).collect();
+    let text = format!(
+        "FUNCTION_BLOCK t\nVAR_INPUT x : REAL; END_VAR\nFUZZIFY x RANGE := (0 .. 1);\nTERM p := {pts};\nEND_FUZZIFY\nEND_FUNCTION_BLOCK\n"
+    );
+    let (line, _, message) = fcl_error(&text);
+    assert_eq!(line, 4);
+    assert!(
+        message.contains("term `p`")
+            && message.contains("MAX_POINTS")
+            && message.contains(&(MAX_POINTS + 1).to_string()),
+        "{message}"
+    );
+}
