@@ -10,9 +10,11 @@
 //! input row. Blank lines are skipped. The rows are evaluated in order by
 //! one engine (so `DEFAULT := ... | NC` holds values from row to row).
 //!
-//! On malformed input (or an evaluation error, such as no rule firing for an
-//! output without a default) a message naming the row goes to standard
-//! error, nothing is written to standard output, and the exit status is 1.
+//! On malformed input (a NaN or infinite value included), or an evaluation
+//! error (such as no rule firing for an output without a default, or a
+//! value that is not finite, named by the engine), a message naming the
+//! row goes to standard error, nothing is written to standard output, and
+//! the exit status is 1.
 //! A usage error or an unreadable system gives status 2.
 
 use fuzzy::{Engine, fcl};
