@@ -148,7 +148,7 @@ impl Expression {
     /// # Errors
     /// [`Error::Expression`] with the column of the offending token, also
     /// for an expression nesting deeper than
-    /// [`MAX_EXPRESSION_DEPTH`](crate::limits::MAX_EXPRESSION_DEPTH) or
+    /// [`MAX_EXPRESSION_DEPTH`] or
     /// needing more than [`MAX_EXPRESSION_STACK`](crate::limits::MAX_EXPRESSION_STACK) values at once.
     pub fn parse(text: &str) -> Result<Expression> {
         let toks = tokenize(text)?;

@@ -389,7 +389,9 @@ impl Rule {
     /// variables. `number` is the rule's number reported in errors.
     ///
     /// # Errors
-    /// [`Error::Rule`] with the column and the word that is wrong.
+    /// [`Error::Rule`] with the column and the word that is wrong, also for
+    /// a condition nested deeper than
+    /// [`MAX_RULE_DEPTH`] allows.
     pub fn parse(
         text: &str,
         inputs: &[InputVariable],
