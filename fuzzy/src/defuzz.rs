@@ -2,6 +2,7 @@
 //! closed form, adaptive Gauss-Kronrod elsewhere) or fuzzylite-style sampled.
 
 use crate::engine::{Integration, OutputDef};
+use crate::limits::MAX_QUADRATURE_INTERVALS;
 use crate::norm::{SNorm, TNorm};
 use crate::variable::Defuzzifier;
 
@@ -13,11 +14,16 @@ pub(crate) struct Act {
     pub implication: TNorm,
 }
 
-/// Preallocated buffers of one output.
+/// Preallocated buffers of one output, linear in the number of its
+/// activations (rule conclusions).
 #[derive(Debug, Clone)]
 pub(crate) struct Work {
     merged: Vec<Act>,
+    /// Per term: its kinks are among the breakpoints already.
+    seen: Vec<bool>,
     breaks: Vec<f64>,
+    raw: Vec<(f64, f64)>,
+    clips: Vec<f64>,
     lines: Vec<(f64, f64)>,
     cuts: Vec<f64>,
     cursors: Vec<usize>,
@@ -26,23 +32,23 @@ pub(crate) struct Work {
 }
 
 impl Work {
+    /// Buffers for `n_acts` activations.
     pub fn new(def: &OutputDef, n_acts: usize) -> Work {
-        let max_len = def
-            .terms
-            .iter()
-            .map(|t| t.pl.as_ref().map_or(0, Vec::len).max(t.kinks.len()))
-            .max()
-            .unwrap_or(0);
+        let kinks: usize = def.terms.iter().map(|t| t.kinks.len()).sum();
         Work {
             merged: Vec::with_capacity(n_acts),
-            breaks: Vec::with_capacity(2 + n_acts * (2 * max_len + 1)),
+            seen: vec![false; def.terms.len()],
+            // the range's ends and each term's kinks once
+            breaks: Vec::with_capacity(2 + kinks),
+            raw: Vec::with_capacity(n_acts),
+            clips: Vec::with_capacity(n_acts + 2),
             lines: Vec::with_capacity(n_acts),
-            cuts: Vec::with_capacity(3 + n_acts * n_acts.saturating_sub(1) / 2),
+            // the upper envelope of n lines has at most n pieces
+            cuts: Vec::with_capacity(n_acts + 2),
             cursors: Vec::with_capacity(n_acts),
             samples: Vec::with_capacity((EVENT_CELLS + 1) * n_acts),
-            events: Vec::with_capacity(
-                2 + EVENT_CELLS * (n_acts + n_acts * n_acts.saturating_sub(1) / 2),
-            ),
+            // per cell: one clipping point per activation, one change of the maximum
+            events: Vec::with_capacity(2 + EVENT_CELLS * (n_acts + 1)),
         }
     }
 }
@@ -52,18 +58,49 @@ fn agg(def: &OutputDef, acts: &[Act], x: f64) -> f64 {
     let mut mu = 0.0;
     for a in acts {
         let m = def.terms[a.term].membership(x);
-        mu = def.aggregation.apply(mu, a.implication.apply(m, a.degree));
+        let implied = a.implication.apply(m, a.degree);
+        // f64::max would drop a NaN: report it instead
+        if implied.is_nan() {
+            return implied;
+        }
+        mu = def.aggregation.apply(mu, implied);
     }
     mu
 }
 
 /// The crisp value, or `None` if the set is empty (no area / no maximum).
+/// A value that is not finite means the set was not finite somewhere (see
+/// [`non_finite_term`]).
 pub(crate) fn defuzzify(def: &OutputDef, acts: &[Act], work: &mut Work) -> Option<f64> {
-    let v = match def.integration {
+    match def.integration {
         Integration::Sampled { resolution } => sampled(def, acts, resolution),
         Integration::Exact => exact(def, acts, work),
-    };
-    v.filter(|v| v.is_finite())
+    }
+}
+
+/// After a set came out not finite: an activation whose implied membership
+/// is not finite at a probe of the range (a grid, and the term's
+/// parameters), as `(term, x, value)`.
+pub(crate) fn non_finite_term(def: &OutputDef, acts: &[Act]) -> Option<(usize, f64, f64)> {
+    const PROBES: usize = 1024;
+    let (lo, hi) = (def.lo, def.hi);
+    for a in acts {
+        let term = &def.terms[a.term];
+        let grid = (0..=PROBES).map(|i| lo + (hi - lo) * i as f64 / PROBES as f64);
+        let own = term
+            .term
+            .shape()
+            .parameters()
+            .into_iter()
+            .chain(term.kinks.iter().copied());
+        for x in grid.chain(own.filter(|x| (lo..=hi).contains(x))) {
+            let v = a.implication.apply(term.membership(x), a.degree);
+            if !v.is_finite() {
+                return Some((a.term, x, v));
+            }
+        }
+    }
+    None
 }
 
 // ---- fuzzylite-compatible sampling ----------------------------------------
@@ -95,6 +132,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 m += y * x;
                 a += y;
             }
@@ -114,6 +154,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
                     ra += agg(def, acts, xr);
                     right += 1;
                 }
+                if !(la + ra).is_finite() {
+                    return Some(la + ra);
+                }
             }
             (la + ra > 0.0).then(|| (la * xr + ra * xl) / (la + ra))
         }
@@ -122,6 +165,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_gt(y, ymax) {
                     ymax = y;
                     xs = x;
@@ -134,6 +180,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_ge(y, ymax) {
                     ymax = y;
                     xl = x;
@@ -146,6 +195,9 @@ fn sampled(def: &OutputDef, acts: &[Act], n: usize) -> Option<f64> {
             for i in 0..n {
                 let x = x_at(i);
                 let y = agg(def, acts, x);
+                if !y.is_finite() {
+                    return Some(y);
+                }
                 if fl_gt(y, ymax) {
                     ymax = y;
                     xs = x;
@@ -193,6 +245,8 @@ struct Ctx<'a> {
 
 /// Buffers of [`walk`].
 struct Bufs<'a> {
+    raw: &'a mut Vec<(f64, f64)>,
+    clips: &'a mut Vec<f64>,
     lines: &'a mut Vec<(f64, f64)>,
     cuts: &'a mut Vec<f64>,
     cursors: &'a mut Vec<usize>,
@@ -224,7 +278,10 @@ fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
 fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     let Work {
         merged,
+        seen,
         breaks,
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -267,24 +324,14 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     breaks.clear();
     breaks.push(lo);
     breaks.push(hi);
+    seen.fill(false);
     for a in acts {
         let t = &def.terms[a.term];
-        for &k in &t.kinks {
-            if k > lo && k < hi {
-                breaks.push(k);
-            }
-        }
-        if a.implication == TNorm::Minimum
-            && let Some(p) = &t.pl
-        {
-            let d = a.degree;
-            for w in p.windows(2) {
-                let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-                if x1 > x0 && (y0 - d) * (y1 - d) < 0.0 {
-                    let xc = x0 + (d - y0) / (y1 - y0) * (x1 - x0);
-                    if xc > lo && xc < hi {
-                        breaks.push(xc);
-                    }
+        if !seen[a.term] {
+            seen[a.term] = true;
+            for &k in &t.kinks {
+                if k > lo && k < hi {
+                    breaks.push(k);
                 }
             }
         }
@@ -294,6 +341,8 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
     let ctx = Ctx { def, acts, pl };
     let breaks: &[f64] = breaks;
     let mut bufs = Bufs {
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -307,16 +356,22 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
                 let (a, m) = seg_integrals(&ctx, s);
                 area += a;
                 moment += m;
-                true
+                area.is_finite() && moment.is_finite()
             });
+            if !(area.is_finite() && moment.is_finite()) {
+                return Some(area + moment);
+            }
             (area > 0.0).then(|| moment / area)
         }
         Defuzzifier::Bisector => {
             let mut total = 0.0;
             walk(&ctx, breaks, &mut bufs, |s| {
                 total += seg_integrals(&ctx, s).0;
-                true
+                total.is_finite()
             });
+            if !total.is_finite() {
+                return Some(total);
+            }
             if total <= 0.0 {
                 return None;
             }
@@ -359,19 +414,31 @@ fn exact(def: &OutputDef, acts_in: &[Act], work: &mut Work) -> Option<f64> {
         Defuzzifier::SmallestOfMaximum
         | Defuzzifier::MeanOfMaximum
         | Defuzzifier::LargestOfMaximum => {
-            let mut ymax: f64 = 0.0;
+            // f64::max ignores NaN: look for values that are not finite as well
+            let (mut ymax, mut bad): (f64, f64) = (0.0, 0.0);
             walk(&ctx, breaks, &mut bufs, |s| {
                 match s {
-                    Seg::Linear { ya, yb, .. } => ymax = ymax.max(ya).max(yb),
+                    Seg::Linear { ya, yb, .. } => {
+                        ymax = ymax.max(ya).max(yb);
+                        bad = ya + yb;
+                    }
                     Seg::Smooth { a, b } => {
                         for i in 0..=SAMPLES {
                             let x = a + (b - a) * i as f64 / SAMPLES as f64;
-                            ymax = ymax.max(agg(def, acts, x));
+                            let y = agg(def, acts, x);
+                            ymax = ymax.max(y);
+                            if !y.is_finite() {
+                                bad = y;
+                                break;
+                            }
                         }
                     }
                 }
-                true
+                bad.is_finite()
             });
+            if !(bad.is_finite() && ymax.is_finite()) {
+                return Some(bad + ymax);
+            }
             if ymax <= 0.0 {
                 return None;
             }
@@ -435,11 +502,57 @@ fn seg_integrals(ctx: &Ctx<'_>, s: Seg) -> (f64, f64) {
     }
 }
 
+/// The kinks of the maximum of lines `(value at 0, value at 1)` on `[0, 1]`,
+/// with 0 and 1, in order: from the line on top at 0, follow the first
+/// steeper line that crosses it, and so on. The slope grows at each step,
+/// so there are at most as many kinks as lines.
+fn upper_envelope(lines: &[(f64, f64)], cuts: &mut Vec<f64>) {
+    let slope = |i: usize| lines[i].1 - lines[i].0;
+    cuts.clear();
+    cuts.push(0.0);
+    // on top at 0; of equals, the steepest
+    let mut cur = (0..lines.len()).fold(0, |best, i| {
+        let (a, b) = (lines[i].0, lines[best].0);
+        if a > b || (a == b && slope(i) > slope(best)) {
+            i
+        } else {
+            best
+        }
+    });
+    let mut at = 0.0;
+    loop {
+        let mut next: Option<(usize, f64)> = None;
+        for k in 0..lines.len() {
+            let rise = slope(k) - slope(cur);
+            // lines are finite here, so `rise` is not NaN
+            if rise <= 0.0 {
+                continue;
+            }
+            // where line k meets the current one
+            let s = ((lines[cur].0 - lines[k].0) / rise).max(at);
+            if s < 1.0 && next.is_none_or(|(j, sj)| s < sj || (s == sj && slope(k) > slope(j))) {
+                next = Some((k, s));
+            }
+        }
+        let Some((k, s)) = next else {
+            break;
+        };
+        if s > at {
+            cuts.push(s);
+        }
+        cur = k;
+        at = s;
+    }
+    cuts.push(1.0);
+}
+
 /// Visits the pieces of the aggregated set between consecutive breakpoints;
 /// `visit` returns false to stop.
 fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMut(Seg) -> bool) {
     let def = ctx.def;
     let Bufs {
+        raw,
+        clips,
         lines,
         cuts,
         cursors,
@@ -472,6 +585,16 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
             }
             let value = |i: usize, m: f64| acts[i].implication.apply(m, acts[i].degree);
             let mu = |i: usize, t: f64| def.terms[acts[i].term].membership(t);
+            // the activation on top at sample k (under max aggregation)
+            let top = |k: usize| {
+                (0..n).fold(0, |best, i| {
+                    if value(i, samples[k * n + i]) > value(best, samples[k * n + best]) {
+                        i
+                    } else {
+                        best
+                    }
+                })
+            };
             events.clear();
             events.push(x0);
             for k in 0..EVENT_CELLS {
@@ -482,18 +605,16 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                     if acts[i].implication == TNorm::Minimum && (ma - d) * (mb - d) < 0.0 {
                         events.push(bisect(|t| mu(i, t) - d, ta, tb));
                     }
-                    if def.aggregation == SNorm::Maximum {
-                        for j in i + 1..n {
-                            let da = value(i, ma) - value(j, samples[k * n + j]);
-                            let db = value(i, mb) - value(j, samples[(k + 1) * n + j]);
-                            if da * db < 0.0 {
-                                events.push(bisect(
-                                    |t| value(i, mu(i, t)) - value(j, mu(j, t)),
-                                    ta,
-                                    tb,
-                                ));
-                            }
-                        }
+                }
+                // The maximum has a kink where the activation on top changes;
+                // crossings below the maximum are not kinks of the set.
+                if def.aggregation == SNorm::Maximum && n > 1 {
+                    let (i, j) = (top(k), top(k + 1));
+                    let da = value(i, samples[k * n + i]) - value(j, samples[k * n + j]);
+                    let db =
+                        value(i, samples[(k + 1) * n + i]) - value(j, samples[(k + 1) * n + j]);
+                    if i != j && da * db < 0.0 {
+                        events.push(bisect(|t| value(i, mu(i, t)) - value(j, mu(j, t)), ta, tb));
                     }
                 }
             }
@@ -511,13 +632,13 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
         // Each activated term is linear on (x0, x1), within one segment of
         // its points (all its points are breakpoints): interpolate there,
         // keeping a cursor per term as the sweep moves right.
-        lines.clear();
+        raw.clear();
         for (a, cur) in ctx.acts.iter().zip(cursors.iter_mut()) {
             let p = def.terms[a.term].pl.as_deref().unwrap_or(&[]);
             while *cur < p.len() && p[*cur].0 <= x0 {
                 *cur += 1;
             }
-            let (va, vb) = if *cur == 0 {
+            raw.push(if *cur == 0 {
                 (p[0].1, p[0].1)
             } else if *cur == p.len() {
                 (p[p.len() - 1].1, p[p.len() - 1].1)
@@ -526,99 +647,127 @@ fn walk(ctx: &Ctx<'_>, breaks: &[f64], bufs: &mut Bufs<'_>, mut visit: impl FnMu
                 let (xb, yb) = p[*cur];
                 let s = (yb - ya) / (xb - xa);
                 (ya + s * (x0 - xa), ya + s * (x1 - xa))
-            };
-            lines.push(if a.implication == TNorm::Minimum {
-                (va.min(a.degree), vb.min(a.degree))
-            } else {
-                (va * a.degree, vb * a.degree)
             });
         }
-        match def.aggregation {
-            SNorm::Maximum => {
-                if lines.len() == 1 {
-                    let (ya, yb) = lines[0];
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: x1,
-                        ya,
-                        yb,
-                    }) {
-                        return;
-                    }
+        // A term clipped by min implication kinks where it crosses its
+        // level: split there (at most once per activation).
+        clips.clear();
+        clips.push(0.0);
+        for (a, &(va, vb)) in ctx.acts.iter().zip(raw.iter()) {
+            let d = a.degree;
+            if a.implication == TNorm::Minimum && (va - d) * (vb - d) < 0.0 {
+                clips.push((d - va) / (vb - va));
+            }
+        }
+        clips.push(1.0);
+        if clips.len() > 2 {
+            clips.sort_unstable_by(f64::total_cmp);
+        }
+        for c in clips.windows(2) {
+            let (sa, sb) = (c[0], c[1]);
+            if sb <= sa {
+                continue;
+            }
+            let at = |v: (f64, f64), s: f64| {
+                if s == 0.0 {
+                    v.0
+                } else if s == 1.0 {
+                    v.1
+                } else {
+                    v.0 + (v.1 - v.0) * s
+                }
+            };
+            lines.clear();
+            for (a, &v) in ctx.acts.iter().zip(raw.iter()) {
+                let (ya, yb) = (at(v, sa), at(v, sb));
+                lines.push(if a.implication == TNorm::Minimum {
+                    (ya.min(a.degree), yb.min(a.degree))
+                } else {
+                    (ya * a.degree, yb * a.degree)
+                });
+            }
+            let xa = if sa == 0.0 { x0 } else { x0 + sa * h };
+            let xb = if sb == 1.0 { x1 } else { x0 + sb * h };
+            if !linear_pieces(def.aggregation, xa, xb, lines, cuts, &mut visit) {
+                return;
+            }
+        }
+    }
+}
+
+/// Visits the aggregated set on `[x0, x1]`, where every activation is the
+/// line `lines[i]` (values at `x0` and `x1`); returns false when `visit` did.
+fn linear_pieces(
+    aggregation: SNorm,
+    x0: f64,
+    x1: f64,
+    lines: &[(f64, f64)],
+    cuts: &mut Vec<f64>,
+    visit: &mut impl FnMut(Seg) -> bool,
+) -> bool {
+    let h = x1 - x0;
+    match aggregation {
+        SNorm::Maximum => {
+            if lines.len() == 1 {
+                let (ya, yb) = lines[0];
+                return visit(Seg::Linear {
+                    a: x0,
+                    b: x1,
+                    ya,
+                    yb,
+                });
+            }
+            upper_envelope(lines, cuts);
+            let ymax = |s: f64| {
+                lines
+                    .iter()
+                    .fold(0.0f64, |m, &(ya, yb)| m.max(ya + (yb - ya) * s))
+            };
+            for c in cuts.windows(2) {
+                if c[1] <= c[0] {
                     continue;
                 }
-                cuts.clear();
-                cuts.push(0.0);
-                cuts.push(1.0);
-                for i in 0..lines.len() {
-                    for k in i + 1..lines.len() {
-                        let d0 = lines[i].0 - lines[k].0;
-                        let d1 = lines[i].1 - lines[k].1;
-                        if d0 * d1 < 0.0 {
-                            cuts.push(d0 / (d0 - d1));
-                        }
-                    }
-                }
-                if cuts.len() > 2 {
-                    cuts.sort_unstable_by(f64::total_cmp);
-                }
-                let ymax = |s: f64| {
-                    lines
-                        .iter()
-                        .fold(0.0f64, |m, &(ya, yb)| m.max(ya + (yb - ya) * s))
+                let seg = Seg::Linear {
+                    a: x0 + c[0] * h,
+                    b: if c[1] == 1.0 { x1 } else { x0 + c[1] * h },
+                    ya: ymax(c[0]),
+                    yb: ymax(c[1]),
                 };
-                for c in cuts.windows(2) {
-                    if c[1] <= c[0] {
-                        continue;
-                    }
-                    let seg = Seg::Linear {
-                        a: x0 + c[0] * h,
-                        b: if c[1] == 1.0 { x1 } else { x0 + c[1] * h },
-                        ya: ymax(c[0]),
-                        yb: ymax(c[1]),
-                    };
-                    if !visit(seg) {
-                        return;
-                    }
+                if !visit(seg) {
+                    return false;
                 }
             }
-            _ => {
-                let ya: f64 = lines.iter().map(|l| l.0).sum();
-                let yb: f64 = lines.iter().map(|l| l.1).sum();
-                if def.aggregation == SNorm::BoundedSum && (ya - 1.0) * (yb - 1.0) < 0.0 {
-                    let s = (1.0 - ya) / (yb - ya);
-                    let xm = x0 + s * h;
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: xm,
-                        ya: ya.min(1.0),
-                        yb: 1.0,
-                    }) {
-                        return;
-                    }
-                    if !visit(Seg::Linear {
-                        a: xm,
-                        b: x1,
-                        ya: 1.0,
-                        yb: yb.min(1.0),
-                    }) {
-                        return;
-                    }
+            true
+        }
+        _ => {
+            let ya: f64 = lines.iter().map(|l| l.0).sum();
+            let yb: f64 = lines.iter().map(|l| l.1).sum();
+            if aggregation == SNorm::BoundedSum && (ya - 1.0) * (yb - 1.0) < 0.0 {
+                let s = (1.0 - ya) / (yb - ya);
+                let xm = x0 + s * h;
+                visit(Seg::Linear {
+                    a: x0,
+                    b: xm,
+                    ya: ya.min(1.0),
+                    yb: 1.0,
+                }) && visit(Seg::Linear {
+                    a: xm,
+                    b: x1,
+                    ya: 1.0,
+                    yb: yb.min(1.0),
+                })
+            } else {
+                let cap = if aggregation == SNorm::BoundedSum {
+                    1.0
                 } else {
-                    let cap = if def.aggregation == SNorm::BoundedSum {
-                        1.0
-                    } else {
-                        f64::INFINITY
-                    };
-                    if !visit(Seg::Linear {
-                        a: x0,
-                        b: x1,
-                        ya: ya.min(cap),
-                        yb: yb.min(cap),
-                    }) {
-                        return;
-                    }
-                }
+                    f64::INFINITY
+                };
+                visit(Seg::Linear {
+                    a: x0,
+                    b: x1,
+                    ya: ya.min(cap),
+                    yb: yb.min(cap),
+                })
             }
         }
     }
@@ -693,12 +842,23 @@ fn adaptive_fn(f: &impl Fn(f64) -> f64, a: f64, b: f64, scale: f64, width: f64) 
     let mut n = 1;
     stack[0] = (a, b, 0);
     let (mut area, mut moment) = (0.0, 0.0);
+    // Depth-first, so at most DEPTH + 1 intervals wait when the budget runs
+    // out; they are then accepted unsplit.
+    let mut intervals = 0;
     while n > 0 {
         n -= 1;
         let (l, r, d) = stack[n];
         let (ar, mo, ea, em) = gk15(f, l, r);
+        intervals += 1;
+        if !(ar.is_finite() && mo.is_finite()) {
+            return (ar, mo);
+        }
         let tol = TOLERANCE * (r - l);
-        if (ea <= tol && em <= tol * scale) || d >= DEPTH || r - l <= 1e-15 * width {
+        if (ea <= tol && em <= tol * scale)
+            || d >= DEPTH
+            || r - l <= 1e-15 * width
+            || intervals >= MAX_QUADRATURE_INTERVALS
+        {
             area += ar;
             moment += mo;
         } else {
@@ -709,4 +869,57 @@ fn adaptive_fn(f: &impl Fn(f64) -> f64, a: f64, b: f64, scale: f64, width: f64) 
         }
     }
     (area, moment)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    #[test]
+    fn quadrature_stops_after_its_budget_whatever_the_integrand() {
+        // Noise never meets the tolerance: without a budget every branch
+        // would split to depth 50 (2^50 intervals).
+        let calls = Cell::new(0usize);
+        let noisy = |x: f64| {
+            calls.set(calls.get() + 1);
+            let h = (x * 1e9).sin() * 43_758.545_3;
+            h - h.floor()
+        };
+        let (area, _) = adaptive_fn(&noisy, 0.0, 1.0, 1.0, 1.0);
+        assert!(area.is_finite());
+        // 15 points per interval; at most DEPTH + 2 intervals wait when the budget runs out
+        assert!(
+            calls.get() <= 15 * (MAX_QUADRATURE_INTERVALS + 52),
+            "{} evaluations",
+            calls.get()
+        );
+        // a NaN stops it at once
+        calls.set(0);
+        let nan = |x: f64| {
+            calls.set(calls.get() + 1);
+            if x > 0.5 { f64::NAN } else { x }
+        };
+        assert!(adaptive_fn(&nan, 0.0, 1.0, 1.0, 1.0).0.is_nan());
+        assert!(calls.get() <= 15 * 52);
+        // a smooth integrand is exact well within it: ∫ x^2 on [0, 1] = 1/3, ∫ x^3 = 1/4
+        let (a, m) = adaptive_fn(&|x: f64| x * x, 0.0, 1.0, 1.0, 1.0);
+        assert!((a - 1.0 / 3.0).abs() < 1e-14 && (m - 0.25).abs() < 1e-14);
+    }
+
+    #[test]
+    fn upper_envelope_by_hand() {
+        let mut cuts = Vec::new();
+        // y = 1 - s, y = s, y = 0.2: the max is 1 - s up to 1/2, then s
+        upper_envelope(&[(1.0, 0.0), (0.0, 1.0), (0.2, 0.2)], &mut cuts);
+        assert_eq!(cuts, [0.0, 0.5, 1.0]);
+        // a line that crosses another below the max adds no kink:
+        // y = 0.9 stays on top of 0.1 + 0.4 s and of 0.5 - 0.4 s (which cross at 1/2)
+        upper_envelope(&[(0.1, 0.5), (0.9, 0.9), (0.5, 0.1)], &mut cuts);
+        assert_eq!(cuts, [0.0, 1.0]);
+        // three pieces: 1 - 2s, 0.4, then 2s - 1 (kinks at 0.3 and 0.7)
+        upper_envelope(&[(0.4, 0.4), (-1.0, 1.0), (1.0, -1.0)], &mut cuts);
+        assert_eq!(cuts.len(), 4);
+        assert!((cuts[1] - 0.3).abs() < 1e-15 && (cuts[2] - 0.7).abs() < 1e-15);
+    }
 }

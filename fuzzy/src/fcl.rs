@@ -25,6 +25,7 @@
 
 use crate::error::{Error, Result};
 use crate::expr::Expression;
+use crate::limits::{MAX_RULES, MAX_TERMS, MAX_VARIABLES};
 use crate::norm::{SNorm, TNorm};
 use crate::rule::{Rule, Scope, parse_at};
 use crate::system::{RuleBlock, System};
@@ -369,6 +370,13 @@ impl Parser {
                     format!("variable `{name}` declared twice"),
                 ));
             }
+            if out.len() >= MAX_VARIABLES {
+                return Err(fcl_err(
+                    t.line,
+                    t.col,
+                    format!("variable `{name}`: more than MAX_VARIABLES ({MAX_VARIABLES})"),
+                ));
+            }
             self.expect_sym(":")?;
             self.ident("a type such as `REAL`")?;
             // tolerate a RANGE in the declaration: `x : REAL; RANGE := (a .. b);` is handled in blocks
@@ -388,11 +396,13 @@ impl Parser {
         let b = self.number()?;
         self.expect_sym(")")?;
         self.expect_sym(";")?;
-        if !(a.is_finite() && b.is_finite() && a < b) {
+        if !((b - a).is_finite() && a < b) {
             return Err(fcl_err(
                 l,
                 c,
-                format!("RANGE needs finite min < max, got ({a} .. {b})"),
+                format!(
+                    "RANGE needs finite min < max and a finite width max - min, got ({a} .. {b})"
+                ),
             ));
         }
         Ok((a, b))
@@ -486,6 +496,13 @@ impl Parser {
             } else if is_kw(&t.tok, "TERM") {
                 self.advance()?;
                 let (l, c) = (self.look.line, self.look.col);
+                if v.terms.len() >= MAX_TERMS {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("`{}`: more than MAX_TERMS ({MAX_TERMS}) terms", v.name),
+                    ));
+                }
                 let term = self.term()?;
                 if v.terms.iter().any(|x| x.name() == term.name()) {
                     return Err(fcl_err(
@@ -516,6 +533,13 @@ impl Parser {
             } else if is_kw(&t.tok, "TERM") {
                 self.advance()?;
                 let (l, c) = (self.look.line, self.look.col);
+                if v.terms.len() >= MAX_TERMS {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("`{}`: more than MAX_TERMS ({MAX_TERMS}) terms", v.name),
+                    ));
+                }
                 let term = self.term()?;
                 if v.terms.iter().any(|x| x.name() == term.name()) {
                     return Err(fcl_err(
@@ -543,7 +567,15 @@ impl Parser {
             } else if is_kw(&t.tok, "DEFAULT") {
                 self.advance()?;
                 self.expect_sym(":=")?;
+                let (l, c) = (self.look.line, self.look.col);
                 let value = self.number()?;
+                if value.is_infinite() {
+                    return Err(fcl_err(
+                        l,
+                        c,
+                        format!("DEFAULT {value} is infinite: a finite number or nan"),
+                    ));
+                }
                 let mut policy = NoFire::Default(value);
                 if self.look.tok == Tok::Sym("|") {
                     self.advance()?;
@@ -590,7 +622,7 @@ impl Parser {
         Ok(r)
     }
 
-    fn ruleblock(&mut self, name: Option<String>) -> Result<RawBlock> {
+    fn ruleblock(&mut self, name: Option<String>, rules_before: usize) -> Result<RawBlock> {
         let mut b = RawBlock {
             block: RuleBlock {
                 name,
@@ -618,6 +650,12 @@ impl Parser {
                 b.accu = Some(self.snorm("ACCU")?);
             } else if is_kw(&t.tok, "RULE") {
                 // RULE label : text   (the lexer is one token ahead: the label)
+                if rules_before + b.rules.len() >= MAX_RULES {
+                    return Err(self.err_here(format!(
+                        "rule {}: more than MAX_RULES ({MAX_RULES}) rules",
+                        rules_before + b.rules.len() + 1
+                    )));
+                }
                 self.advance()?;
                 match self.look.tok {
                     Tok::Num(_) | Tok::Ident(_) => {}
@@ -707,7 +745,8 @@ pub fn load(text: &str) -> Result<System> {
         } else if is_kw(&t.tok, "RULEBLOCK") {
             p.advance()?;
             let name = p.name_on_line(t.line)?;
-            blocks.push(p.ruleblock(name)?);
+            let before = blocks.iter().map(|b| b.rules.len()).sum();
+            blocks.push(p.ruleblock(name, before)?);
         } else {
             return Err(p.err_here(format!(
                 "expected `VAR_INPUT`, `VAR_OUTPUT`, `FUZZIFY`, `DEFUZZIFY`, `RULEBLOCK` or `END_FUNCTION_BLOCK`, found {}",

@@ -1,6 +1,7 @@
 //! Linguistic variables: a range and named terms.
 
 use crate::error::{Error, Result};
+use crate::limits::MAX_TERMS;
 use crate::norm::SNorm;
 use crate::term::{Term, check_name};
 
@@ -94,11 +95,12 @@ impl PartialEq for NoFire {
 }
 
 fn check_range(name: &str, range: (f64, f64)) -> Result<()> {
-    if !(range.0.is_finite() && range.1.is_finite() && range.0 < range.1) {
+    // The width must be finite too: integration and sampling divide it.
+    if !((range.1 - range.0).is_finite() && range.0 < range.1) {
         return Err(Error::InvalidVariable {
             variable: name.to_string(),
             reason: format!(
-                "range must be finite with min < max, got ({}, {})",
+                "range must be finite with min < max and a finite width max - min, got ({}, {})",
                 range.0, range.1
             ),
         });
@@ -107,6 +109,15 @@ fn check_range(name: &str, range: (f64, f64)) -> Result<()> {
 }
 
 fn add_term(name: &str, terms: &mut Vec<Term>, term: Term) -> Result<()> {
+    if terms.len() >= MAX_TERMS {
+        return Err(Error::InvalidVariable {
+            variable: name.to_string(),
+            reason: format!(
+                "term `{}` would be one more than MAX_TERMS ({MAX_TERMS})",
+                term.name()
+            ),
+        });
+    }
     if terms.iter().any(|t| t.name() == term.name()) {
         return Err(Error::InvalidVariable {
             variable: name.to_string(),
@@ -162,7 +173,8 @@ impl InputVariable {
     pub fn name(&self) -> &str {
         &self.name
     }
-    /// The range `(min, max)`. Inputs outside it are used as given (not clamped).
+    /// The range `(min, max)`. Finite inputs outside it are used as given
+    /// (not clamped); infinite ones are refused by [`crate::Engine::evaluate`].
     pub fn range(&self) -> (f64, f64) {
         self.range
     }
