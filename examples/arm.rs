@@ -1,20 +1,21 @@
 //! The main job: the servo arm of Jasour & Farrokhi tracking a path among
 //! obstacles, with fixed and with fuzzy-tuned weights.
 //!
-//! With no arguments, runs both paper scenarios with both schedulers, prints
+//! With no arguments, runs both paper scenarios with fixed weights, the
+//! paper's fuzzy system and the tuned one, prints
 //! a comparison table and writes a report (CSV traces, SVG plots,
 //! `summary.json`, `index.html`) to `out/`. `--help` lists the options.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
 use robot_arm::report::{self, RunSummary, RunTrace};
-use robot_arm::{Scenario, SchedulerKind, run_scenario};
+use robot_arm::{FuzzySource, RuleBase, Scenario, SchedulerKind, run_scenario};
 
 /// Path tracking and obstacle avoidance of a 4-DOF redundant servo arm by
 /// (fuzzy) NMPC.
@@ -27,9 +28,15 @@ struct Args {
     #[arg(long = "scenario", value_name = "FILE", num_args = 1..)]
     scenarios: Vec<PathBuf>,
 
-    /// Run only this scheduler (overrides the files); default: both.
+    /// Run only this scheduler (overrides the files); default: fixed, fuzzy
+    /// and fuzzy-tuned.
     #[arg(long, value_enum)]
     scheduler: Option<Scheduler>,
+
+    /// Also run this FCL rule base (inputs Do, dDo; outputs Q, R; used inside
+    /// the 0.2 m region like the paper's); alone with `--scheduler fuzzy`.
+    #[arg(long, value_name = "FILE.fcl")]
+    fuzzy_system: Option<PathBuf>,
 
     /// Directory of the report (created if missing).
     #[arg(long, value_name = "DIR", default_value = "out")]
@@ -54,6 +61,9 @@ enum Scheduler {
     Fixed,
     /// The fuzzy system of the paper (spec section 6).
     Fuzzy,
+    /// The paper's rules with membership functions tuned over a scenario
+    /// family (robot-arm/systems/arm_weights_tuned.fcl).
+    FuzzyTuned,
 }
 
 fn main() -> ExitCode {
@@ -82,10 +92,32 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(Scenario::load)
         .collect::<Result<Vec<_>, _>>()?;
-    let kinds: Vec<SchedulerKind> = match args.scheduler {
-        Some(Scheduler::Fixed) => vec![SchedulerKind::Fixed],
-        Some(Scheduler::Fuzzy) => vec![SchedulerKind::Fuzzy],
-        None => vec![SchedulerKind::Fixed, SchedulerKind::Fuzzy],
+    let custom = match &args.fuzzy_system {
+        Some(file) => Some(SchedulerKind::Fuzzy(FuzzySource::Custom(Arc::new(
+            RuleBase::load(file)?,
+        )))),
+        None => None,
+    };
+    let kinds: Vec<SchedulerKind> = match (args.scheduler, custom) {
+        (Some(Scheduler::Fuzzy), Some(custom)) => vec![custom],
+        (Some(other), Some(_)) => {
+            return Err(format!(
+                "--fuzzy-system runs a fuzzy rule base, but --scheduler {} was given: use --scheduler fuzzy or leave it out",
+                other.to_possible_value().expect("no skipped variants").get_name()
+            )
+            .into());
+        }
+        (Some(Scheduler::Fixed), None) => vec![SchedulerKind::Fixed],
+        (Some(Scheduler::Fuzzy), None) => vec![SchedulerKind::FUZZY],
+        (Some(Scheduler::FuzzyTuned), None) => vec![SchedulerKind::FUZZY_TUNED],
+        (None, custom) => [
+            SchedulerKind::Fixed,
+            SchedulerKind::FUZZY,
+            SchedulerKind::FUZZY_TUNED,
+        ]
+        .into_iter()
+        .chain(custom)
+        .collect(),
     };
     let runs = scenarios.len() * kinds.len();
     if args.trace.is_some() && runs != 1 {
@@ -99,7 +131,7 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     // single run) and the report is written after all have finished.
     let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
         .iter()
-        .flat_map(|s| kinds.iter().map(move |&k| (s, k)))
+        .flat_map(|s| kinds.iter().map(move |k| (s, k.clone())))
         .collect();
     let total_steps: usize = jobs.iter().map(|(s, _)| s.steps()).sum();
     let workers = std::thread::available_parallelism()
@@ -114,7 +146,7 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             scope.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(scenario, kind)) = jobs.get(i) else {
+                    let Some((scenario, kind)) = jobs.get(i) else {
                         break;
                     };
                     let trace = run_scenario(scenario, kind, |_, _| {

@@ -103,7 +103,7 @@ fn arm_paper(
         scenario.controller.solver.hessian = HessianApproximation::Exact;
         scenario.controller.solver.max_iterations = 2;
     }
-    let trace = run_scenario(&scenario, SchedulerKind::Fixed, |_, _| {})?;
+    let trace = run_scenario(&scenario, &SchedulerKind::Fixed, |_, _| {})?;
     let summary = RunSummary::from_trace(&trace);
     // The trace keeps solve times in µs; rebuild reports for the statistics.
     let reports = trace
@@ -153,7 +153,7 @@ fn arm_long(
     scenario.controller.control_horizon = horizon;
     scenario.controller.solver.max_iterations = 10;
     scenario.controller.solver.formulation = formulation;
-    let mut controller = build_controller(&scenario, SchedulerKind::Fixed)?;
+    let mut controller = build_controller(&scenario, &SchedulerKind::Fixed)?;
     let mut plant = IntegratedPlant::new(
         scenario.plant_dynamics(),
         scenario.simulation.plant_substeps,

@@ -80,8 +80,8 @@ fn arm_steps_allocate_nothing() {
 }
 
 fn check(scenario: &Scenario, x0: &nmpc_core::nalgebra::SVector<f64, 8>, what: &str) {
-    for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
-        let mut controller = build_controller(scenario, kind).expect("controller");
+    for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
+        let mut controller = build_controller(scenario, &kind).expect("controller");
         let _ = controller.step(0.0, x0).expect("first step");
         let mut qp_iterations = 0;
         COUNTING.with(|c| c.set(true));

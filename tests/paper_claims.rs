@@ -20,13 +20,13 @@ fn scenario(name: &str) -> Scenario {
 }
 
 fn run(name: &str, kind: SchedulerKind) -> RunTrace {
-    run_scenario(&scenario(name), kind, |_, _| {}).expect("the closed loop runs")
+    run_scenario(&scenario(name), &kind, |_, _| {}).expect("the closed loop runs")
 }
 
 #[test]
 fn no_run_touches_an_obstacle() {
     for name in ["obstacles-near-path.toml", "obstacle-on-path.toml"] {
-        for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
+        for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
             let trace = run(name, kind);
             let s = RunSummary::from_trace(&trace);
             assert!(
@@ -42,7 +42,7 @@ fn no_run_touches_an_obstacle() {
 #[test]
 fn fuzzy_tuning_tracks_better_on_the_obstacle_on_path_scenario() {
     let fixed = RunSummary::from_trace(&run("obstacle-on-path.toml", SchedulerKind::Fixed));
-    let fuzzy = RunSummary::from_trace(&run("obstacle-on-path.toml", SchedulerKind::Fuzzy));
+    let fuzzy = RunSummary::from_trace(&run("obstacle-on-path.toml", SchedulerKind::FUZZY));
     assert!(
         fuzzy.rms_tracking_error_m < fixed.rms_tracking_error_m,
         "fuzzy RMS {} m, fixed RMS {} m",
@@ -54,7 +54,7 @@ fn fuzzy_tuning_tracks_better_on_the_obstacle_on_path_scenario() {
 #[test]
 fn weights_are_exactly_ten_and_zero_outside_the_boundary_region() {
     for name in ["obstacles-near-path.toml", "obstacle-on-path.toml"] {
-        let trace = run(name, SchedulerKind::Fuzzy);
+        let trace = run(name, SchedulerKind::FUZZY);
         let mut outside = 0;
         let mut inside = 0;
         for row in &trace.rows {

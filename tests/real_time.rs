@@ -16,7 +16,7 @@ fn run_named(name: &str, kind: SchedulerKind, edit: impl FnOnce(&mut Scenario)) 
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml"));
     let mut scenario = Scenario::load(file).expect("the shipped scenario loads");
     edit(&mut scenario);
-    let trace = run_scenario(&scenario, kind, |_, _| {}).expect("the loop runs");
+    let trace = run_scenario(&scenario, &kind, |_, _| {}).expect("the loop runs");
     RunSummary::from_trace(&trace)
 }
 
@@ -50,7 +50,7 @@ fn real_time_iteration_touches_no_obstacle_on_the_shipped_scenarios() {
         "moving-obstacle",
         "circle",
     ] {
-        for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
+        for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
             let s = run_named(name, kind, |s| {
                 s.controller.solver.mode = IterationMode::RealTimeIteration;
             });

@@ -52,12 +52,10 @@
 //!   piecewise-linear sets in closed form and of curved ones by adaptive
 //!   quadrature; [`Integration::Sampled`] reproduces fuzzylite.
 //! - [`fcl`]: read and write FCL.
-//! - [`arm`]: the robot arm's weight-tuning rule base.
 //! - `scheduler` (feature `nmpc`): `FuzzyScheduler`, an nmpc-core `WeightScheduler`.
 
 #![warn(missing_docs)]
 
-pub mod arm;
 mod defuzz;
 mod engine;
 mod error;

@@ -5,20 +5,31 @@
 //! use nalgebra::SVector;
 //! use nmpc_core::{SchedulerContext, WeightScheduler};
 //!
-//! let engine = Engine::new(fcl::load(fuzzy::arm::ArmWeights::FCL)?)?;
-//! // state = (distance, rate); weights = (Q, R)
+//! // The input weight grows as the distance (the state's first entry) shrinks.
+//! let engine = Engine::new(fcl::load(
+//!     "FUNCTION_BLOCK w
+//!      VAR_INPUT d : REAL; END_VAR
+//!      VAR_OUTPUT r : REAL; END_VAR
+//!      FUZZIFY d RANGE := (0 .. 1); TERM near := (0, 1) (1, 0); TERM far := (0, 0) (1, 1); END_FUZZIFY
+//!      DEFUZZIFY r RANGE := (0 .. 4);
+//!        TERM small := Triangle 0 1 2; TERM big := Triangle 2 3 4; METHOD : COG;
+//!      END_DEFUZZIFY
+//!      RULEBLOCK b AND : MIN; ACT : MIN; ACCU : MAX;
+//!        RULE 1 : IF d IS near THEN r IS big; RULE 2 : IF d IS far THEN r IS small;
+//!      END_RULEBLOCK
+//!      END_FUNCTION_BLOCK",
+//! )?)?;
+//! // state = (distance, rate); weights = (Q, R) with Q fixed at 10
 //! let mut scheduler = FuzzyScheduler::new(
 //!     engine,
-//!     |c: &SchedulerContext<'_, 2, 1>, x: &mut [f64]| {
-//!         x[0] = c.state[0];
-//!         x[1] = c.state[1];
-//!     },
-//!     |y: &[f64]| (y[0], y[1]),
+//!     |c: &SchedulerContext<'_, 2, 1>, x: &mut [f64]| x[0] = c.state[0],
+//!     |y: &[f64]| (10.0, y[0]),
 //! );
 //! let state = SVector::<f64, 2>::new(0.0, -0.1);
 //! let context = SchedulerContext { step: 0, time: 0.0, state: &state, last_input: None, last_prediction: &[] };
+//! // only `near` fires, fully: the centroid of the triangle (2, 3, 4)
 //! let (q, r) = scheduler.weights(&context).expect("weights");
-//! assert!((q - 5.4167).abs() < 1e-4 && (r - 4.5833).abs() < 1e-4);
+//! assert!(q == 10.0 && (r - 3.0).abs() < 1e-12);
 //! # Ok::<(), fuzzy::Error>(())
 //! ```
 

@@ -5,6 +5,10 @@ use fuzzy::{Engine, Integration, fcl};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
+/// tuning) used as a realistic fixture.
+const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
@@ -53,7 +57,7 @@ END_FUNCTION_BLOCK";
 
 #[test]
 fn evaluation_does_not_allocate() {
-    let mut arm = Engine::new(fcl::load(fuzzy::arm::ArmWeights::FCL).unwrap()).unwrap();
+    let mut arm = Engine::new(fcl::load(ARM_FCL).unwrap()).unwrap();
     let mut curved = Engine::new(fcl::load(CURVED).unwrap()).unwrap();
     let mut sampled = Engine::new(fcl::load(CURVED).unwrap()).unwrap();
     sampled

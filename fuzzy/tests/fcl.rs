@@ -6,6 +6,10 @@ use fuzzy::{
 };
 use std::path::Path;
 
+/// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
+/// tuning) used as a realistic fixture.
+const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+
 fn err_at(src: &str) -> (usize, usize, String) {
     match fcl::load(src) {
         Err(Error::Fcl {
@@ -347,7 +351,7 @@ fn round_trip_of_everything() {
 
 #[test]
 fn round_trip_of_the_arm_and_fuzzylite_files() {
-    let arm = fcl::load(fuzzy::arm::ArmWeights::FCL).unwrap();
+    let arm = fcl::load(ARM_FCL).unwrap();
     assert_eq!(fcl::load(&fcl::write(&arm)).unwrap(), arm);
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/testdata/fuzzylite");
     if !dir.is_dir() {

@@ -7,6 +7,10 @@ use fuzzy::{
     OutputVariable, RuleBlock, SNorm, Shape, System, TNorm, Term, fcl,
 };
 
+/// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
+/// tuning) used as a realistic fixture.
+const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+
 fn term(name: &str, s: Shape) -> Term {
     Term::new(name, s).unwrap()
 }
@@ -237,7 +241,7 @@ fn grid2(r0: (f64, f64), r1: (f64, f64), n: usize) -> Vec<Vec<f64>> {
 #[test]
 fn exact_centroid_matches_fine_integration_piecewise_linear() {
     // The arm (min / max), then with product implication, bounded and unbounded sums.
-    let arm = fcl::load(fuzzy::arm::ArmWeights::FCL).unwrap();
+    let arm = fcl::load(ARM_FCL).unwrap();
     let pts = grid2((0.0, 0.2), (-0.1, 0.1), 3);
     exact_vs_fine(arm.clone(), &pts, 1e-9);
     for (imp, agg) in [

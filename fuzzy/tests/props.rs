@@ -1,9 +1,12 @@
 //! Property tests: memberships within [0, 1]; operators closed on [0, 1];
 //! outputs within their ranges.
 
-use fuzzy::arm::ArmWeights;
 use fuzzy::{Defuzzifier, Engine, Hedge, Integration, SNorm, Shape, TNorm, fcl};
 use proptest::prelude::*;
+
+/// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
+/// tuning) used as a realistic fixture.
+const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
 
 fn sorted<const N: usize>(mut v: [f64; N]) -> [f64; N] {
     v.sort_by(f64::total_cmp);
@@ -110,17 +113,6 @@ proptest! {
     }
 
     #[test]
-    fn arm_outputs_within_ranges(d in -0.1f64..0.5, r in -1.0f64..1.0) {
-        let mut arm = ArmWeights::new().unwrap();
-        let (q, rr) = arm.weights(d, r).unwrap();
-        prop_assert!((5.0..=10.0).contains(&q));
-        prop_assert!((0.0..=5.0).contains(&rr));
-        if d < 0.2 {
-            prop_assert!(q < 10.0 && rr > 0.0);
-        }
-    }
-
-    #[test]
     fn mamdani_outputs_within_range_for_every_method(
         d in -0.1f64..0.3,
         r in -0.2f64..0.2,
@@ -129,7 +121,7 @@ proptest! {
         method in 0usize..5,
         sampled in any::<bool>(),
     ) {
-        let mut s = fcl::load(ArmWeights::FCL).unwrap();
+        let mut s = fcl::load(ARM_FCL).unwrap();
         s.rule_blocks_mut()[0].implication = Some(TNorm::ALL[imp]);
         let m = [
             Defuzzifier::Centroid,

@@ -16,8 +16,8 @@ fn scenario() -> Scenario {
 fn bench(c: &mut Criterion) {
     let scenario = scenario();
     let x0 = scenario.initial_state();
-    for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
-        let mut controller = build_controller(&scenario, kind).expect("controller");
+    for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
+        let mut controller = build_controller(&scenario, &kind).expect("controller");
         // Warm up the plan the way a closed loop would.
         let _ = controller.step(0.0, &x0).expect("step");
         c.bench_function(&format!("arm step, paper configuration, {kind}"), |b| {

@@ -62,6 +62,26 @@ pub enum Error {
         /// What is wrong with it.
         problem: String,
     },
+    /// A fuzzy system file could not be read, is not valid FCL, or lacks the
+    /// arm's variables.
+    #[error("{file}: {problem}")]
+    RuleBase {
+        /// The FCL file.
+        file: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A scenario family file is malformed, or no valid scenario could be
+    /// drawn from it.
+    #[error("{file}: `{field}`: {problem}")]
+    Family {
+        /// The family file.
+        file: String,
+        /// The field, as a TOML path.
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
     /// An error from nmpc-core (for example invalid bounds or settings).
     #[error(transparent)]
     Core(#[from] nmpc_core::Error),

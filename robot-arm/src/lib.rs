@@ -57,12 +57,18 @@
 //! - [`ArmCost`]: the paper's normalised cost, an [`nmpc_core::Cost`].
 //! - [`ClearanceConstraint`], [`input_bounds`], [`state_bounds`].
 //! - [`Scenario`]: TOML scenario files (see `scenarios/README.md`).
+//! - [`family`]: scenario families and their reproducible generator;
+//!   [`sweep`]: many closed loops in parallel, their rows and statistics;
+//!   [`tuning`]: the rule base's tunable form and the tuner's objective.
+//! - [`weights`]: the fuzzy weight schedulers (the paper's rule base, the
+//!   tuned one, any FCL file with the arm's variables).
 #![warn(missing_docs)]
 
 pub mod constraint;
 pub mod cost;
 pub mod dynamics;
 mod error;
+pub mod family;
 pub mod geometry;
 pub mod kinematics;
 pub mod params;
@@ -70,6 +76,9 @@ pub mod path;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod sweep;
+pub mod tuning;
+pub mod weights;
 
 #[cfg(test)]
 mod test_util;
@@ -87,3 +96,4 @@ pub use params::{ArmParams, ParamOverrides};
 pub use path::{Circle, Path, Polyline};
 pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, run_scenario};
 pub use scenario::{ControllerConfig, Scenario, SchedulerKind, SimulationConfig, SolverConfig};
+pub use weights::{ArmWeights, FuzzySource, RuleBase};

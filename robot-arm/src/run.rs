@@ -21,7 +21,7 @@ use crate::{
 pub struct ArmScheduler {
     kind: SchedulerKind,
     fixed: CostWeights,
-    fuzzy: Option<fuzzy::arm::ArmWeights>,
+    fuzzy: Option<crate::weights::ArmWeights>,
     robot: ArmParams,
     obstacles: Vec<Obstacle>,
 }
@@ -31,13 +31,13 @@ impl ArmScheduler {
     ///
     /// # Errors
     /// [`Error::Fuzzy`] when the fuzzy system cannot be built.
-    pub fn new(scenario: &Scenario, kind: SchedulerKind) -> Result<Self, Error> {
+    pub fn new(scenario: &Scenario, kind: &SchedulerKind) -> Result<Self, Error> {
         let fuzzy = match kind {
             SchedulerKind::Fixed => None,
-            SchedulerKind::Fuzzy => Some(fuzzy::arm::ArmWeights::new()?),
+            SchedulerKind::Fuzzy(source) => Some(source.scheduler()?),
         };
         Ok(Self {
-            kind,
+            kind: kind.clone(),
             fixed: scenario.controller.weights,
             fuzzy,
             robot: scenario.robot.clone(),
@@ -46,8 +46,8 @@ impl ArmScheduler {
     }
 
     /// The scheduler's kind.
-    pub fn kind(&self) -> SchedulerKind {
-        self.kind
+    pub fn kind(&self) -> &SchedulerKind {
+        &self.kind
     }
 }
 
@@ -100,7 +100,7 @@ pub type ArmController =
 /// # Errors
 /// Whatever building the model, the cost, the bounds or the controller
 /// refuses.
-pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmController, Error> {
+pub fn build_controller(scenario: &Scenario, kind: &SchedulerKind) -> Result<ArmController, Error> {
     let controller = Controller::builder(
         scenario.model()?,
         scenario.cost()?,
@@ -124,7 +124,7 @@ pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmC
 /// failing scheduler), and the errors of [`build_controller`].
 pub fn run_scenario(
     scenario: &Scenario,
-    kind: SchedulerKind,
+    kind: &SchedulerKind,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<RunTrace, Error> {
     let mut controller = build_controller(scenario, kind)?;

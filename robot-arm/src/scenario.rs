@@ -16,25 +16,51 @@ use crate::geometry::{Obstacle, sphere_clearance};
 use crate::kinematics::{link_segments, start_pose};
 use crate::params::{ArmParams, ParamOverrides};
 use crate::path::{Circle, Path, Polyline};
+use crate::weights::{FuzzySource, RuleBase};
 
 /// Which weight scheduler a scenario asks for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub enum SchedulerKind {
     /// Fixed weights `q`, `r` from the file.
     #[default]
     Fixed,
-    /// The fuzzy system of spec section 6.
-    Fuzzy,
+    /// A fuzzy rule base behind the 0.2 m gate (spec section 6).
+    Fuzzy(FuzzySource),
+}
+
+impl SchedulerKind {
+    /// The paper's fuzzy system.
+    pub const FUZZY: SchedulerKind = SchedulerKind::Fuzzy(FuzzySource::Paper);
+
+    /// The shipped tuned fuzzy system.
+    pub const FUZZY_TUNED: SchedulerKind = SchedulerKind::Fuzzy(FuzzySource::Tuned);
+
+    /// The kind named `fixed`, `fuzzy` or `fuzzy-tuned`.
+    pub fn from_name(name: &str) -> Option<SchedulerKind> {
+        match name {
+            "fixed" => Some(SchedulerKind::Fixed),
+            "fuzzy" => Some(SchedulerKind::FUZZY),
+            "fuzzy-tuned" => Some(SchedulerKind::FUZZY_TUNED),
+            _ => None,
+        }
+    }
 }
 
 impl std::fmt::Display for SchedulerKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             SchedulerKind::Fixed => "fixed",
-            SchedulerKind::Fuzzy => "fuzzy",
+            SchedulerKind::Fuzzy(source) => source.label(),
         })
     }
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum RawScheduler {
+    Fixed,
+    Fuzzy,
+    FuzzyTuned,
 }
 
 /// The controller's part of a scenario (`[controller]`).
@@ -48,7 +74,8 @@ pub struct ControllerConfig {
     pub control_horizon: usize,
     /// RK4 steps per sample in the prediction model (default 5).
     pub prediction_substeps: usize,
-    /// Fixed or fuzzy weights (default fixed).
+    /// Fixed or fuzzy weights (default fixed; `scheduler = "fuzzy"` with
+    /// `fuzzy_system = "FILE.fcl"` runs that rule base).
     pub scheduler: SchedulerKind,
     /// The fixed weights `Q`, `R` (default 10, 0.8); used when the scheduler
     /// is fixed.
@@ -204,7 +231,8 @@ struct RawController {
     prediction_horizon: Option<usize>,
     control_horizon: Option<usize>,
     prediction_substeps: Option<usize>,
-    scheduler: Option<SchedulerKind>,
+    scheduler: Option<RawScheduler>,
+    fuzzy_system: Option<String>,
     q: Option<f64>,
     r: Option<f64>,
     clearance_constraint: Option<RawClearance>,
@@ -572,12 +600,43 @@ impl Scenario {
             prediction_horizon,
             control_horizon,
             prediction_substeps,
-            scheduler: c.scheduler.unwrap_or_default(),
+            scheduler: Self::scheduler(ck, c)?,
             weights: CostWeights { q, r },
             clearance_constraint,
             ranges,
             tracking_smoothing,
         })
+    }
+
+    /// The scheduler named by `scheduler` and `fuzzy_system` (a path relative
+    /// to the scenario file's directory).
+    fn scheduler(ck: &Checker<'_>, c: &RawController) -> Result<SchedulerKind, Error> {
+        match (c.scheduler, &c.fuzzy_system) {
+            (None | Some(RawScheduler::Fixed), None) => Ok(SchedulerKind::Fixed),
+            (Some(RawScheduler::Fuzzy), None) => Ok(SchedulerKind::FUZZY),
+            (Some(RawScheduler::FuzzyTuned), None) => Ok(SchedulerKind::FUZZY_TUNED),
+            (None | Some(RawScheduler::Fuzzy), Some(file)) => {
+                let dir = std::path::Path::new(ck.file)
+                    .parent()
+                    .unwrap_or(std::path::Path::new(""));
+                let base = RuleBase::load(dir.join(file))
+                    .map_err(|e| ck.err("controller.fuzzy_system", e.to_string()))?;
+                Ok(SchedulerKind::Fuzzy(FuzzySource::Custom(std::sync::Arc::new(
+                    base,
+                ))))
+            }
+            (Some(other), Some(file)) => Err(ck.err(
+                "controller.fuzzy_system",
+                format!(
+                    "\"{file}\" is given, but the scheduler is \"{}\": a fuzzy system file needs scheduler = \"fuzzy\"",
+                    match other {
+                        RawScheduler::Fixed => "fixed",
+                        RawScheduler::Fuzzy => "fuzzy",
+                        RawScheduler::FuzzyTuned => "fuzzy-tuned",
+                    }
+                ),
+            )),
+        }
     }
 
     fn path(ck: &Checker<'_>, p: &RawPath, robot: &ArmParams) -> Result<Path, Error> {

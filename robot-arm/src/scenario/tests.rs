@@ -76,7 +76,7 @@ fn the_paper_scenarios_load_with_the_spec_values() {
 fn the_other_shipped_scenarios_load() {
     let s = Scenario::load(shipped("moving-obstacle.toml")).unwrap();
     assert_eq!(s.obstacles[0].velocity, Vector3::new(0.0, 0.0, -0.012));
-    assert_eq!(s.controller.scheduler, SchedulerKind::Fuzzy);
+    assert_eq!(s.controller.scheduler, SchedulerKind::FUZZY);
     let s = Scenario::load(shipped("circle.toml")).unwrap();
     assert!(matches!(s.path, Path::Circle(_)));
     assert_relative_eq!(s.path.start(), Vector3::new(0.6, 0.0, 0.2), epsilon = 1e-12);
@@ -333,7 +333,7 @@ fn options_are_read() {
         s.clearance_constraint().unwrap().unwrap().min_clearance(),
         0.02
     );
-    assert_eq!(s.controller.scheduler, SchedulerKind::Fuzzy);
+    assert_eq!(s.controller.scheduler, SchedulerKind::FUZZY);
     assert_relative_eq!(
         s.start_q,
         SVector::<f64, 4>::new(0.0, 90f64.to_radians(), -90f64.to_radians(), 0.0)

@@ -2,8 +2,8 @@
 //! exact centroid), inside the boundary region where the rules are used.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use fuzzy::arm::ArmWeights;
 use fuzzy::{Engine, Integration, fcl};
+use robot_arm::weights::ArmWeights;
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
