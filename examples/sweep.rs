@@ -37,6 +37,10 @@ struct Args {
     #[arg(long, default_value_t = 20)]
     samples: usize,
 
+    /// Draw with this seed instead of the family's (a held-out sample).
+    #[arg(long)]
+    seed: Option<u64>,
+
     /// Scenario files to run instead of a family.
     #[arg(long = "scenario", value_name = "FILE", num_args = 1.., conflicts_with = "family")]
     scenarios: Vec<PathBuf>,
@@ -143,7 +147,10 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     let schedulers = schedulers(args)?;
     let shard = args.shard.unwrap_or(Shard::ALL);
     let (name, cases) = if let Some(file) = &args.family {
-        let family = Family::load(file)?;
+        let mut family = Family::load(file)?;
+        if let Some(seed) = args.seed {
+            family.seed = seed;
+        }
         let samples = family.samples(args.samples, shard)?;
         let mut rejected: BTreeMap<String, usize> = BTreeMap::new();
         for s in &samples {
@@ -153,8 +160,9 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         }
         if !args.quiet {
             eprintln!(
-                "{}: {} samples (shard {shard}), draws refused: {}",
+                "{} (seed {}): {} samples (shard {shard}), draws refused: {}",
                 family.name,
+                family.seed,
                 samples.len(),
                 format_reasons(&rejected)
             );
