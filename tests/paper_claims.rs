@@ -19,15 +19,15 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()))
 }
 
-fn run(name: &str, kind: SchedulerKind) -> RunTrace {
-    run_scenario(&scenario(name), &kind, |_, _| {}).expect("the closed loop runs")
+fn run(name: &str, kind: &SchedulerKind) -> RunTrace {
+    run_scenario(&scenario(name), kind, |_, _| {}).expect("the closed loop runs")
 }
 
 #[test]
 fn no_run_touches_an_obstacle() {
     for name in ["obstacles-near-path.toml", "obstacle-on-path.toml"] {
         for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
-            let trace = run(name, kind);
+            let trace = run(name, &kind);
             let s = RunSummary::from_trace(&trace);
             assert!(
                 s.min_clearance_m > 0.0 && !s.contact,
@@ -41,8 +41,8 @@ fn no_run_touches_an_obstacle() {
 
 #[test]
 fn fuzzy_tuning_tracks_better_on_the_obstacle_on_path_scenario() {
-    let fixed = RunSummary::from_trace(&run("obstacle-on-path.toml", SchedulerKind::Fixed));
-    let fuzzy = RunSummary::from_trace(&run("obstacle-on-path.toml", SchedulerKind::FUZZY));
+    let fixed = RunSummary::from_trace(&run("obstacle-on-path.toml", &SchedulerKind::Fixed));
+    let fuzzy = RunSummary::from_trace(&run("obstacle-on-path.toml", &SchedulerKind::FUZZY));
     assert!(
         fuzzy.rms_tracking_error_m < fixed.rms_tracking_error_m,
         "fuzzy RMS {} m, fixed RMS {} m",
@@ -54,7 +54,7 @@ fn fuzzy_tuning_tracks_better_on_the_obstacle_on_path_scenario() {
 #[test]
 fn weights_are_exactly_ten_and_zero_outside_the_boundary_region() {
     for name in ["obstacles-near-path.toml", "obstacle-on-path.toml"] {
-        let trace = run(name, SchedulerKind::FUZZY);
+        let trace = run(name, &SchedulerKind::FUZZY);
         let mut outside = 0;
         let mut inside = 0;
         for row in &trace.rows {

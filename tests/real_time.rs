@@ -12,17 +12,17 @@ use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, run_scenario};
 
 /// The closed loop of a shipped scenario, its settings edited first.
-fn run_named(name: &str, kind: SchedulerKind, edit: impl FnOnce(&mut Scenario)) -> RunSummary {
+fn run_named(name: &str, kind: &SchedulerKind, edit: impl FnOnce(&mut Scenario)) -> RunSummary {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("scenarios/{name}.toml"));
     let mut scenario = Scenario::load(file).expect("the shipped scenario loads");
     edit(&mut scenario);
-    let trace = run_scenario(&scenario, &kind, |_, _| {}).expect("the loop runs");
+    let trace = run_scenario(&scenario, kind, |_, _| {}).expect("the loop runs");
     RunSummary::from_trace(&trace)
 }
 
 /// The paper's loop with fixed weights.
 fn run(edit: impl FnOnce(&mut Scenario)) -> RunSummary {
-    run_named("obstacles-near-path", SchedulerKind::Fixed, edit)
+    run_named("obstacles-near-path", &SchedulerKind::Fixed, edit)
 }
 
 #[test]
@@ -51,7 +51,7 @@ fn real_time_iteration_touches_no_obstacle_on_the_shipped_scenarios() {
         "circle",
     ] {
         for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
-            let s = run_named(name, kind, |s| {
+            let s = run_named(name, &kind, |s| {
                 s.controller.solver.mode = IterationMode::RealTimeIteration;
             });
             // Measured: at least 9 mm (obstacle-on-path, fuzzy weights).
