@@ -104,8 +104,8 @@ impl Spread {
         Ok(())
     }
 
-    /// One draw.
-    pub fn draw(&self, rng: &mut impl Rng) -> f64 {
+    /// One draw (of a spread checked when its family was loaded).
+    fn draw(&self, rng: &mut impl Rng) -> f64 {
         match *self {
             Spread::Fixed(v) => v,
             Spread::Uniform([lo, hi]) => {
@@ -370,12 +370,9 @@ pub struct Family {
     pub description: String,
     /// The seed of every sample's random stream.
     pub seed: u64,
-    /// The path's distribution.
-    pub path: PathSpec,
-    /// The obstacles' distribution.
-    pub obstacles: ObstacleSpec,
-    /// The plant's distribution.
-    pub plant: PlantSpec,
+    path: PathSpec,
+    obstacles: ObstacleSpec,
+    plant: PlantSpec,
     /// The smallest clearance at the start pose a draw may have, m
     /// (default 0.05).
     pub start_clearance: f64,
@@ -635,6 +632,21 @@ impl Family {
             base,
             base_source,
         })
+    }
+
+    /// The path's distribution.
+    pub fn path(&self) -> &PathSpec {
+        &self.path
+    }
+
+    /// The obstacles' distribution.
+    pub fn obstacles(&self) -> &ObstacleSpec {
+        &self.obstacles
+    }
+
+    /// The plant's distribution.
+    pub fn plant(&self) -> &PlantSpec {
+        &self.plant
     }
 
     /// Where the base scenario came from.

@@ -89,11 +89,11 @@ fn distance_to_path(s: &Scenario, p: &nalgebra::Vector3<f64>) -> f64 {
 #[test]
 fn draws_stay_within_the_distributions_bounds() {
     let f = family("mismatch.toml");
-    let (c0, c1) = f.obstacles.count.bounds();
-    let (r0, r1) = f.obstacles.radius.bounds();
-    let (_, off1) = f.obstacles.offset.bounds();
-    let (m0, m1) = f.plant.mass_scale.bounds();
-    let (f0, f1) = f.plant.friction_scale.bounds();
+    let (c0, c1) = f.obstacles().count.bounds();
+    let (r0, r1) = f.obstacles().radius.bounds();
+    let (_, off1) = f.obstacles().offset.bounds();
+    let (m0, m1) = f.plant().mass_scale.bounds();
+    let (f0, f1) = f.plant().friction_scale.bounds();
     let mut counts = std::collections::BTreeSet::new();
     for s in f.samples(30, Shard::ALL).unwrap() {
         let sc = &s.scenario;
@@ -129,7 +129,7 @@ fn draws_stay_within_the_distributions_bounds() {
     assert_eq!(counts.len(), 2, "both counts are drawn in 30 samples");
 
     let f = family("moving.toml");
-    let (v0, v1) = f.obstacles.speed.bounds();
+    let (v0, v1) = f.obstacles().speed.bounds();
     for s in f.samples(12, Shard::ALL).unwrap() {
         for o in &s.scenario.obstacles {
             let v = o.velocity.norm();
