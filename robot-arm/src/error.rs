@@ -82,6 +82,14 @@ pub enum Error {
         /// What is wrong with it.
         problem: String,
     },
+    /// A sweep's rows file is malformed, or merged files overlap.
+    #[error("{file}: {problem}")]
+    Rows {
+        /// The rows file.
+        file: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// An error from nmpc-core (for example invalid bounds or settings).
     #[error(transparent)]
     Core(#[from] nmpc_core::Error),

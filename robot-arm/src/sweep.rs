@@ -196,19 +196,14 @@ pub fn write_rows(path: &Path, rows: &[RunRow]) -> Result<(), Error> {
 /// Reads rows written by [`write_rows`].
 ///
 /// # Errors
-/// [`Error::Report`] naming the file and line of a malformed row.
+/// [`Error::Rows`] naming the file (and the line of a malformed row).
 pub fn read_rows(path: &Path) -> Result<Vec<RunRow>, Error> {
-    let mut r = csv::Reader::from_path(path).map_err(csv_error)?;
-    r.deserialize()
-        .map(|row| {
-            row.map_err(|e| {
-                Error::Report(io::Error::new(
-                    io::ErrorKind::InvalidData,
-                    format!("{}: {e}", path.display()),
-                ))
-            })
-        })
-        .collect()
+    let rows_error = |e: csv::Error| Error::Rows {
+        file: path.display().to_string(),
+        problem: e.to_string(),
+    };
+    let mut r = csv::Reader::from_path(path).map_err(rows_error)?;
+    r.deserialize().map(|row| row.map_err(rows_error)).collect()
 }
 
 fn csv_error(e: csv::Error) -> Error {
@@ -219,23 +214,34 @@ fn csv_error(e: csv::Error) -> Error {
 /// pair that appears twice.
 ///
 /// # Errors
-/// As [`read_rows`]; [`Error::Report`] for a duplicated pair.
+/// As [`read_rows`]; [`Error::Rows`] naming the file where a pair appears
+/// the second time, or when the files hold no rows.
 pub fn merge_files(paths: &[PathBuf]) -> Result<Vec<RunRow>, Error> {
     let mut rows = Vec::new();
-    for p in paths {
-        rows.extend(read_rows(p)?);
-    }
     let mut seen = BTreeSet::new();
-    for r in &rows {
-        if !seen.insert((r.family.clone(), r.sample, r.scheduler.clone())) {
-            return Err(Error::Report(io::Error::new(
-                io::ErrorKind::InvalidData,
-                format!(
-                    "sample {} of {} with {} is in more than one file: shards must not overlap",
-                    r.sample, r.family, r.scheduler
-                ),
-            )));
+    for p in paths {
+        for r in read_rows(p)? {
+            if !seen.insert((r.family.clone(), r.sample, r.scheduler.clone())) {
+                return Err(Error::Rows {
+                    file: p.display().to_string(),
+                    problem: format!(
+                        "sample {} of {} with {} is in more than one file: shards must not overlap",
+                        r.sample, r.family, r.scheduler
+                    ),
+                });
+            }
+            rows.push(r);
         }
+    }
+    if rows.is_empty() {
+        return Err(Error::Rows {
+            file: paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            problem: "no rows to merge".into(),
+        });
     }
     Ok(rows)
 }
