@@ -1,28 +1,31 @@
 //! The main job: the servo arm of Jasour & Farrokhi tracking a path among
 //! obstacles, with fixed and with fuzzy-tuned weights.
 //!
-//! With no arguments, runs both paper scenarios with both schedulers, prints
+//! With no arguments, runs both paper scenarios with fixed weights, the
+//! paper's fuzzy system and the tuned one, prints
 //! a comparison table and writes a report (CSV traces, SVG plots,
 //! stroboscopic stills, comparisons, `summary.json`, `index.html` with a 3-D
 //! view of each run) to `out/`. `--help` lists the options.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Instant;
 
 use clap::{Parser, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use robot_arm::report::{self, RunSummary, RunTrace};
-use robot_arm::{Scenario, SchedulerKind, run_scenario};
+use robot_arm::{FuzzySource, RuleBase, Scenario, SchedulerKind, run_scenario};
 
 /// Path tracking and obstacle avoidance of a 4-DOF redundant servo arm by
 /// (fuzzy) NMPC.
 ///
 /// What runs: every scenario file with the scheduler its `scheduler` key
-/// names; a file without that key runs with both the fixed and the fuzzy
-/// scheduler, side by side. `--scheduler` overrides the files. The paper's
-/// two scenarios name no scheduler, so the default runs four closed loops.
+/// names; a file without that key runs with fixed weights, the paper's fuzzy
+/// system and the tuned one, side by side. `--scheduler` (or
+/// `--fuzzy-system`) overrides the files. The paper's two scenarios name no
+/// scheduler, so the default runs six closed loops.
 #[derive(Parser, Debug)]
 #[command(version, about, long_about)]
 struct Args {
@@ -34,9 +37,14 @@ struct Args {
 
     /// Run these schedulers on every scenario, whatever the files say
     /// (repeat the option for several); default: each file's `scheduler`,
-    /// or fixed and fuzzy for a file that names none.
+    /// or fixed, fuzzy and fuzzy-tuned for a file that names none.
     #[arg(long, value_enum, value_name = "KIND")]
     scheduler: Vec<Scheduler>,
+
+    /// Also run this FCL rule base (inputs Do, dDo; outputs Q, R; used inside
+    /// the 0.2 m region like the paper's); alone with `--scheduler fuzzy`.
+    #[arg(long, value_name = "FILE.fcl")]
+    fuzzy_system: Option<PathBuf>,
 
     /// Directory of the report (created if missing).
     #[arg(long, value_name = "DIR", default_value = "out")]
@@ -61,6 +69,9 @@ enum Scheduler {
     Fixed,
     /// The fuzzy system of the paper (robot-arm/docs/model.md#fuzzy-weights).
     Fuzzy,
+    /// The paper's rules with membership functions tuned over a scenario
+    /// family (robot-arm/systems/arm_weights_tuned.fcl).
+    FuzzyTuned,
 }
 
 fn main() -> ExitCode {
@@ -89,23 +100,48 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .map(Scenario::load)
         .collect::<Result<Vec<_>, _>>()?;
-    let chosen: Vec<SchedulerKind> = args
+    let custom = match &args.fuzzy_system {
+        Some(file) => Some(SchedulerKind::Fuzzy(FuzzySource::Custom(Arc::new(
+            RuleBase::load(file)?,
+        )))),
+        None => None,
+    };
+    if let Some(other) = args
         .scheduler
         .iter()
-        .map(|s| match s {
-            Scheduler::Fixed => SchedulerKind::Fixed,
-            Scheduler::Fuzzy => SchedulerKind::Fuzzy,
-        })
-        .fold(Vec::new(), |mut kinds, k| {
-            if !kinds.contains(&k) {
-                kinds.push(k);
-            }
-            kinds
-        });
+        .find(|s| custom.is_some() && **s != Scheduler::Fuzzy)
+    {
+        return Err(format!(
+            "--fuzzy-system runs a fuzzy rule base, but --scheduler {} was given: use --scheduler fuzzy or leave it out",
+            other.to_possible_value().expect("no skipped variants").get_name()
+        )
+        .into());
+    }
+    // The command line's choice: `--fuzzy-system` alone runs that rule base.
+    let mut chosen: Vec<SchedulerKind> = Vec::new();
+    for s in &args.scheduler {
+        let kind = match (s, &custom) {
+            (Scheduler::Fuzzy, Some(custom)) => custom.clone(),
+            (Scheduler::Fixed, _) => SchedulerKind::Fixed,
+            (Scheduler::Fuzzy, None) => SchedulerKind::FUZZY,
+            (Scheduler::FuzzyTuned, _) => SchedulerKind::FUZZY_TUNED,
+        };
+        if !chosen.contains(&kind) {
+            chosen.push(kind);
+        }
+    }
+    if let (true, Some(custom)) = (chosen.is_empty(), &custom) {
+        chosen.push(custom.clone());
+    }
+    let unnamed = [
+        SchedulerKind::Fixed,
+        SchedulerKind::FUZZY,
+        SchedulerKind::FUZZY_TUNED,
+    ];
     let jobs: Vec<(&Scenario, SchedulerKind)> = scenarios
         .iter()
         .flat_map(|s| {
-            s.schedulers_to_run(&chosen, &[SchedulerKind::Fixed, SchedulerKind::Fuzzy])
+            s.schedulers_to_run(&chosen, &unnamed)
                 .into_iter()
                 .map(move |k| (s, k))
         })
@@ -144,7 +180,7 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     ));
     let traces: Vec<RunTrace> = jobs
         .par_iter()
-        .map(|&(scenario, kind)| {
+        .map(|(scenario, kind)| {
             run_scenario(scenario, kind, |_, _| progress.inc(1))
                 .map_err(|e| format!("{} / {kind}: {e}", scenario.name))
         })

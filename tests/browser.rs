@@ -124,9 +124,9 @@ fn report_page_works_in_headless_chromium() {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/obstacle-on-path.toml");
     let mut scenario = Scenario::load(file).expect("the shipped scenario loads");
     scenario.simulation.duration = 4.0;
-    let traces: Vec<_> = [SchedulerKind::Fixed, SchedulerKind::Fuzzy]
+    let traces: Vec<_> = [SchedulerKind::Fixed, SchedulerKind::FUZZY]
         .into_iter()
-        .map(|k| run_scenario(&scenario, k, |_, _| {}).expect("the loop runs"))
+        .map(|k| run_scenario(&scenario, &k, |_, _| {}).expect("the loop runs"))
         .collect();
     let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("browser-report");
     let _ = fs::remove_dir_all(&dir);

@@ -19,8 +19,8 @@ pub fn scenario(data: &[u8]) {
     assert!(e.seconds <= crate::scenario::MAX_RUN_SECONDS, "{e:?}");
     // Two samples are enough to exercise the controller on the scenario.
     s.simulation.duration = s.simulation.duration.min(2.0 * s.controller.sample_time);
-    for kind in [SchedulerKind::Fixed, SchedulerKind::Fuzzy] {
-        if let Ok(trace) = run_scenario(&s, kind, |_, _| {}) {
+    for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
+        if let Ok(trace) = run_scenario(&s, &kind, |_, _| {}) {
             for r in &trace.rows {
                 let numbers = r.q.iter().chain(&r.qd).chain(&r.v).chain(&r.ee);
                 assert!(

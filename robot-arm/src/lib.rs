@@ -64,12 +64,21 @@
 //! - [`run_scenario`]: a closed-loop run, recorded as a [`RunTrace`].
 //! - `report` (feature `report`, on by default): CSV, JSON, SVG plots, the
 //!   HTML page with a 3-D view of each run, the terminal table.
+//! - [`family`]: scenario families and their reproducible generator;
+//!   `sweep` (feature `report`): many closed loops in parallel, their rows,
+//!   statistics and page; `tuning` (feature `report`): the rule base's
+//!   tunable form and the tuner's objective.
+//! - [`stiffness`]: the dynamics' fastest mode against RK4's stability
+//!   region, for scenario validation.
+//! - [`weights`]: the fuzzy weight schedulers (the paper's rule base, the
+//!   tuned one, any FCL file with the arm's variables).
 #![warn(missing_docs)]
 
 pub mod constraint;
 pub mod cost;
 pub mod dynamics;
 mod error;
+pub mod family;
 pub mod geometry;
 pub mod kinematics;
 pub mod params;
@@ -82,7 +91,12 @@ pub mod stiffness;
 
 #[doc(hidden)]
 pub mod fuzzing;
+#[cfg(feature = "report")]
+pub mod sweep;
 pub mod trace;
+#[cfg(feature = "report")]
+pub mod tuning;
+pub mod weights;
 
 #[cfg(test)]
 mod test_util;
@@ -103,3 +117,4 @@ pub use scenario::{
     ControllerConfig, RunEstimate, Scenario, SchedulerKind, SimulationConfig, SolverConfig,
 };
 pub use trace::{LeastClearance, ObstacleTrace, RunSummary, RunTrace, SolveTimeSummary, TraceRow};
+pub use weights::{ArmWeights, FuzzySource, RuleBase};

@@ -21,7 +21,7 @@ use crate::{
 pub struct ArmScheduler {
     kind: SchedulerKind,
     fixed: CostWeights,
-    fuzzy: Option<fuzzy::arm::ArmWeights>,
+    fuzzy: Option<crate::weights::ArmWeights>,
     robot: ArmParams,
     obstacles: Vec<Obstacle>,
 }
@@ -31,13 +31,13 @@ impl ArmScheduler {
     ///
     /// # Errors
     /// [`Error::Fuzzy`] when the fuzzy system cannot be built.
-    pub fn new(scenario: &Scenario, kind: SchedulerKind) -> Result<Self, Error> {
+    pub fn new(scenario: &Scenario, kind: &SchedulerKind) -> Result<Self, Error> {
         let fuzzy = match kind {
             SchedulerKind::Fixed => None,
-            SchedulerKind::Fuzzy => Some(fuzzy::arm::ArmWeights::new()?),
+            SchedulerKind::Fuzzy(source) => Some(source.scheduler()?),
         };
         Ok(Self {
-            kind,
+            kind: kind.clone(),
             fixed: scenario.controller.weights,
             fuzzy,
             robot: scenario.robot.clone(),
@@ -46,8 +46,8 @@ impl ArmScheduler {
     }
 
     /// The scheduler's kind.
-    pub fn kind(&self) -> SchedulerKind {
-        self.kind
+    pub fn kind(&self) -> &SchedulerKind {
+        &self.kind
     }
 }
 
@@ -100,7 +100,7 @@ pub type ArmController =
 /// # Errors
 /// Whatever building the model, the cost, the bounds or the controller
 /// refuses.
-pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmController, Error> {
+pub fn build_controller(scenario: &Scenario, kind: &SchedulerKind) -> Result<ArmController, Error> {
     let controller = Controller::builder(
         scenario.model()?,
         scenario.cost()?,
@@ -130,7 +130,7 @@ pub fn build_controller(scenario: &Scenario, kind: SchedulerKind) -> Result<ArmC
 /// in which every step fell back; and the errors of [`build_controller`].
 pub fn run_scenario(
     scenario: &Scenario,
-    kind: SchedulerKind,
+    kind: &SchedulerKind,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<RunTrace, Error> {
     let mut controller = build_controller(scenario, kind)?;
@@ -294,7 +294,7 @@ max_consecutive_fallbacks = 3
         // mode (about 400 /s) RK4 steps of 0.1 s cannot follow, so every
         // prediction overflows and every step falls back.
         s.robot.motor_inertia[3] = 0.0;
-        let err = run_scenario(&s, SchedulerKind::Fixed, |_, _| {}).unwrap_err();
+        let err = run_scenario(&s, &SchedulerKind::Fixed, |_, _| {}).unwrap_err();
         match &err {
             Error::Run { step, problem, .. } => {
                 assert_eq!(*step, 0, "{err}");
@@ -316,7 +316,7 @@ max_consecutive_fallbacks = 3
     #[test]
     fn a_healthy_loop_runs_to_the_end() {
         let s = Scenario::from_str(LINE, "line.toml").unwrap();
-        let trace = run_scenario(&s, SchedulerKind::Fixed, |_, _| {}).unwrap();
+        let trace = run_scenario(&s, &SchedulerKind::Fixed, |_, _| {}).unwrap();
         assert_eq!(trace.rows.len(), s.steps());
         assert!(trace.rows.iter().all(|r| r.objective.is_finite()));
         assert_eq!(trace.fallbacks, 0);

@@ -39,25 +39,51 @@ pub const MAX_RUN_BYTES: f64 = (4u64 << 30) as f64;
 /// The time a scenario's closed loop may be estimated to take on one core,
 /// in seconds: one hour ([`Scenario::estimate`]).
 pub const MAX_RUN_SECONDS: f64 = 3600.0;
+use crate::weights::{FuzzySource, RuleBase};
 
 /// Which weight scheduler a scenario asks for.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub enum SchedulerKind {
     /// Fixed weights `q`, `r` from the file.
     #[default]
     Fixed,
-    /// The fuzzy system of robot-arm/docs/model.md#fuzzy-weights.
-    Fuzzy,
+    /// A fuzzy rule base behind the 0.2 m gate (robot-arm/docs/model.md#fuzzy-weights).
+    Fuzzy(FuzzySource),
+}
+
+impl SchedulerKind {
+    /// The paper's fuzzy system.
+    pub const FUZZY: SchedulerKind = SchedulerKind::Fuzzy(FuzzySource::Paper);
+
+    /// The shipped tuned fuzzy system.
+    pub const FUZZY_TUNED: SchedulerKind = SchedulerKind::Fuzzy(FuzzySource::Tuned);
+
+    /// The kind named `fixed`, `fuzzy` or `fuzzy-tuned`.
+    pub fn from_name(name: &str) -> Option<SchedulerKind> {
+        match name {
+            "fixed" => Some(SchedulerKind::Fixed),
+            "fuzzy" => Some(SchedulerKind::FUZZY),
+            "fuzzy-tuned" => Some(SchedulerKind::FUZZY_TUNED),
+            _ => None,
+        }
+    }
 }
 
 impl std::fmt::Display for SchedulerKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             SchedulerKind::Fixed => "fixed",
-            SchedulerKind::Fuzzy => "fuzzy",
+            SchedulerKind::Fuzzy(source) => source.label(),
         })
     }
+}
+
+#[derive(Clone, Copy, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+enum RawScheduler {
+    Fixed,
+    Fuzzy,
+    FuzzyTuned,
 }
 
 /// The controller's part of a scenario (`[controller]`).
@@ -71,9 +97,11 @@ pub struct ControllerConfig {
     pub control_horizon: usize,
     /// RK4 steps per sample in the prediction model (default 5).
     pub prediction_substeps: usize,
-    /// The weight scheduler the file names (`scheduler = "fixed"` or
-    /// `"fuzzy"`), or `None` when it names none: then the runner chooses
-    /// (the arm example runs the fixed and the fuzzy scheduler side by side).
+    /// The weight scheduler the file names (`scheduler = "fixed"`,
+    /// `"fuzzy"` or `"fuzzy-tuned"`, and `fuzzy_system = "FILE.fcl"` for a
+    /// rule base of one's own), or `None` when it names none: then the runner
+    /// chooses (the arm example runs fixed, fuzzy and fuzzy-tuned side by
+    /// side).
     pub scheduler: Option<SchedulerKind>,
     /// The fixed weights `Q`, `R` (default 10, 0.8); used when the scheduler
     /// is fixed.
@@ -246,7 +274,8 @@ struct RawController {
     prediction_horizon: Option<usize>,
     control_horizon: Option<usize>,
     prediction_substeps: Option<usize>,
-    scheduler: Option<SchedulerKind>,
+    scheduler: Option<RawScheduler>,
+    fuzzy_system: Option<String>,
     q: Option<f64>,
     r: Option<f64>,
     clearance_constraint: Option<RawClearance>,
@@ -904,12 +933,45 @@ impl Scenario {
             prediction_horizon,
             control_horizon,
             prediction_substeps,
-            scheduler: c.scheduler,
+            scheduler: Self::scheduler(ck, c)?,
             weights: CostWeights { q, r },
             clearance_constraint,
             ranges,
             tracking_smoothing,
         })
+    }
+
+    /// The scheduler named by `scheduler` and `fuzzy_system` (a path relative
+    /// to the scenario file's directory).
+    fn scheduler(ck: &Checker<'_>, c: &RawController) -> Result<Option<SchedulerKind>, Error> {
+        let kind = match (c.scheduler, &c.fuzzy_system) {
+            (None, None) => return Ok(None),
+            (Some(RawScheduler::Fixed), None) => Ok(SchedulerKind::Fixed),
+            (Some(RawScheduler::Fuzzy), None) => Ok(SchedulerKind::FUZZY),
+            (Some(RawScheduler::FuzzyTuned), None) => Ok(SchedulerKind::FUZZY_TUNED),
+            (None | Some(RawScheduler::Fuzzy), Some(file)) => {
+                let dir = std::path::Path::new(ck.file)
+                    .parent()
+                    .unwrap_or(std::path::Path::new(""));
+                let base = RuleBase::load(dir.join(file))
+                    .map_err(|e| ck.err("controller.fuzzy_system", e.to_string()))?;
+                Ok(SchedulerKind::Fuzzy(FuzzySource::Custom(std::sync::Arc::new(
+                    base,
+                ))))
+            }
+            (Some(other), Some(file)) => Err(ck.err(
+                "controller.fuzzy_system",
+                format!(
+                    "\"{file}\" is given, but the scheduler is \"{}\": a fuzzy system file needs scheduler = \"fuzzy\"",
+                    match other {
+                        RawScheduler::Fixed => "fixed",
+                        RawScheduler::Fuzzy => "fuzzy",
+                        RawScheduler::FuzzyTuned => "fuzzy-tuned",
+                    }
+                ),
+            )),
+        };
+        kind.map(Some)
     }
 
     fn path(ck: &Checker<'_>, p: &RawPath, robot: &ArmParams) -> Result<Path, Error> {
@@ -1116,8 +1178,8 @@ impl Scenario {
     ) -> Vec<SchedulerKind> {
         if !chosen.is_empty() {
             chosen.to_vec()
-        } else if let Some(kind) = self.controller.scheduler {
-            vec![kind]
+        } else if let Some(kind) = &self.controller.scheduler {
+            vec![kind.clone()]
         } else {
             unnamed.to_vec()
         }

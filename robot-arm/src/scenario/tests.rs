@@ -76,7 +76,7 @@ fn the_paper_scenarios_load_with_the_spec_values() {
 fn the_other_shipped_scenarios_load() {
     let s = Scenario::load(shipped("moving-obstacle.toml")).unwrap();
     assert_eq!(s.obstacles[0].velocity, Vector3::new(0.0, 0.0, -0.012));
-    assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fuzzy));
+    assert_eq!(s.controller.scheduler, Some(SchedulerKind::FUZZY));
     let s = Scenario::load(shipped("circle.toml")).unwrap();
     assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fixed));
     assert!(matches!(s.path, Path::Circle(_)));
@@ -335,7 +335,7 @@ fn options_are_read() {
         s.clearance_constraint().unwrap().unwrap().min_clearance(),
         0.02
     );
-    assert_eq!(s.controller.scheduler, Some(SchedulerKind::Fuzzy));
+    assert_eq!(s.controller.scheduler, Some(SchedulerKind::FUZZY));
     assert_relative_eq!(
         s.start_q,
         SVector::<f64, 4>::new(0.0, 90f64.to_radians(), -90f64.to_radians(), 0.0)
@@ -464,13 +464,14 @@ fn every_field_loads_and_is_documented() {
 
 #[test]
 fn the_command_line_then_the_file_then_the_default_choose_the_schedulers() {
-    use SchedulerKind::{Fixed, Fuzzy};
-    let both = [Fixed, Fuzzy];
+    const FIXED: SchedulerKind = SchedulerKind::Fixed;
+    const FUZZY: SchedulerKind = SchedulerKind::FUZZY;
+    let both = [FIXED, FUZZY];
     let unnamed = Scenario::load(shipped("obstacle-on-path.toml")).unwrap();
     assert_eq!(unnamed.schedulers_to_run(&[], &both), both);
-    assert_eq!(unnamed.schedulers_to_run(&[Fuzzy], &both), [Fuzzy]);
+    assert_eq!(unnamed.schedulers_to_run(&[FUZZY], &both), [FUZZY]);
     let fuzzy = Scenario::load(shipped("moving-obstacle.toml")).unwrap();
-    assert_eq!(fuzzy.schedulers_to_run(&[], &both), [Fuzzy]);
-    assert_eq!(fuzzy.schedulers_to_run(&[Fixed], &both), [Fixed]);
+    assert_eq!(fuzzy.schedulers_to_run(&[], &both), [FUZZY]);
+    assert_eq!(fuzzy.schedulers_to_run(&[FIXED], &both), [FIXED]);
     assert_eq!(fuzzy.schedulers_to_run(&both, &[]), both);
 }
