@@ -42,8 +42,11 @@ impl Bytes<'_> {
 
     fn usize(&mut self, max: usize) -> usize {
         let v = u32::from_le_bytes([self.u8(), self.u8(), self.u8(), self.u8()]) as usize;
+        // Huge counts test the limits' refusals; counts within the limits
+        // stay small, so that one input's solve takes milliseconds (a long
+        // horizon's solve takes time in proportion, which is not a defect).
         match self.u8() % 16 {
-            0 => v,
+            0 => usize::MAX - v,
             15 => 1 + v % max,
             _ => v % (max + 1),
         }
