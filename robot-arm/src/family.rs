@@ -457,12 +457,7 @@ impl Family {
     /// # Errors
     /// [`Error::Io`] when a file cannot be read; as [`Family::from_str`].
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (text, file) = crate::scenario::read_text(path.as_ref())?;
         Self::from_str(&text, &file)
     }
 

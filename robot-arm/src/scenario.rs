@@ -463,6 +463,15 @@ fn check_base_crossing(
     Ok(())
 }
 
+/// The text of a file and its name for messages.
+pub(crate) fn read_text(path: &std::path::Path) -> Result<(String, String), Error> {
+    let file = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((text, file)),
+        Err(source) => Err(Error::Io { file, source }),
+    }
+}
+
 /// A number for messages: plain where it reads well, in exponent form where
 /// it would run to hundreds of digits.
 fn num(v: f64) -> String {
@@ -484,12 +493,7 @@ impl Scenario {
     /// [`Error::Io`] when the file cannot be read; otherwise as
     /// [`Scenario::from_str`], with the file's path in the message.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
-        let path = path.as_ref();
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let (text, file) = read_text(path.as_ref())?;
         Self::from_str(&text, &file)
     }
 
@@ -502,8 +506,11 @@ impl Scenario {
     /// field for a value out of its domain: a non-positive sampling time,
     /// radius, speed or duration, horizons that are zero or with `Nc > Np`,
     /// an invalid robot or plant parameter, a path point out of the arm's
-    /// reach, a start pose that cannot be computed, or an obstacle that
-    /// intersects the arm at the start pose.
+    /// reach, a start pose that cannot be computed, an obstacle that
+    /// intersects the arm at the start pose or whose motion runs into the
+    /// column, a run beyond the limits ([`MAX_STEPS`], the horizon and
+    /// substep limits, [`MAX_RUN_BYTES`], [`MAX_RUN_SECONDS`]), or a model or
+    /// plant too stiff for its RK4 substeps.
     pub fn from_str(text: &str, file: &str) -> Result<Self, Error> {
         let raw: RawScenario = toml::from_str(text).map_err(|source| Error::Parse {
             file: file.to_string(),

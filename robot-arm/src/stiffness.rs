@@ -214,7 +214,7 @@ mod tests {
         let mode = fastest_mode(&d, &start).unwrap();
         let b = (64e-4 + 0.7 * 0.5 / 6.51) / 0.01;
         assert!(mode.eigenvalue.norm() >= 0.99 * b / 0.015, "{mode:?}");
-        // Stable with 50 steps of 10 ms needs rate * h <= 2.785.
+        // Stable with 50 steps of 0.01 s needs rate * h <= 2.785.
         let n = min_substeps(&mode, 0.5, 100_000).unwrap();
         assert!(rk4_stable(mode.eigenvalue, 0.5 / n as f64));
         assert!(!rk4_stable(mode.eigenvalue, 0.5 / (n - 1) as f64));
