@@ -797,16 +797,22 @@ impl Scenario {
         // 8 + 4 dual directions of a linearisation for the prediction.
         const PLANT_STEP: f64 = 0.5e-6;
         const DUAL_STEP: f64 = 2.0e-6;
-        // Seconds per floating-point operation of a dense QP solve.
-        const FLOP: f64 = 1e-9;
-        let nuf = (settings.control_horizon * 4) as f64;
-        let rows = (size.input_bound_sides * settings.control_horizon) as f64
-            + np * (size.state_bound_sides + size.constraints + size.max_terms) as f64;
-        let qp = match settings.formulation {
-            nmpc_core::Formulation::SingleShooting => 20.0 * (nuf + np).powi(2) * (nuf + np + rows),
-            // Multiple shooting's sparse, banded QP.
-            _ => 20.0 * np * 24.0f64.powi(3),
-        } * FLOP;
+        // A QP: about 20 interior-point iterations, each a sparse
+        // factorisation whose work is one pass of the free inputs' dense
+        // columns over every row and variable (single shooting), or of the
+        // stage bands (multiple shooting), at ENTRY seconds per entry (which
+        // includes Clarabel's equilibration and refinement).
+        const ENTRY: f64 = 1e-7;
+        let nuf = (settings.control_horizon * size.inputs) as f64;
+        let stage_rows = (size.state_bound_sides + size.constraints + size.max_terms) as f64;
+        let rows = (size.input_bound_sides * settings.control_horizon) as f64 + np * stage_rows;
+        let work = match settings.formulation {
+            // Rows and variables (inputs and up to three slacks per stage).
+            nmpc_core::Formulation::SingleShooting => (rows + nuf + 3.0 * np) * (nuf + 2.0),
+            // Multiple shooting's banded QP.
+            _ => np * (2.0 * size.states as f64 + size.inputs as f64 + stage_rows).powi(2),
+        };
+        let qp = 20.0 * ENTRY * work;
         let iteration = np * self.controller.prediction_substeps as f64 * DUAL_STEP * 2.0 + qp;
         let per_sample = self.simulation.plant_substeps as f64 * PLANT_STEP
             + settings.max_iterations as f64 * iteration;

@@ -187,3 +187,15 @@ fn the_fallback_limit_is_a_field() {
     let s = Scenario::from_str(&text, "ok.toml").unwrap();
     assert_eq!(s.simulation.max_consecutive_fallbacks, 3);
 }
+
+#[test]
+fn a_long_horizon_that_runs_in_minutes_is_accepted() {
+    // Np = 400 for 60 steps: about 1.4 s a step in a release build on a
+    // small 2-core machine, a minute and a half in all; the time estimate
+    // must not refuse it (an hour is the limit).
+    let text =
+        format!("{LINE}\n[controller]\nprediction_horizon = 400\n[simulation]\nduration = 30.0");
+    let s = Scenario::from_str(&text, "ok.toml").unwrap();
+    let e = s.estimate().unwrap();
+    assert!(e.seconds < 600.0, "{e:?}");
+}
