@@ -272,13 +272,7 @@ impl Stats {
         let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
         let n = v.len();
-        let rank = |pct: usize| -> f64 {
-            if n == 0 {
-                f64::NAN
-            } else {
-                v[(pct * n).div_ceil(100).clamp(1, n) - 1]
-            }
-        };
+        let rank = |pct| nmpc_core::stats::nearest_rank(&v, pct).unwrap_or(f64::NAN);
         Stats {
             n,
             mean: if n == 0 {

@@ -271,39 +271,7 @@ impl RunTrace {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn row(t: f64, err: f64, clearance: f64, solve_us: f64, iters: usize) -> TraceRow {
-        TraceRow {
-            t,
-            tracking_error: err,
-            clearance,
-            solve_us,
-            sqp_iterations: iters,
-            weight_q: 10.0,
-            status: "converged".into(),
-            ..TraceRow::default()
-        }
-    }
-
-    fn hand_trace() -> RunTrace {
-        // Errors 3, 4, 0, 0 -> RMS = sqrt(25 / 4) = 2.5; max 4.
-        // Clearances 0.5, 0.2, 0.1, 0.3 -> min 0.1, no contact.
-        // Solve times 40, 10, 30, 20 -> sorted 10 20 30 40: median 25,
-        // p95 rank ceil(3.8) = 4 -> 40, max 40. Iterations 1 2 3 6 -> 3.
-        RunTrace {
-            scenario: "hand".into(),
-            scheduler: "fixed".into(),
-            sample_time: 0.5,
-            rows: vec![
-                row(0.0, 3.0, 0.5, 40.0, 1),
-                row(0.5, 4.0, 0.2, 10.0, 2),
-                row(1.0, 0.0, 0.1, 30.0, 3),
-                row(1.5, 0.0, 0.3, 20.0, 6),
-            ],
-            fallbacks: 2,
-            ..RunTrace::default()
-        }
-    }
+    use crate::test_util::hand_trace;
 
     #[test]
     fn summary_statistics_match_hand_computed_values() {
