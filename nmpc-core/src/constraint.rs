@@ -2,30 +2,57 @@
 
 use nalgebra::SVector;
 
-use crate::Number;
+use crate::{Number, Stage};
 
-/// Nonlinear stage constraints `g_j(t_j, x_j, u_{j-1}) <= 0`, for stages
-/// `j = 1..=Np` (the same convention as [`crate::Cost::stage`]).
+/// Nonlinear stage constraints `g_j(stage_j) <= 0`, for stages `j = 1..=Np`
+/// (the same [`Stage`] view as [`crate::Cost::stage`]).
 ///
 /// Simple bounds on inputs and states do not belong here: they are set on the
 /// builder ([`crate::ControllerBuilder::input_bounds`],
-/// [`crate::ControllerBuilder::state_bounds`]) and cost nothing to linearise.
-/// Constraints are hard or softened with slacks and an exact penalty, as the
-/// settings say ([`crate::Settings::constraint_softening`]).
+/// [`crate::ControllerBuilder::state_bounds`]) and cost nothing to linearise;
+/// so are bounds on the input moves
+/// ([`crate::ControllerBuilder::input_rate_bounds`]). Constraints are hard or
+/// softened with slacks and an exact penalty, as the settings say
+/// ([`crate::Settings::constraint_softening`]).
+///
+/// ```
+/// use nmpc_core::nalgebra::SVector;
+/// use nmpc_core::{Constraint, Number, Stage};
+///
+/// /// Keep the state inside the unit disc.
+/// struct Disc;
+///
+/// impl Constraint<2, 1> for Disc {
+///     fn count(&self) -> usize {
+///         1
+///     }
+///     fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 1>, out: &mut [D]) {
+///         out[0] = s.x[0] * s.x[0] + s.x[1] * s.x[1] - 1.0;
+///     }
+///     fn uses_previous_input(&self) -> bool {
+///         false
+///     }
+/// }
+///
+/// let (x, u) = (SVector::from([0.6, 0.8]), SVector::from([0.0]));
+/// let mut g = [0.0];
+/// Disc.evaluate(&Stage::new(1, 0.0, &x, &u, &u), &mut g);
+/// assert!(g[0].abs() < 1e-12);
+/// ```
 pub trait Constraint<const NX: usize, const NU: usize> {
     /// The number of constraints per stage; constant for the controller's life.
     fn count(&self) -> usize;
 
     /// Writes `g_j` into `out` (of length [`Constraint::count`]); a value
     /// `<= 0` is satisfied.
-    fn evaluate<D: Number>(
-        &self,
-        stage: usize,
-        t: f64,
-        x: &SVector<D, NX>,
-        u: &SVector<D, NU>,
-        out: &mut [D],
-    );
+    fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]);
+
+    /// Whether the constraints depend on [`Stage::u_prev`]; true by default
+    /// (always correct). False lets the solver treat `u_prev` as a constant
+    /// (no derivatives with respect to it), as for [`crate::Cost`].
+    fn uses_previous_input(&self) -> bool {
+        true
+    }
 }
 
 /// No nonlinear constraints: the default of the builder.
@@ -37,14 +64,24 @@ impl<const NX: usize, const NU: usize> Constraint<NX, NU> for NoConstraints {
         0
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        _stage: usize,
-        _t: f64,
-        _x: &SVector<D, NX>,
-        _u: &SVector<D, NU>,
-        _out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, _stage: &Stage<'_, D, NX, NU>, _out: &mut [D]) {}
+
+    fn uses_previous_input(&self) -> bool {
+        false
+    }
+}
+
+impl<G: Constraint<NX, NU>, const NX: usize, const NU: usize> Constraint<NX, NU> for &G {
+    fn count(&self) -> usize {
+        (**self).count()
+    }
+
+    fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]) {
+        (**self).evaluate(stage, out);
+    }
+
+    fn uses_previous_input(&self) -> bool {
+        (**self).uses_previous_input()
     }
 }
 
@@ -58,16 +95,53 @@ where
         self.0.count() + self.1.count()
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        stage: usize,
-        t: f64,
-        x: &SVector<D, NX>,
-        u: &SVector<D, NU>,
-        out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]) {
         let (first, second) = out.split_at_mut(self.0.count());
-        self.0.evaluate(stage, t, x, u, first);
-        self.1.evaluate(stage, t, x, u, second);
+        self.0.evaluate(stage, first);
+        self.1.evaluate(stage, second);
+    }
+
+    fn uses_previous_input(&self) -> bool {
+        self.0.uses_previous_input() || self.1.uses_previous_input()
+    }
+}
+
+/// Bounds on the input moves, `|u_{j-1,i} - u_{j-2,i}| <= du_max_i`, as
+/// stage constraints: for each component with a finite bound the rows
+/// `du - du_max <= 0` and `-du - du_max <= 0`, after the user's rows.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct InputRate<const NU: usize> {
+    /// The bounded components and their bounds.
+    bounded: Vec<(usize, f64)>,
+}
+
+impl<const NU: usize> InputRate<NU> {
+    pub fn new(max_rate: &SVector<f64, NU>) -> Self {
+        Self {
+            bounded: max_rate
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(i, v)| (i, *v))
+                .collect(),
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize> Constraint<NX, NU> for InputRate<NU> {
+    fn count(&self) -> usize {
+        2 * self.bounded.len()
+    }
+
+    fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]) {
+        for (k, &(i, max)) in self.bounded.iter().enumerate() {
+            let du = stage.u[i] - stage.u_prev[i];
+            out[2 * k] = du - max;
+            out[2 * k + 1] = -du - max;
+        }
+    }
+
+    fn uses_previous_input(&self) -> bool {
+        !self.bounded.is_empty()
     }
 }

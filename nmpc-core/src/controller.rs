@@ -4,14 +4,17 @@ use std::time::Instant;
 
 use nalgebra::SVector;
 
+use crate::constraint::InputRate;
+use crate::cost::{Objective, Parted};
 use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::Problem;
 use crate::{
-    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
-    ProblemSize, Settings, WeightScheduler,
+    Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, LeastSquares,
+    MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings, Softening, WeightScheduler,
+    WithMaxTerms, WithResiduals, WithResidualsAndMaxTerms,
 };
 
 /// The formulation chosen in the settings.
@@ -43,7 +46,7 @@ impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
     fn qp_pattern_sizes(&self) -> (usize, usize) {
         each!(self, qp_pattern_sizes())
     }
-    fn solve<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn solve<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
@@ -55,8 +58,19 @@ impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
 
 /// Assembles a [`Controller`]: the model, the cost and the weight scheduler
 /// are required; settings, bounds and constraints are optional.
+///
+/// `P` records which of the cost's capabilities the solver uses ([`Plain`]
+/// by default; see [`Self::gauss_newton`] and [`Self::max_terms`]).
 #[must_use]
-pub struct ControllerBuilder<const NX: usize, const NU: usize, M, C, S, G = NoConstraints> {
+pub struct ControllerBuilder<
+    const NX: usize,
+    const NU: usize,
+    M,
+    C,
+    S,
+    G = NoConstraints,
+    P = Plain,
+> {
     model: M,
     cost: C,
     scheduler: S,
@@ -64,15 +78,84 @@ pub struct ControllerBuilder<const NX: usize, const NU: usize, M, C, S, G = NoCo
     settings: Settings,
     input_bounds: Bounds<NU>,
     state_bounds: Bounds<NX>,
+    input_rate: Option<InputRateBound<NU>>,
     initial_input: SVector<f64, NU>,
+    parts: core::marker::PhantomData<P>,
 }
 
-impl<const NX: usize, const NU: usize, M, C, S, G> ControllerBuilder<NX, NU, M, C, S, G>
+/// The bounds on the input moves and how they are enforced.
+#[derive(Clone, Debug)]
+struct InputRateBound<const NU: usize> {
+    max_rate: SVector<f64, NU>,
+    softening: Softening,
+}
+
+impl<const NX: usize, const NU: usize, M, C, S, G, P> ControllerBuilder<NX, NU, M, C, S, G, P> {
+    /// The same builder with other capabilities in use.
+    fn with_parts<P2>(self) -> ControllerBuilder<NX, NU, M, C, S, G, P2> {
+        ControllerBuilder {
+            model: self.model,
+            cost: self.cost,
+            scheduler: self.scheduler,
+            constraints: self.constraints,
+            settings: self.settings,
+            input_bounds: self.input_bounds,
+            state_bounds: self.state_bounds,
+            input_rate: self.input_rate,
+            initial_input: self.initial_input,
+            parts: core::marker::PhantomData,
+        }
+    }
+}
+
+/// Gauss-Newton: the cost's [`LeastSquares`] residuals in use, for
+/// [`HessianApproximation::GaussNewton`].
+macro_rules! gauss_newton {
+    ($from:ty => $to:ty, $($bound:tt)+) => {
+        impl<const NX: usize, const NU: usize, M, C, S, G> ControllerBuilder<NX, NU, M, C, S, G, $from>
+        where
+            C: $($bound)+,
+        {
+            /// Uses the cost's [`LeastSquares`] residuals and selects
+            /// [`HessianApproximation::GaussNewton`] in the settings
+            /// (a later [`Self::settings`] replaces that choice; the
+            /// residuals stay in use).
+            pub fn gauss_newton(mut self) -> ControllerBuilder<NX, NU, M, C, S, G, $to> {
+                self.settings.hessian = HessianApproximation::GaussNewton;
+                self.with_parts()
+            }
+        }
+    };
+}
+gauss_newton!(Plain => WithResiduals, LeastSquares<NX, NU>);
+gauss_newton!(WithMaxTerms => WithResidualsAndMaxTerms, LeastSquares<NX, NU> + MaxTerms<NX, NU>);
+
+/// The cost's [`MaxTerms`] part in use.
+macro_rules! max_terms {
+    ($from:ty => $to:ty, $($bound:tt)+) => {
+        impl<const NX: usize, const NU: usize, M, C, S, G> ControllerBuilder<NX, NU, M, C, S, G, $from>
+        where
+            C: $($bound)+,
+        {
+            /// Adds the cost's [`MaxTerms`] part to the objective (lifted
+            /// into epigraph variables); without this call the solver sees
+            /// only [`Cost::stage`].
+            pub fn max_terms(self) -> ControllerBuilder<NX, NU, M, C, S, G, $to> {
+                self.with_parts()
+            }
+        }
+    };
+}
+max_terms!(Plain => WithMaxTerms, MaxTerms<NX, NU>);
+max_terms!(WithResiduals => WithResidualsAndMaxTerms, LeastSquares<NX, NU> + MaxTerms<NX, NU>);
+
+impl<const NX: usize, const NU: usize, M, C, S, G, P> ControllerBuilder<NX, NU, M, C, S, G, P>
 where
     M: Model<NX, NU>,
     C: Cost<NX, NU>,
     S: WeightScheduler<NX, NU, Weights = C::Weights>,
     G: Constraint<NX, NU>,
+    P: CostParts<NX, NU, C>,
 {
     /// The solver's settings (horizons, Hessian, iteration limits, ...).
     pub fn settings(mut self, settings: Settings) -> Self {
@@ -97,7 +180,7 @@ where
     pub fn constraints<G2: Constraint<NX, NU>>(
         self,
         constraints: G2,
-    ) -> ControllerBuilder<NX, NU, M, C, S, G2> {
+    ) -> ControllerBuilder<NX, NU, M, C, S, G2, P> {
         ControllerBuilder {
             model: self.model,
             cost: self.cost,
@@ -106,8 +189,59 @@ where
             settings: self.settings,
             input_bounds: self.input_bounds,
             state_bounds: self.state_bounds,
+            input_rate: self.input_rate,
             initial_input: self.initial_input,
+            parts: self.parts,
         }
+    }
+
+    /// Bounds on the input moves, `|u_{j-1,i} - u_{j-2,i}| <= max_rate_i`
+    /// at every stage (per sample, not per second), the first stage's
+    /// relative to the input the controller returned last (at the first
+    /// step, the initial input). An infinite component is unbounded.
+    ///
+    /// The bounds are stage constraints after [`Self::constraints`]' rows,
+    /// hard or soft as `softening` says (soft: an exact L1 penalty, as for
+    /// [`Settings::constraint_softening`]; the two must agree when both
+    /// kinds of rows are present, which [`Self::build`] checks).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] for a negative or NaN component, or a
+    /// soft penalty that is not positive and finite.
+    pub fn input_rate_bounds(
+        mut self,
+        max_rate: SVector<f64, NU>,
+        softening: Softening,
+    ) -> Result<Self, Error> {
+        if let Some(i) = max_rate.iter().position(|v| !(*v >= 0.0)) {
+            return Err(Error::InvalidSetting {
+                name: "input_rate_bounds",
+                value: format!("component {i}: {}", max_rate[i]),
+                reason: "a bound on the input moves must be non-negative (infinite: unbounded)",
+            });
+        }
+        if let Softening::Soft { penalty } = softening
+            && !(penalty.is_finite() && penalty > 0.0)
+        {
+            return Err(Error::InvalidSetting {
+                name: "input_rate_bounds",
+                value: format!("penalty {penalty}"),
+                reason: "a soft rate bound's penalty must be positive and finite",
+            });
+        }
+        self.input_rate = Some(InputRateBound {
+            max_rate,
+            softening,
+        });
+        Ok(self)
+    }
+
+    /// The rows on the input moves (none without rate bounds).
+    fn rate_rows(&self) -> InputRate<NU> {
+        self.input_rate
+            .as_ref()
+            .map(|r| InputRate::new(&r.max_rate))
+            .unwrap_or_default()
     }
 
     /// The input the first step's plan starts from (default zero, clamped to
@@ -124,9 +258,10 @@ where
             inputs: NU,
             input_bound_sides: self.input_bounds.finite_sides().len(),
             state_bound_sides: self.state_bounds.finite_sides().len(),
-            constraints: self.constraints.count(),
-            max_terms: self.cost.max_term_count(),
-            residuals: self.cost.residual_count(),
+            constraints: self.constraints.count()
+                + Constraint::<NX, NU>::count(&self.rate_rows()),
+            max_terms: P::max_term_count(&self.cost),
+            residuals: P::residual_count(&self.cost),
         }
     }
 
@@ -145,7 +280,23 @@ where
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
     /// initial input.
-    pub fn build(self) -> Result<Controller<NX, NU, M, C, S, G>, Error> {
+    pub fn build(mut self) -> Result<Controller<NX, NU, M, C, S, G, P>, Error> {
+        // The rate rows follow the softening of the constraints they join.
+        let rate = self.rate_rows();
+        if let Some(bound) = &self.input_rate
+            && Constraint::<NX, NU>::count(&rate) > 0
+        {
+            if self.constraints.count() == 0 {
+                self.settings.constraint_softening = bound.softening;
+            } else if self.settings.constraint_softening != bound.softening {
+                return Err(Error::InvalidSetting {
+                    name: "input_rate_bounds",
+                    value: format!("{:?}", bound.softening),
+                    reason: "the rate bounds' softening must equal Settings::constraint_softening \
+                             when there are nonlinear constraints too",
+                });
+            }
+        }
         self.settings.validate()?;
         let estimate = self.workspace_estimate();
         if estimate > self.settings.memory_limit as f64 {
@@ -164,13 +315,21 @@ where
                 reason: "the model's sampling time must be positive and finite",
             });
         }
+        if self.settings.hessian == HessianApproximation::GaussNewton && !P::RESIDUALS {
+            return Err(Error::InvalidSetting {
+                name: "hessian",
+                value: "GaussNewton".into(),
+                reason: "Gauss-Newton needs the cost's least-squares residuals: implement \
+                         LeastSquares and call ControllerBuilder::gauss_newton",
+            });
+        }
         if self.settings.hessian == HessianApproximation::GaussNewton
-            && self.cost.residual_count() == 0
+            && P::residual_count(&self.cost) == 0
         {
             return Err(Error::InvalidSetting {
                 name: "hessian",
                 value: "GaussNewton".into(),
-                reason: "the cost has no least-squares residuals (Cost::residual_count is 0)",
+                reason: "the cost has no least-squares residuals (LeastSquares::residual_count is 0)",
             });
         }
         if let Some(i) = self.initial_input.iter().position(|v| !v.is_finite()) {
@@ -181,22 +340,26 @@ where
             });
         }
         let u0 = self.input_bounds.clamp(&self.initial_input);
+        let ng = self.constraints.count() + Constraint::<NX, NU>::count(&rate);
+        let g_prev =
+            self.constraints.uses_previous_input() || Constraint::<NX, NU>::uses_previous_input(&rate);
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                self.constraints.count(),
-                self.cost.residual_count(),
-                self.cost.max_term_count(),
+                ng,
+                P::residual_count(&self.cost),
+                P::max_term_count(&self.cost),
                 u0,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                self.constraints.count(),
-                self.cost.max_term_count(),
+                ng,
+                P::max_term_count(&self.cost),
+                (self.cost.uses_previous_input(), g_prev),
                 u0,
             ))),
         };
@@ -205,6 +368,7 @@ where
             cost: self.cost,
             scheduler: self.scheduler,
             constraints: self.constraints,
+            rate,
             settings: self.settings,
             input_bounds: self.input_bounds,
             state_bounds: self.state_bounds,
@@ -212,7 +376,9 @@ where
             weights: None,
             step_count: 0,
             last_input: None,
+            previous_input: u0,
             sample_time: dt,
+            parts: core::marker::PhantomData,
         })
     }
 }
@@ -223,7 +389,7 @@ where
 /// the scheduler for weights, optimises the plan over the horizon by SQP
 /// (warm-started from the last plan, shifted by one sample), and returns the
 /// first input.
-pub struct Controller<const NX: usize, const NU: usize, M, C, S, G = NoConstraints>
+pub struct Controller<const NX: usize, const NU: usize, M, C, S, G = NoConstraints, P = Plain>
 where
     C: Cost<NX, NU>,
 {
@@ -231,6 +397,8 @@ where
     cost: C,
     scheduler: S,
     constraints: G,
+    /// The rows on the input moves, after the user's constraints.
+    rate: InputRate<NU>,
     settings: Settings,
     input_bounds: Bounds<NU>,
     state_bounds: Bounds<NX>,
@@ -238,7 +406,11 @@ where
     weights: Option<C::Weights>,
     step_count: usize,
     last_input: Option<SVector<f64, NU>>,
+    /// The first stage's `u_prev`: the input returned last, or the initial
+    /// (reset) input before the first step.
+    previous_input: SVector<f64, NU>,
     sample_time: f64,
+    parts: core::marker::PhantomData<P>,
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -278,17 +450,20 @@ where
             settings: Settings::default(),
             input_bounds: Bounds::unbounded(),
             state_bounds: Bounds::unbounded(),
+            input_rate: None,
             initial_input: SVector::zeros(),
+            parts: core::marker::PhantomData,
         }
     }
 }
 
-impl<const NX: usize, const NU: usize, M, C, S, G> Controller<NX, NU, M, C, S, G>
+impl<const NX: usize, const NU: usize, M, C, S, G, P> Controller<NX, NU, M, C, S, G, P>
 where
     M: Model<NX, NU>,
     C: Cost<NX, NU>,
     S: WeightScheduler<NX, NU, Weights = C::Weights>,
     G: Constraint<NX, NU>,
+    P: CostParts<NX, NU, C>,
 {
     /// One control step at time `t` (seconds) from the measured state `x`.
     ///
@@ -325,21 +500,25 @@ where
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
+        let objective = Parted::<C, P>::new(&self.cost);
+        let constraints = (&self.constraints, &self.rate);
         let problem = Problem {
             model: &self.model,
-            cost: &self.cost,
-            constraints: &self.constraints,
+            cost: &objective,
+            constraints: &constraints,
             w: weights,
             settings: &self.settings,
             input_bounds: &self.input_bounds,
             state_bounds: &self.state_bounds,
             t0: t,
             dt: self.sample_time,
+            last_input: &self.previous_input,
         };
         let mut report = self.shooting.solve(&problem, x, start);
         let input = self.input_bounds.clamp(&self.shooting.first_input());
         self.step_count += 1;
         self.last_input = Some(input);
+        self.previous_input = input;
         report.solve_time = start.elapsed();
         Ok(Step {
             input,
@@ -370,7 +549,9 @@ where
     /// Forgets the warm start: the next step starts from `input` held over
     /// the horizon (clamped to the bounds).
     pub fn reset(&mut self, input: SVector<f64, NU>) {
-        self.shooting.reset(self.input_bounds.clamp(&input));
+        let input = self.input_bounds.clamp(&input);
+        self.shooting.reset(input);
+        self.previous_input = input;
         self.last_input = None;
         self.step_count = 0;
     }

@@ -5,7 +5,7 @@
 use nalgebra::SVector;
 
 use crate::{Bounds, Controller, Cost, Fixed, Formulation, HessianApproximation, IterationMode};
-use crate::{Model, Number, Settings, Softening};
+use crate::{Model, Number, Settings, Softening, Stage};
 
 /// Reads numbers from fuzz input: whole bit patterns, so NaN, infinities,
 /// subnormals and huge values all occur.
@@ -81,14 +81,8 @@ struct Target(f64);
 impl Cost<2, 1> for Target {
     type Weights = f64;
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        w: &f64,
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, w: &f64) -> D {
+        let (x, u) = (s.x, s.u);
         let e = x[0] - self.0;
         e * e + x[1] * x[1] * 0.01 + u[0] * u[0] * *w
     }

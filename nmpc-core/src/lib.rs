@@ -89,18 +89,23 @@ mod scheduler;
 mod settings;
 mod shooting;
 pub mod simulate;
+mod stage;
 mod sqp;
 pub mod stats;
 
 pub use constraint::{Constraint, NoConstraints};
 pub use controller::{Controller, ControllerBuilder, Step};
-pub use cost::Cost;
+pub use cost::{
+    Cost, CostParts, LeastSquares, MaxTerms, Plain, WithMaxTerms, WithResiduals,
+    WithResidualsAndMaxTerms,
+};
 pub use error::Error;
 pub use integrator::{Discretized, Integrator, euler, rk4};
 pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at};
 pub use number::Number;
 pub use report::{QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
+pub use stage::Stage;
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,
     MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, Softening,

@@ -15,9 +15,13 @@ use crate::dense::clip_eigenvalues;
 use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
-use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
+use crate::cost::Objective;
+use crate::shooting::{
+    Prediction, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
+    terminal_second_order,
+};
 use crate::sqp::{self, Penalties, Problem};
-use crate::{Bounds, Constraint, Cost, Model, Settings, Softening};
+use crate::{Bounds, Constraint, Model, Settings, Softening, Stage};
 
 /// The QP's variable layout.
 #[derive(Clone, Copy, Debug)]
@@ -31,6 +35,13 @@ struct Layout {
     x_slack: Option<usize>,
     tau: Option<usize>,
     n_slack: usize,
+    /// Whether the cost (and its max part) and the constraints read the
+    /// previous input, which couples each stage to `u_{j-2}`.
+    cost_prev: bool,
+    g_prev: bool,
+    /// The order of a stage's Hessian block: `(x_j, u_{j-1})`, and
+    /// `u_{j-2}` after them when the cost reads it.
+    kh: usize,
 }
 
 impl Layout {
@@ -58,7 +69,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
     defect: Vec<SVector<f64, NX>>,
-    /// Per stage: gradient and Hessian in `(x_j, u_{j-1})`, `NX + NU` square.
+    /// Per stage: gradient and Hessian in `(x_j, u_{j-1}[, u_{j-2}])`,
+    /// `Layout::kh` square.
     grad_x: Vec<SVector<f64, NX>>,
     grad_u: Vec<f64>,
     hess: Vec<f64>,
@@ -66,9 +78,12 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     g_val: Vec<f64>,
     g_jx: Vec<SVector<f64, NX>>,
     g_ju: Vec<SVector<f64, NU>>,
+    g_jp: Vec<SVector<f64, NU>>,
     h_val: Vec<f64>,
     h_jx: Vec<SVector<f64, NX>>,
     h_ju: Vec<SVector<f64, NU>>,
+    h_jp: Vec<SVector<f64, NU>>,
+    gp: Vec<Fwd64<NU>>,
     h2: Vec<Dual2SVec64<NX>>,
     gx: Vec<Fwd64<NX>>,
     gu: Vec<Fwd64<NU>>,
@@ -101,8 +116,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         state_bounds: &Bounds<NX>,
         ng: usize,
         nh: usize,
+        (cost_prev, g_prev): (bool, bool),
         initial_input: SVector<f64, NU>,
     ) -> Self {
+        let g_prev = g_prev && ng > 0;
+        let kh = NX + NU + if cost_prev { NU } else { 0 };
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
@@ -140,6 +158,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             x_slack,
             tau,
             n_slack,
+            cost_prev,
+            g_prev,
+            kh,
         };
         let rows_eq = np * NX;
         let row_in = rows_eq;
@@ -172,14 +193,17 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             defect: vec![SVector::zeros(); np + 1],
             grad_x: vec![SVector::zeros(); np + 1],
             grad_u: vec![0.0; nuf],
-            hess: vec![0.0; np * (NX + NU) * (NX + NU)],
-            work: vec![0.0; 2 * (NX + NU) * (NX + NU) + NX + NU],
+            hess: vec![0.0; np * kh * kh],
+            work: vec![0.0; 2 * kh * kh + kh],
             g_val: vec![0.0; np * ng],
             g_jx: vec![SVector::zeros(); np * ng],
             g_ju: vec![SVector::zeros(); np * ng],
+            g_jp: vec![SVector::zeros(); np * ng],
             h_val: vec![0.0; np * nh],
             h_jx: vec![SVector::zeros(); np * nh],
             h_ju: vec![SVector::zeros(); np * nh],
+            h_jp: vec![SVector::zeros(); np * nh],
+            gp: vec![Fwd64::from(0.0); ng.max(nh)],
             h2: vec![Dual2SVec64::from(0.0); nh],
             gx: vec![Fwd64::from(0.0); ng.max(nh)],
             gu: vec![Fwd64::from(0.0); ng.max(nh)],
@@ -239,17 +263,29 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// the values), then a diagonal floor on every input and state.
     fn assemble_p(&mut self, reg: f64) {
         let lay = self.lay;
-        let k = NX + NU;
+        let k = lay.kh;
+        // The stage block's previous-input rows: `u_{j-2}` after `u_{j-1}`.
+        let pr = NX + NU;
         self.p_asm.begin();
-        // u-u blocks: one per input block, summed over the stages that use it.
+        // u-u blocks: one per input block, summed over the stages that use it
+        // (as `u_{j-1}`, and as `u_{j-2}` when the cost reads it; a held
+        // input is both).
         for blk in 0..lay.nc {
             for c in 0..NU {
                 for r in 0..=c {
                     let mut v = 0.0;
                     for j in 1..=lay.np {
-                        if self.block(j - 1) == blk {
-                            let h = &self.hess[(j - 1) * k * k..j * k * k];
+                        let h = &self.hess[(j - 1) * k * k..j * k * k];
+                        let own = self.block(j - 1) == blk;
+                        let prev = lay.cost_prev && j >= 2 && self.block(j - 2) == blk;
+                        if own {
                             v += h[(NX + c) * k + NX + r];
+                        }
+                        if prev {
+                            v += h[(pr + c) * k + pr + r];
+                        }
+                        if own && prev {
+                            v += h[(pr + c) * k + NX + r] + h[(NX + c) * k + pr + r];
                         }
                     }
                     if r == c {
@@ -259,14 +295,46 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 }
             }
         }
+        // The blocks coupling two neighbouring input blocks: stage j with
+        // `u_{j-1}` and `u_{j-2}` in different blocks (j - 1 < Nc).
+        if lay.cost_prev {
+            for j in 2..=lay.np {
+                let (bu, bp) = (self.block(j - 1), self.block(j - 2));
+                if bu == bp {
+                    continue;
+                }
+                let h = &self.hess[(j - 1) * k * k..j * k * k];
+                // Rows of `u_{j-2}` (smaller columns), columns of `u_{j-1}`.
+                for c in 0..NU {
+                    for r in 0..NU {
+                        self.p_asm
+                            .put(bp * NU + r, bu * NU + c, h[(NX + c) * k + pr + r]);
+                    }
+                }
+            }
+        }
         for j in 1..=lay.np {
             let h = &self.hess[(j - 1) * k * k..j * k * k];
             let xc = lay.x_col::<NX>(j);
             let uc = self.block(j - 1) * NU;
-            // u (rows, smaller columns) - x (columns) cross block.
+            let held = lay.cost_prev && j >= 2 && self.block(j - 2) == self.block(j - 1);
+            // u (rows, smaller columns) - x (columns) cross block; a held
+            // input's previous-input cross block adds to it.
             for c in 0..NX {
                 for r in 0..NU {
-                    self.p_asm.put(uc + r, xc + c, h[c * k + NX + r]);
+                    let mut v = h[c * k + NX + r];
+                    if held {
+                        v += h[c * k + pr + r];
+                    }
+                    self.p_asm.put(uc + r, xc + c, v);
+                }
+            }
+            if lay.cost_prev && j >= 2 && !held {
+                let pc = self.block(j - 2) * NU;
+                for c in 0..NX {
+                    for r in 0..NU {
+                        self.p_asm.put(pc + r, xc + c, h[c * k + pr + r]);
+                    }
                 }
             }
             for c in 0..NX {
@@ -314,16 +382,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
         for j in 1..=lay.np {
             let xc = lay.x_col::<NX>(j);
-            let uc = self.block(j - 1) * NU;
             for r in 0..lay.ng {
                 let row = self.row_g + (j - 1) * lay.ng + r;
                 let src = (j - 1) * lay.ng + r;
                 for i in 0..NX {
                     self.a_asm.put(row, xc + i, self.g_jx[src][i]);
                 }
-                for i in 0..NU {
-                    self.a_asm.put(row, uc + i, self.g_ju[src][i]);
-                }
+                self.put_input_jacobian(row, j, lay.g_prev, self.g_ju[src], self.g_jp[src]);
                 if let Some(s0) = lay.g_slack {
                     self.a_asm.put(row, s0 + j - 1, -1.0 / g_pen);
                 }
@@ -343,16 +408,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
         for j in 1..=lay.np {
             let xc = lay.x_col::<NX>(j);
-            let uc = self.block(j - 1) * NU;
             for k in 0..lay.nh {
                 let row = self.row_h + (j - 1) * lay.nh + k;
                 let src = (j - 1) * lay.nh + k;
                 for i in 0..NX {
                     self.a_asm.put(row, xc + i, self.h_jx[src][i]);
                 }
-                for i in 0..NU {
-                    self.a_asm.put(row, uc + i, self.h_ju[src][i]);
-                }
+                self.put_input_jacobian(row, j, lay.cost_prev, self.h_ju[src], self.h_jp[src]);
                 if let Some(t0) = lay.tau {
                     self.a_asm.put(row, t0 + j - 1, -1.0);
                 }
@@ -361,6 +423,32 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         for k in 0..lay.n_slack {
             self.a_asm
                 .put(self.row_s + k, lay.nuf + lay.np * NX + k, -1.0);
+        }
+    }
+
+    /// A row's entries in the input columns of stage `j`: its derivatives in
+    /// `u_{j-1}`, and in `u_{j-2}` when the row reads it (added to the same
+    /// columns for a held input).
+    fn put_input_jacobian(
+        &mut self,
+        row: usize,
+        j: usize,
+        prev: bool,
+        du: SVector<f64, NU>,
+        dp: SVector<f64, NU>,
+    ) {
+        let uc = self.block(j - 1) * NU;
+        let prev = prev && j >= 2;
+        let held = prev && self.block(j - 2) == self.block(j - 1);
+        for i in 0..NU {
+            let v = if held { du[i] + dp[i] } else { du[i] };
+            self.a_asm.put(row, uc + i, v);
+        }
+        if prev && !held {
+            let pc = self.block(j - 2) * NU;
+            for i in 0..NU {
+                self.a_asm.put(row, pc + i, dp[i]);
+            }
         }
     }
 
@@ -375,7 +463,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 
     /// Objective, defects and violations at `(xs, u)` or the trial point.
-    fn merit<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn merit<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         trial: bool,
@@ -388,6 +476,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             state_bounds,
             t0,
             dt,
+            last_input,
             ..
         } = *p;
         let mut m = Merit {
@@ -405,6 +494,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 (&self.xs, &self.u)
             };
             let ui = Self::stage_input(u, off);
+            let up = if j >= 2 {
+                Self::stage_input(u, self.block(j - 2) * NU)
+            } else {
+                *last_input
+            };
+            let stage = Stage::new(j, t0 + j as f64 * dt, &xs[j], &ui, &up);
             let (xp, xj) = (xs[j - 1], xs[j]);
             let f = model.predict(&xp, &ui);
             let d = f - xj;
@@ -414,16 +509,16 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             m.defect += d.iter().map(|v| v.abs()).sum::<f64>();
             let t = t0 + j as f64 * dt;
-            m.objective += cost.stage(j, t, &xj, &ui, w);
+            m.objective += cost.stage(&stage, w);
             if j == self.lay.np {
                 m.objective += cost.terminal(t, &xj, w);
             }
             if self.lay.nh > 0 {
-                cost.max_terms(j, t, &xj, &ui, w, &mut self.hf);
+                cost.max_terms(&stage, w, &mut self.hf);
                 m.objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             }
             if self.lay.ng > 0 {
-                constraints.evaluate(j, t, &xj, &ui, &mut self.gf);
+                constraints.evaluate(&stage, &mut self.gf);
                 let v = self.gf.iter().fold(0.0f64, |a, &g| a.max(g));
                 m.g_violation += v;
                 m.max_violation = m.max_violation.max(v);
@@ -444,7 +539,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// Jacobians of the dynamics, the stage-wise second-order cost models
     /// (made positive semi-definite per stage), and the constraint rows.
-    fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn linearize<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
@@ -455,10 +550,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             w,
             t0,
             dt,
+            last_input,
             ..
         } = *p;
         let lay = self.lay;
-        let k = NX + NU;
+        let k = lay.kh;
+        let pr = NX + NU;
         self.grad_u.fill(0.0);
         for i in 0..lay.np {
             let lin = model.linearize(&self.xs[i], &self.us[i]);
@@ -471,8 +568,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         for j in 1..=lay.np {
             let t = t0 + j as f64 * dt;
             let (x, u) = (self.xs[j], self.us[j - 1]);
+            let up = if j >= 2 { self.us[j - 2] } else { *last_input };
+            // The previous input is a variable from the second stage on.
+            let prev_var = j >= 2;
             let off = self.block(j - 1) * NU;
-            let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, w);
+            let offp = self.block(j.saturating_sub(2)) * NU;
+            let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, &up, w);
             if j == lay.np {
                 let (_, tg, th) = terminal_second_order(cost, t, &x, w);
                 gx += tg;
@@ -485,7 +586,25 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     h[c * k + r] = hxx[(r, c)];
                 }
             }
-            if let Some(ut) = stage_input_terms(cost, j, t, &x, &u, w) {
+            if lay.cost_prev
+                && prev_var
+                && let Some(pt) = stage_previous_input_terms(cost, j, t, &x, &u, &up, w)
+            {
+                for l in 0..NU {
+                    self.grad_u[offp + l] += pt.gp[l];
+                    for r in 0..NX {
+                        h[(pr + l) * k + r] = pt.hxp[(r, l)];
+                        h[r * k + pr + l] = pt.hxp[(r, l)];
+                    }
+                    for l2 in 0..NU {
+                        h[(pr + l2) * k + pr + l] = pt.hpp[(l, l2)];
+                        // Hup: rows u, columns p, and its transpose.
+                        h[(pr + l2) * k + NX + l] = pt.hup[(l, l2)];
+                        h[(NX + l) * k + pr + l2] = pt.hup[(l, l2)];
+                    }
+                }
+            }
+            if let Some(ut) = stage_input_terms(cost, j, t, &x, &u, &up, w) {
                 for l in 0..NU {
                     self.grad_u[off + l] += ut.gu[l];
                     for r in 0..NX {
@@ -501,45 +620,54 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             // Constraint rows by first-order duals over x, then over u.
             if lay.ng > 0 {
                 let ng = lay.ng;
-                constraints.evaluate(
-                    j,
-                    t,
-                    &fwd::seed_at::<NX, NX>(&x, 0),
-                    &u.map(Fwd64::<NX>::from),
-                    &mut self.gx[..ng],
+                let (xd, ud, upd) = (
+                    fwd::seed_at::<NX, NX>(&x, 0),
+                    u.map(Fwd64::<NX>::from),
+                    up.map(Fwd64::<NX>::from),
                 );
-                constraints.evaluate(
-                    j,
-                    t,
-                    &x.map(Fwd64::<NU>::from),
-                    &fwd::seed_at::<NU, NU>(&u, 0),
-                    &mut self.gu[..ng],
+                constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut self.gx[..ng]);
+                let (xf, uf, upf) = (
+                    x.map(Fwd64::<NU>::from),
+                    fwd::seed_at::<NU, NU>(&u, 0),
+                    up.map(Fwd64::<NU>::from),
                 );
+                constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut self.gu[..ng]);
+                let g_prev = lay.g_prev && prev_var;
+                if g_prev {
+                    let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
+                    constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut self.gp[..ng]);
+                }
                 for r in 0..ng {
                     let src = (j - 1) * ng + r;
                     self.g_val[src] = self.gx[r].re;
                     self.g_jx[src] = self.gx[r].eps.0;
                     self.g_ju[src] = self.gu[r].eps.0;
+                    self.g_jp[src] = if g_prev {
+                        self.gp[r].eps.0
+                    } else {
+                        SVector::zeros()
+                    };
                 }
             }
             if lay.nh > 0 {
                 let nh = lay.nh;
-                cost.max_terms(
-                    j,
-                    t,
-                    &fwd::seed_at::<NX, NX>(&x, 0),
-                    &u.map(Fwd64::<NX>::from),
-                    w,
-                    &mut self.gx[..nh],
+                let (xd, ud, upd) = (
+                    fwd::seed_at::<NX, NX>(&x, 0),
+                    u.map(Fwd64::<NX>::from),
+                    up.map(Fwd64::<NX>::from),
                 );
-                cost.max_terms(
-                    j,
-                    t,
-                    &x.map(Fwd64::<NU>::from),
-                    &fwd::seed_at::<NU, NU>(&u, 0),
-                    w,
-                    &mut self.gu[..nh],
+                cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.gx[..nh]);
+                let (xf, uf, upf) = (
+                    x.map(Fwd64::<NU>::from),
+                    fwd::seed_at::<NU, NU>(&u, 0),
+                    up.map(Fwd64::<NU>::from),
                 );
+                cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.gu[..nh]);
+                let h_prev = lay.cost_prev && prev_var;
+                if h_prev {
+                    let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
+                    cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.gp[..nh]);
+                }
                 let mut top = 0;
                 for r in 0..nh {
                     let src = (j - 1) * nh + r;
@@ -549,16 +677,23 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                     }
                     self.h_jx[src] = self.gx[r].eps.0;
                     self.h_ju[src] = self.gu[r].eps.0;
+                    self.h_jp[src] = if h_prev {
+                        self.gp[r].eps.0
+                    } else {
+                        SVector::zeros()
+                    };
                 }
                 // The state curvature of the largest term.
                 let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
                     Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
                 });
                 let u2 = u.map(Dual2SVec64::<NX>::from_re);
-                let top_term = match cost.max_term(j, t, &x2, &u2, w, top) {
+                let up2 = up.map(Dual2SVec64::<NX>::from_re);
+                let stage2 = Stage::new(j, t, &x2, &u2, &up2);
+                let top_term = match cost.max_term(&stage2, w, top) {
                     Some(v) => v,
                     None => {
-                        cost.max_terms(j, t, &x2, &u2, w, &mut self.h2);
+                        cost.max_terms(&stage2, w, &mut self.h2);
                         self.h2[top]
                     }
                 };
@@ -683,7 +818,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     ) -> Report
     where
         M: Model<NX, NU>,
-        C: Cost<NX, NU>,
+        C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
         let Problem {
@@ -897,7 +1032,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// The prediction and report for the returned plan: the plan simulated
     /// from the measured state (at a solution it coincides with the states
     /// the QP carried).
-    fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn finish<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,

@@ -22,7 +22,8 @@ use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
 use crate::sqp::{self, Penalties, Problem};
-use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings, Softening};
+use crate::cost::Objective;
+use crate::{Bounds, Constraint, HessianApproximation, Model, Settings, Softening, Stage};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
 /// inputs `u_0..u_{Np-1}`, and whether they are finite.
@@ -104,9 +105,12 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     hu: Vec<Fwd64<NU>>,
     gx: Vec<Fwd64<NX>>,
     gu: Vec<Fwd64<NU>>,
+    gp: Vec<Fwd64<NU>>,
+    hp: Vec<Fwd64<NU>>,
     gf: Vec<f64>,
     rx: Vec<Fwd64<NX>>,
     ru: Vec<Fwd64<NU>>,
+    rp: Vec<Fwd64<NU>>,
     rf: Vec<f64>,
     qp: DenseQp,
     solver: QpSolver,
@@ -266,9 +270,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             hu: vec![Fwd64::from(0.0); nh],
             gx: vec![Fwd64::from(0.0); ng],
             gu: vec![Fwd64::from(0.0); ng],
+            gp: vec![Fwd64::from(0.0); ng],
+            hp: vec![Fwd64::from(0.0); nh],
             gf: vec![0.0; ng],
             rx: vec![Fwd64::from(0.0); nr],
             ru: vec![Fwd64::from(0.0); nr],
+            rp: vec![Fwd64::from(0.0); nr],
             rf: vec![0.0; nr],
             qp: DenseQp::new(nvar, m),
             solver,
@@ -315,6 +322,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         stage_input.min(self.nc - 1)
     }
 
+    /// Stage `j`'s previous input `u_{j-2}`: the last applied input for
+    /// `j = 1`.
+    #[inline]
+    fn previous_input(&self, j: usize, last_input: &SVector<f64, NU>) -> SVector<f64, NU> {
+        if j >= 2 { self.us[j - 2] } else { *last_input }
+    }
+
     /// Writes the stage inputs of the plan (or of the trial) into `us` and
     /// `x0` into `xs[0]`, the start of a rollout (the rest of `xs` is then
     /// stale).
@@ -332,7 +346,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// few-inputs dual pass (which also rolls out `xs`) up to
     /// [`DIRECT_INPUTS`] free inputs, the general path on the rollout in `xs`
     /// otherwise. False when not finite.
-    fn linearize_any<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn linearize_any<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
@@ -367,7 +381,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     /// Objective and violations along the current rollout.
-    fn merit<M, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn merit<M, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> Merit {
@@ -379,6 +393,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             state_bounds,
             t0,
             dt,
+            last_input,
             ..
         } = *p;
         let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
@@ -389,21 +404,23 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         for j in 1..=self.np {
             let t = t0 + j as f64 * dt;
             let (x, u) = (&self.xs[j], &self.us[j - 1]);
+            let up = self.previous_input(j, last_input);
+            let stage = Stage::new(j, t, x, u, &up);
             if gauss_newton {
-                cost.residuals(j, t, x, u, w, &mut self.rf);
+                cost.residuals(&stage, w, &mut self.rf);
                 objective += 0.5 * self.rf.iter().map(|r| r * r).sum::<f64>();
             } else {
-                objective += cost.stage(j, t, x, u, w);
+                objective += cost.stage(&stage, w);
             }
             if j == self.np {
                 objective += cost.terminal(t, x, w);
             }
             if self.nh > 0 {
-                cost.max_terms(j, t, x, u, w, &mut self.hf);
+                cost.max_terms(&stage, w, &mut self.hf);
                 objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             }
             if self.ng > 0 {
-                constraints.evaluate(j, t, x, u, &mut self.gf);
+                constraints.evaluate(&stage, &mut self.gf);
                 let v = self.gf.iter().fold(0.0f64, |m, &g| m.max(g));
                 g_violation += v;
                 max_violation = max_violation.max(v);
@@ -440,7 +457,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     ) -> Report
     where
         M: Model<NX, NU>,
-        C: Cost<NX, NU>,
+        C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
         let Problem {
@@ -619,7 +636,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     }
 
     /// Rolls out the returned plan for the prediction and the report.
-    fn finish<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn finish<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
@@ -639,7 +656,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Jacobians of the dynamics along the rollout, the sensitivities, and
     /// the condensed gradient, Hessian and constraint rows.
-    fn linearize<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn linearize<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
@@ -651,6 +668,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             settings,
             t0,
             dt,
+            last_input,
             ..
         } = *p;
         let (np, nuf) = (self.np, self.nuf);
@@ -695,27 +713,37 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         self.grad.fill(0.0);
         self.hess.fill(0.0);
         let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
+        // The previous input is a decision variable from the second stage on
+        // (the first stage's is the last applied input, a constant).
+        let cost_prev = cost.uses_previous_input();
         for j in 1..=np {
             let t = t0 + j as f64 * dt;
             let x = self.xs[j];
             let u = self.us[j - 1];
+            let up = self.previous_input(j, last_input);
             let off = self.block(j - 1) * NU;
+            let offp = (cost_prev && j >= 2).then(|| self.block(j - 2) * NU);
             let ncol = j.min(self.nc) * NU;
             if gauss_newton {
-                self.condense_residuals(cost, w, j, t, &x, &u, off, ncol);
+                self.condense_residuals(cost, w, (j, t), (&x, &u, &up), off, offp, ncol);
                 if j == np {
                     let (_, gx, hxx) = terminal_second_order(cost, t, &x, w);
                     self.condense_stage(j, off, ncol, &gx, &hxx, None);
                 }
             } else {
-                let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, w);
+                let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, &up, w);
                 if j == np {
                     let (_, tgx, thxx) = terminal_second_order(cost, t, &x, w);
                     gx += tgx;
                     hxx += thxx;
                 }
-                let uterms = stage_input_terms(cost, j, t, &x, &u, w);
+                let uterms = stage_input_terms(cost, j, t, &x, &u, &up, w);
                 self.condense_stage(j, off, ncol, &gx, &hxx, uterms.as_ref());
+                if let Some(offp) = offp
+                    && let Some(pt) = stage_previous_input_terms(cost, j, t, &x, &u, &up, w)
+                {
+                    self.condense_previous(j, off, offp, ncol, &pt);
+                }
             }
         }
         if !self.grad.iter().chain(&self.hess).all(|v| v.is_finite()) {
@@ -725,14 +753,23 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // Constraint rows: G_j = Gx_j S_j + Gu_j E_{j-1}.
         if self.ng > 0 {
             let ng = self.ng;
+            let g_prev = constraints.uses_previous_input();
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
+                let up = self.previous_input(j, last_input);
                 let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
                 let ud = self.us[j - 1].map(Fwd64::<NX>::from);
-                constraints.evaluate(j, t, &xd, &ud, &mut self.gx);
+                let upd = up.map(Fwd64::<NX>::from);
+                constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut self.gx);
                 let xf = self.xs[j].map(Fwd64::<NU>::from);
                 let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
-                constraints.evaluate(j, t, &xf, &uf, &mut self.gu);
+                let upf = up.map(Fwd64::<NU>::from);
+                constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut self.gu);
+                if g_prev && j >= 2 {
+                    let ups = fwd::seed_at::<NU, NU>(&up, 0);
+                    let uc = self.us[j - 1].map(Fwd64::<NU>::from);
+                    constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut self.gp);
+                }
                 let off = self.block(j - 1) * NU;
                 let ncol = j.min(self.nc) * NU;
                 let s = &self.sens[(j - 1) * stride..j * stride];
@@ -753,6 +790,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     for l in 0..NU {
                         jac[off + l] += e[l];
                     }
+                    if g_prev && j >= 2 {
+                        let offp = (j - 2).min(self.nc - 1) * NU;
+                        let e = &self.gp[r].eps.0;
+                        for l in 0..NU {
+                            jac[offp + l] += e[l];
+                        }
+                    }
                 }
             }
             if !self.g_val.iter().chain(&self.g_jac).all(|v| v.is_finite()) {
@@ -765,12 +809,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let nh = self.nh;
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
+                let up = self.previous_input(j, last_input);
                 let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
                 let ud = self.us[j - 1].map(Fwd64::<NX>::from);
-                cost.max_terms(j, t, &xd, &ud, w, &mut self.hx);
+                let upd = up.map(Fwd64::<NX>::from);
+                cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.hx);
                 let xf = self.xs[j].map(Fwd64::<NU>::from);
                 let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
-                cost.max_terms(j, t, &xf, &uf, w, &mut self.hu);
+                let upf = up.map(Fwd64::<NU>::from);
+                cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.hu);
+                if cost_prev && j >= 2 {
+                    let ups = fwd::seed_at::<NU, NU>(&up, 0);
+                    let uc = self.us[j - 1].map(Fwd64::<NU>::from);
+                    cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.hp);
+                }
                 let off = self.block(j - 1) * NU;
                 let ncol = j.min(self.nc) * NU;
                 let s = &self.sens[(j - 1) * stride..j * stride];
@@ -786,6 +838,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     let e = &self.hu[k].eps.0;
                     for l in 0..NU {
                         jac[off + l] += e[l];
+                    }
+                    if cost_prev && j >= 2 {
+                        let offp = (j - 2).min(self.nc - 1) * NU;
+                        let e = &self.hp[k].eps.0;
+                        for l in 0..NU {
+                            jac[offp + l] += e[l];
+                        }
                     }
                 }
             }
@@ -806,7 +865,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     fn linearize_direct<
         const N: usize,
         M: Model<NX, NU>,
-        C: Cost<NX, NU>,
+        C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     >(
         &mut self,
@@ -838,7 +897,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         ok
     }
 
-    fn direct_pass<const N: usize, M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+    fn direct_pass<const N: usize, M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         gauss_newton: bool,
@@ -851,6 +910,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             w,
             t0,
             dt,
+            last_input,
             ..
         } = *p;
         let DirectBuffers {
@@ -862,10 +922,24 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let (np, nuf) = (self.np, self.nuf);
         let stride = NX * nuf;
         let mut x: SVector<Fwd64<N>, NX> = self.xs[0].map(Fwd64::<N>::from);
+        // The previous input as the cost and the constraints see it: seeded
+        // in its block's directions from the second stage on, a constant for
+        // the first stage and for a part that does not read it.
+        let cost_prev = cost.uses_previous_input();
+        let g_prev = constraints.uses_previous_input();
+        let mut u: SVector<Fwd64<N>, NU> = last_input.map(Fwd64::<N>::from);
+        let last_const = u;
         for j in 1..=np {
             let off = self.block(j - 1) * NU;
-            let u: SVector<Fwd64<N>, NU> =
-                SVector::from_fn(|l, _| Fwd64::<N>::seeded(self.us[j - 1][l], off + l));
+            let u_prev = u;
+            u = SVector::from_fn(|l, _| Fwd64::<N>::seeded(self.us[j - 1][l], off + l));
+            let u_prev_const = if j >= 2 {
+                u_prev.map(|v| Fwd64::<N>::from(v.re))
+            } else {
+                last_const
+            };
+            let up_cost = if cost_prev { &u_prev } else { &u_prev_const };
+            let up_g = if g_prev { &u_prev } else { &u_prev_const };
             x = model.predict(&x, &u);
             let s = &mut self.sens[(j - 1) * stride..j * stride];
             for (k, xk) in x.iter().enumerate() {
@@ -881,8 +955,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             // Keep the rollout's values: they are the same numbers.
             let t = t0 + j as f64 * dt;
             let last = j == np;
+            let stage = Stage::new(j, t, &x, &u, up_cost);
             if gauss_newton {
-                cost.residuals(j, t, &x, &u, w, rbuf);
+                cost.residuals(&stage, w, rbuf);
                 for r in rbuf.iter() {
                     let (re, e) = (r.re, r.eps.0);
                     for c in 0..nuf {
@@ -899,7 +974,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             } else {
                 let x2 = to_second_order(&x);
                 let u2 = to_second_order(&u);
-                let mut v = cost.stage(j, t, &x2, &u2, w);
+                let up2 = to_second_order(up_cost);
+                let mut v = cost.stage(&Stage::new(j, t, &x2, &u2, &up2), w);
                 if last {
                     v += cost.terminal(t, &x2, w);
                 }
@@ -907,7 +983,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             if self.ng > 0 {
                 let ng = self.ng;
-                constraints.evaluate(j, t, &x, &u, gbuf);
+                constraints.evaluate(&Stage::new(j, t, &x, &u, up_g), gbuf);
                 for r in 0..ng {
                     let row = (j - 1) * ng + r;
                     self.g_val[row] = gbuf[r].re;
@@ -917,7 +993,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             if self.nh > 0 {
                 let nh = self.nh;
-                cost.max_terms(j, t, &x, &u, w, hbuf);
+                cost.max_terms(&stage, w, hbuf);
                 let mut top = 0;
                 for k in 0..nh {
                     let row = (j - 1) * nh + k;
@@ -930,11 +1006,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
                 // The curvature of the largest term (its gradient enters
                 // through the epigraph rows, not the objective).
-                let (x2, u2) = (to_second_order(&x), to_second_order(&u));
-                let top_term = match cost.max_term(j, t, &x2, &u2, w, top) {
+                let (x2, u2, up2) = (
+                    to_second_order(&x),
+                    to_second_order(&u),
+                    to_second_order(up_cost),
+                );
+                let stage2 = Stage::new(j, t, &x2, &u2, &up2);
+                let top_term = match cost.max_term(&stage2, w, top) {
                     Some(v) => v,
                     None => {
-                        cost.max_terms(j, t, &x2, &u2, w, h2buf);
+                        cost.max_terms(&stage2, w, h2buf);
                         h2buf[top]
                     }
                 };
@@ -1038,37 +1119,74 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
     }
 
-    /// Gauss-Newton: `J_r = Rx S_j + Ru E`, gradient `J_r' r`, Hessian `J_r' J_r`.
-    #[allow(clippy::too_many_arguments)]
-    fn condense_residuals<C: Cost<NX, NU>>(
+    /// Adds the terms of one stage's cost that involve its previous input
+    /// `u_{j-2}`, the input block at `offp` (the stage's own input is at
+    /// `off`; with held inputs the two blocks coincide and the terms add up
+    /// on the same block, as the chain rule says).
+    fn condense_previous(
+        &mut self,
+        j: usize,
+        off: usize,
+        offp: usize,
+        ncol: usize,
+        pt: &PreviousInputTerms<NX, NU>,
+    ) {
+        let nuf = self.nuf;
+        let stride = NX * nuf;
+        let s = &self.sens[(j - 1) * stride..j * stride];
+        for l in 0..NU {
+            self.grad[offp + l] += pt.gp[l];
+        }
+        for c in 0..ncol {
+            for l in 0..NU {
+                let mut v = 0.0;
+                for k in 0..NX {
+                    v += s[c * NX + k] * pt.hxp[(k, l)];
+                }
+                self.hess[(offp + l) * nuf + c] += v;
+                self.hess[c * nuf + offp + l] += v;
+            }
+        }
+        for lu in 0..NU {
+            for lp in 0..NU {
+                let v = pt.hup[(lu, lp)];
+                self.hess[(offp + lp) * nuf + off + lu] += v;
+                self.hess[(off + lu) * nuf + offp + lp] += v;
+            }
+        }
+        for l1 in 0..NU {
+            for l2 in 0..NU {
+                self.hess[(offp + l2) * nuf + offp + l1] += pt.hpp[(l1, l2)];
+            }
+        }
+    }
+
+    /// Gauss-Newton: `J_r = Rx S_j + Ru E + Rp E_prev`, gradient `J_r' r`,
+    /// Hessian `J_r' J_r` (`offp` the previous input's block when it is a
+    /// variable the residuals depend on).
+    #[expect(clippy::too_many_arguments)]
+    fn condense_residuals<C: Objective<NX, NU>>(
         &mut self,
         cost: &C,
         w: &C::Weights,
-        j: usize,
-        t: f64,
-        x: &SVector<f64, NX>,
-        u: &SVector<f64, NU>,
+        (j, t): (usize, f64),
+        (x, u, up): (&SVector<f64, NX>, &SVector<f64, NU>, &SVector<f64, NU>),
         off: usize,
+        offp: Option<usize>,
         ncol: usize,
     ) {
         let (nr, nuf) = (self.nr, self.nuf);
         let stride = NX * nuf;
-        cost.residuals(
-            j,
-            t,
-            &fwd::seed_at::<NX, NX>(x, 0),
-            &u.map(Fwd64::<NX>::from),
-            w,
-            &mut self.rx,
-        );
-        cost.residuals(
-            j,
-            t,
-            &x.map(Fwd64::<NU>::from),
-            &fwd::seed_at::<NU, NU>(u, 0),
-            w,
-            &mut self.ru,
-        );
+        let xd = fwd::seed_at::<NX, NX>(x, 0);
+        let (ud, upd) = (u.map(Fwd64::<NX>::from), up.map(Fwd64::<NX>::from));
+        cost.residuals(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.rx);
+        let xf = x.map(Fwd64::<NU>::from);
+        let (uf, upf) = (fwd::seed_at::<NU, NU>(u, 0), up.map(Fwd64::<NU>::from));
+        cost.residuals(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.ru);
+        if offp.is_some() {
+            let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(up, 0));
+            cost.residuals(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.rp);
+        }
         let s = &self.sens[(j - 1) * stride..j * stride];
         // tmp: J_r, nr x nuf column-major.
         for c in 0..ncol {
@@ -1085,6 +1203,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let e = &self.ru[r].eps.0;
             for l in 0..NU {
                 self.tmp[(off + l) * nr + r] += e[l];
+            }
+            if let Some(offp) = offp {
+                let e = &self.rp[r].eps.0;
+                for l in 0..NU {
+                    self.tmp[(offp + l) * nr + r] += e[l];
+                }
             }
         }
         let ncol = ncol.max(off + NU);
@@ -1510,23 +1634,25 @@ pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
 }
 
 /// Value, gradient and Hessian of stage `j` in `x` (second-order duals).
-pub(crate) fn stage_second_order_x<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn stage_second_order_x<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     j: usize,
     t: f64,
     x: &SVector<f64, NX>,
     u: &SVector<f64, NU>,
+    up: &SVector<f64, NU>,
     w: &C::Weights,
 ) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
     let xd = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
         Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
     });
     let ud = u.map(Dual2SVec64::<NX>::from_re);
-    let v = cost.stage(j, t, &xd, &ud, w);
+    let upd = up.map(Dual2SVec64::<NX>::from_re);
+    let v = cost.stage(&Stage::new(j, t, &xd, &ud, &upd), w);
     dual2_parts(&v)
 }
 
-pub(crate) fn terminal_second_order<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn terminal_second_order<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     t: f64,
     x: &SVector<f64, NX>,
@@ -1593,29 +1719,91 @@ fn dual2_parts<const N: usize>(v: &Dual2SVec64<N>) -> (f64, SVector<f64, N>, SMa
 /// The stage's gradient in `u` and Hessian blocks `Huu`, `Hxu`, or `None`
 /// when the stage does not depend on `u` at all (detected structurally: the
 /// dual part stays empty).
-pub(crate) fn stage_input_terms<C: Cost<NX, NU>, const NX: usize, const NU: usize>(
+pub(crate) fn stage_input_terms<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
     cost: &C,
     j: usize,
     t: f64,
     x: &SVector<f64, NX>,
     u: &SVector<f64, NU>,
+    up: &SVector<f64, NU>,
     w: &C::Weights,
 ) -> Option<InputTerms<NX, NU>> {
-    let probe = cost.stage(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), w);
+    let upc = up.map(DualSVec64::<NU>::from);
+    let probe = cost.stage(
+        &Stage::new(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), &upc),
+        w,
+    );
     probe.eps.0?;
-    let ud = SVector::<Dual2SVec64<NU>, NU>::from_fn(|i, _| {
-        Dual2SVec64::<NU>::from_re(u[i]).derivative(i)
-    });
-    let (_, gu, huu) = dual2_parts(&cost.stage(j, t, &x.map(Dual2SVec64::<NU>::from_re), &ud, w));
-    let xh = SVector::<HyperDualSVec64<NX, NU>, NX>::from_fn(|i, _| {
-        HyperDualSVec64::<NX, NU>::from_re(x[i]).derivative1(i)
-    });
-    let uh = SVector::<HyperDualSVec64<NX, NU>, NU>::from_fn(|i, _| {
-        HyperDualSVec64::<NX, NU>::from_re(u[i]).derivative2(i)
-    });
-    let cross = cost.stage(j, t, &xh, &uh, w);
+    let ud = seed_second::<NU>(u);
+    let x2 = x.map(Dual2SVec64::<NU>::from_re);
+    let up2 = up.map(Dual2SVec64::<NU>::from_re);
+    let (_, gu, huu) = dual2_parts(&cost.stage(&Stage::new(j, t, &x2, &ud, &up2), w));
+    let xh = seed_hyper_first::<NX, NU, NX>(x);
+    let uh = seed_hyper_second::<NX, NU, NU>(u);
+    let uph = up.map(HyperDualSVec64::<NX, NU>::from_re);
+    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
     let hxu = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
     Some(InputTerms { gu, huu, hxu })
+}
+
+/// The terms of a stage's second-order model that involve its previous
+/// input `p = u_{j-2}`: gradient `gp`, Hessian `Hpp` and the cross blocks
+/// `Hxp` (rows x) and `Hup` (rows u), or `None` when the stage does not
+/// depend on `p` (detected structurally, as for the input).
+pub(crate) struct PreviousInputTerms<const NX: usize, const NU: usize> {
+    pub gp: SVector<f64, NU>,
+    pub hpp: SMatrix<f64, NU, NU>,
+    pub hxp: SMatrix<f64, NX, NU>,
+    pub hup: SMatrix<f64, NU, NU>,
+}
+
+pub(crate) fn stage_previous_input_terms<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
+    cost: &C,
+    j: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    up: &SVector<f64, NU>,
+    w: &C::Weights,
+) -> Option<PreviousInputTerms<NX, NU>> {
+    let x1 = x.map(DualSVec64::<NU>::from);
+    let u1 = u.map(DualSVec64::<NU>::from);
+    let probe = cost.stage(&Stage::new(j, t, &x1, &u1, &seed_vector(up)), w);
+    probe.eps.0?;
+    let x2 = x.map(Dual2SVec64::<NU>::from_re);
+    let u2 = u.map(Dual2SVec64::<NU>::from_re);
+    let (_, gp, hpp) =
+        dual2_parts(&cost.stage(&Stage::new(j, t, &x2, &u2, &seed_second::<NU>(up)), w));
+    let xh = seed_hyper_first::<NX, NU, NX>(x);
+    let uh = u.map(HyperDualSVec64::<NX, NU>::from_re);
+    let uph = seed_hyper_second::<NX, NU, NU>(up);
+    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
+    let hxp = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
+    let xh = x.map(HyperDualSVec64::<NU, NU>::from_re);
+    let uh = seed_hyper_first::<NU, NU, NU>(u);
+    let uph = seed_hyper_second::<NU, NU, NU>(up);
+    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
+    let hup = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
+    Some(PreviousInputTerms { gp, hpp, hxp, hup })
+}
+
+/// `v` as second-order duals seeded in its own directions.
+fn seed_second<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual2SVec64<N>, N> {
+    SVector::from_fn(|i, _| Dual2SVec64::<N>::from_re(v[i]).derivative(i))
+}
+
+/// `v` as hyper-duals seeded in the first set of directions.
+fn seed_hyper_first<const A: usize, const B: usize, const R: usize>(
+    v: &SVector<f64, R>,
+) -> SVector<HyperDualSVec64<A, B>, R> {
+    SVector::from_fn(|i, _| HyperDualSVec64::<A, B>::from_re(v[i]).derivative1(i))
+}
+
+/// `v` as hyper-duals seeded in the second set of directions.
+fn seed_hyper_second<const A: usize, const B: usize, const R: usize>(
+    v: &SVector<f64, R>,
+) -> SVector<HyperDualSVec64<A, B>, R> {
+    SVector::from_fn(|i, _| HyperDualSVec64::<A, B>::from_re(v[i]).derivative2(i))
 }
 
 #[cfg(test)]
@@ -1624,7 +1812,11 @@ mod tests {
     //! quantities by different routes (dual numbers through the horizon
     //! versus per-stage Jacobians chained by matrix products); they must agree.
     use super::*;
-    use crate::{Discretized, Dynamics, Integrator, NoConstraints, Number};
+    use crate::cost::Parted;
+    use crate::{
+        Cost, Discretized, Dynamics, Integrator, MaxTerms, NoConstraints, Number, Plain,
+        WithMaxTerms,
+    };
 
     #[derive(Clone, Copy)]
     struct Pendulum;
@@ -1642,14 +1834,8 @@ mod tests {
 
     impl Cost<2, 2> for Quartic {
         type Weights = f64;
-        fn stage<D: Number>(
-            &self,
-            j: usize,
-            t: f64,
-            x: &SVector<D, 2>,
-            u: &SVector<D, 2>,
-            w: &f64,
-        ) -> D {
+        fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 2>, w: &f64) -> D {
+            let (j, t, x, u) = (s.index, s.t, s.x, s.u);
             let e = x[0] - (t * 0.5).sin();
             e * e * e * e * *w
                 + x[1] * x[1] * (0.1 * j as f64)
@@ -1667,14 +1853,8 @@ mod tests {
         fn count(&self) -> usize {
             2
         }
-        fn evaluate<D: Number>(
-            &self,
-            _j: usize,
-            t: f64,
-            x: &SVector<D, 2>,
-            u: &SVector<D, 2>,
-            out: &mut [D],
-        ) {
+        fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 2>, out: &mut [D]) {
+            let (t, x, u) = (s.t, s.x, s.u);
             out[0] = x[0] * x[0] + x[1] * x[1] - 4.0 + t;
             out[1] = u[0] * x[1] - 1.0;
         }
@@ -1685,33 +1865,23 @@ mod tests {
 
     impl Cost<2, 2> for WithMax {
         type Weights = f64;
-        fn stage<D: Number>(
-            &self,
-            _j: usize,
-            _t: f64,
-            x: &SVector<D, 2>,
-            u: &SVector<D, 2>,
-            _w: &f64,
-        ) -> D {
+        fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 2>, _w: &f64) -> D {
+            let (x, u) = (s.x, s.u);
             (x[0] - 0.3) * (x[0] - 0.3) + x[1] * x[1] * 0.1 + (u[0] * u[0] + u[1] * u[1]) * 0.01
         }
+    }
+
+impl MaxTerms<2, 2> for WithMax {
         fn max_term_count(&self) -> usize {
             3
         }
-        fn max_terms<D: Number>(
-            &self,
-            _j: usize,
-            _t: f64,
-            x: &SVector<D, 2>,
-            u: &SVector<D, 2>,
-            w: &f64,
-            out: &mut [D],
-        ) {
+        fn max_terms<D: Number>(&self, s: &Stage<'_, D, 2, 2>, w: &f64, out: &mut [D]) {
+            let (x, u) = (s.x, s.u);
             out[0] = (x[0] * 2.0).exp() * *w;
             out[1] = x[1] * 0.5 - 3.0;
             out[2] = u[0] * 0.1 - 2.0;
         }
-    }
+}
 
     #[test]
     fn active_set_solution_equals_the_interior_point_solution() {
@@ -1750,7 +1920,7 @@ mod tests {
             assert!(ss.rollout(&model, &x0, false));
             let problem = Problem {
                 model: &model,
-                cost: &WithMax,
+                cost: &Parted::<_, WithMaxTerms>::new(&WithMax),
                 constraints: &NoConstraints,
                 w: &0.5,
                 settings: &settings,
@@ -1758,6 +1928,7 @@ mod tests {
                 state_bounds: &xb,
                 t0: 0.0,
                 dt: 0.2,
+                last_input: &SVector::zeros(),
             };
             assert!(ss.linearize(&problem));
             ss.build_qp(&ub, &xb, 1.0, 50.0);
@@ -1840,7 +2011,7 @@ mod tests {
                 for k in 0..6 {
                     let problem = Problem {
                         model: &model,
-                        cost: &WithMax,
+                        cost: &Parted::<_, WithMaxTerms>::new(&WithMax),
                         constraints: &NoConstraints,
                         w: &0.5,
                         settings: &settings,
@@ -1848,6 +2019,7 @@ mod tests {
                         state_bounds: &xb,
                         t0: 0.2 * k as f64,
                         dt: 0.2,
+                        last_input: &SVector::zeros(),
                     };
                     let r = ss.solve(&problem, &x, Instant::now());
                     let u = ss.first_input();
@@ -1896,7 +2068,7 @@ mod tests {
             assert!(ss.rollout(&model, &x0, false));
             let problem = Problem {
                 model: &model,
-                cost: &Quartic,
+                cost: &Parted::<_, Plain>::new(&Quartic),
                 constraints: &Ring,
                 w: &1.5,
                 settings: &settings,
@@ -1904,6 +2076,7 @@ mod tests {
                 state_bounds: &xb,
                 t0: 0.7,
                 dt: 0.2,
+                last_input: &SVector::zeros(),
             };
             assert!(ss.linearize(&problem));
             let general = (

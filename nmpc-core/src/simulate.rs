@@ -5,7 +5,9 @@ use std::time::Duration;
 
 use nalgebra::SVector;
 
-use crate::{Constraint, Controller, Cost, Dynamics, Error, Model, Report, WeightScheduler};
+use crate::{
+    Constraint, Controller, Cost, CostParts, Dynamics, Error, Model, Report, WeightScheduler,
+};
 
 /// The real system the controller acts on: it may differ from the model.
 pub trait Plant<const NX: usize, const NU: usize> {
@@ -182,8 +184,8 @@ impl LoopLimits {
 /// # Errors
 /// Whatever [`Controller::step`] returns, and [`Error::NonFinite`] when the
 /// plant's state becomes NaN or infinite.
-pub fn run_closed_loop<const NX: usize, const NU: usize, M, C, S, G, P>(
-    controller: &mut Controller<NX, NU, M, C, S, G>,
+pub fn run_closed_loop<const NX: usize, const NU: usize, M, C, S, G, P, Parts>(
+    controller: &mut Controller<NX, NU, M, C, S, G, Parts>,
     plant: &mut P,
     x0: SVector<f64, NX>,
     t0: f64,
@@ -196,6 +198,7 @@ where
     S: WeightScheduler<NX, NU, Weights = C::Weights>,
     G: Constraint<NX, NU>,
     P: Plant<NX, NU>,
+    Parts: CostParts<NX, NU, C>,
 {
     run_closed_loop_with(
         controller,
@@ -216,8 +219,8 @@ where
 /// plant's state becomes NaN or infinite; [`Error::Fallbacks`], naming the
 /// first step of the run and its status, when more consecutive steps fell
 /// back than [`LoopLimits::max_consecutive_fallbacks`] allows.
-pub fn run_closed_loop_with<const NX: usize, const NU: usize, M, C, S, G, P>(
-    controller: &mut Controller<NX, NU, M, C, S, G>,
+pub fn run_closed_loop_with<const NX: usize, const NU: usize, M, C, S, G, P, Parts>(
+    controller: &mut Controller<NX, NU, M, C, S, G, Parts>,
     plant: &mut P,
     x0: SVector<f64, NX>,
     t0: f64,
@@ -231,6 +234,7 @@ where
     S: WeightScheduler<NX, NU, Weights = C::Weights>,
     G: Constraint<NX, NU>,
     P: Plant<NX, NU>,
+    Parts: CostParts<NX, NU, C>,
 {
     let dt = controller.model().sample_time();
     let mut x = x0;

@@ -4,12 +4,16 @@
 use std::time::Instant;
 
 use crate::report::{Report, Status};
-use crate::{Bounds, Cost, IterationMode, Settings, Softening};
+use nalgebra::SVector;
+
+use crate::cost::Objective;
+use crate::{Bounds, IterationMode, Settings, Softening};
 
 /// What every part of a control step's solve reads: the model, the cost
 /// with this step's weights, the constraints, the settings, the bounds and
-/// the time grid (`t0` the step's time, `dt` the sampling period).
-pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> {
+/// the time grid (`t0` the step's time, `dt` the sampling period), and the
+/// last applied input (the first stage's `u_prev`).
+pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> {
     pub model: &'a M,
     pub cost: &'a C,
     pub constraints: &'a G,
@@ -19,11 +23,12 @@ pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Cost<NX, N
     pub state_bounds: &'a Bounds<NX>,
     pub t0: f64,
     pub dt: f64,
+    pub last_input: &'a SVector<f64, NU>,
 }
 
 // By hand: a derive would ask `M`, `C` and `G` to be `Copy`; the fields are
 // references.
-impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Clone
+impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Clone
     for Problem<'_, NX, NU, M, C, G>
 {
     fn clone(&self) -> Self {
@@ -31,7 +36,7 @@ impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Clone
     }
 }
 
-impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Copy
+impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Copy
     for Problem<'_, NX, NU, M, C, G>
 {
 }
