@@ -34,8 +34,8 @@ use crate::{Number, Stage};
 ///     }
 /// }
 ///
-/// let (x, u) = (SVector::from([0.6, 0.8]), SVector::from([0.0]));
-/// let mut g = [0.0];
+/// let (x, u) = (SVector::<f64, 2>::from([0.6, 0.8]), SVector::<f64, 1>::from([0.0]));
+/// let mut g = [0.0f64];
 /// Disc.evaluate(&Stage::new(1, 0.0, &x, &u, &u), &mut g);
 /// assert!(g[0].abs() < 1e-12);
 /// ```

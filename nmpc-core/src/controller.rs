@@ -119,9 +119,17 @@ macro_rules! gauss_newton {
             /// Uses the cost's [`LeastSquares`] residuals and selects
             /// [`HessianApproximation::GaussNewton`] in the settings
             /// (a later [`Self::settings`] replaces that choice; the
-            /// residuals stay in use).
+            /// residuals stay available).
             pub fn gauss_newton(mut self) -> ControllerBuilder<NX, NU, M, C, S, G, $to> {
                 self.settings.hessian = HessianApproximation::GaussNewton;
+                self.with_parts()
+            }
+
+            /// Makes the cost's [`LeastSquares`] residuals available without
+            /// choosing the Hessian: they are used when
+            /// [`Settings::hessian`] is [`HessianApproximation::GaussNewton`]
+            /// (for code that picks the Hessian at run time).
+            pub fn least_squares(self) -> ControllerBuilder<NX, NU, M, C, S, G, $to> {
                 self.with_parts()
             }
         }
@@ -258,8 +266,7 @@ where
             inputs: NU,
             input_bound_sides: self.input_bounds.finite_sides().len(),
             state_bound_sides: self.state_bounds.finite_sides().len(),
-            constraints: self.constraints.count()
-                + Constraint::<NX, NU>::count(&self.rate_rows()),
+            constraints: self.constraints.count() + Constraint::<NX, NU>::count(&self.rate_rows()),
             max_terms: P::max_term_count(&self.cost),
             residuals: P::residual_count(&self.cost),
         }
@@ -341,8 +348,8 @@ where
         }
         let u0 = self.input_bounds.clamp(&self.initial_input);
         let ng = self.constraints.count() + Constraint::<NX, NU>::count(&rate);
-        let g_prev =
-            self.constraints.uses_previous_input() || Constraint::<NX, NU>::uses_previous_input(&rate);
+        let g_prev = self.constraints.uses_previous_input()
+            || Constraint::<NX, NU>::uses_previous_input(&rate);
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
                 &self.settings,

@@ -379,9 +379,7 @@ pub(crate) trait Objective<const NX: usize, const NU: usize> {
     fn stage<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, weights: &Self::Weights) -> D;
     fn terminal<D: Number>(&self, t: f64, x: &SVector<D, NX>, weights: &Self::Weights) -> D;
     fn uses_previous_input(&self) -> bool;
-    fn residual_count(&self) -> usize;
     fn residuals<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, w: &Self::Weights, out: &mut [D]);
-    fn max_term_count(&self) -> usize;
     fn max_terms<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, w: &Self::Weights, out: &mut [D]);
     fn max_term<D: Number>(
         &self,
@@ -425,16 +423,8 @@ where
         self.cost.uses_previous_input()
     }
     #[inline]
-    fn residual_count(&self) -> usize {
-        P::residual_count(self.cost)
-    }
-    #[inline]
     fn residuals<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, w: &C::Weights, out: &mut [D]) {
         P::residuals(self.cost, stage, w, out);
-    }
-    #[inline]
-    fn max_term_count(&self) -> usize {
-        P::max_term_count(self.cost)
     }
     #[inline]
     fn max_terms<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, w: &C::Weights, out: &mut [D]) {

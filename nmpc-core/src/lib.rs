@@ -10,7 +10,7 @@
 #![cfg_attr(feature = "derive", doc = "```")]
 #![cfg_attr(not(feature = "derive"), doc = "```ignore")]
 //! use nmpc_core::nalgebra::SVector;
-//! use nmpc_core::{Bounds, Controller, Cost, Fixed, Model, Number, Settings};
+//! use nmpc_core::{Bounds, Controller, Cost, Fixed, Model, Number, Settings, Stage};
 //!
 //! /// A pendulum driven by a torque; angle from hanging down.
 //! #[derive(Clone, Copy, Model)]
@@ -30,9 +30,9 @@
 //!
 //! impl Cost<2, 1> for Target {
 //!     type Weights = f64;
-//!     fn stage<D: Number>(&self, _j: usize, _t: f64, x: &SVector<D, 2>, u: &SVector<D, 1>, w: &f64) -> D {
-//!         let e = x[0] - self.0;
-//!         e * e + x[1] * x[1] * 0.01 + u[0] * u[0] * *w
+//!     fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, w: &f64) -> D {
+//!         let e = s.x[0] - self.0;
+//!         e * e + s.x[1] * s.x[1] * 0.01 + s.u[0] * s.u[0] * *w
 //!     }
 //! }
 //!
@@ -89,8 +89,8 @@ mod scheduler;
 mod settings;
 mod shooting;
 pub mod simulate;
-mod stage;
 mod sqp;
+mod stage;
 pub mod stats;
 
 pub use constraint::{Constraint, NoConstraints};
@@ -105,11 +105,11 @@ pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed
 pub use number::Number;
 pub use report::{QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
-pub use stage::Stage;
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,
     MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, Softening,
 };
+pub use stage::Stage;
 
 pub use nalgebra;
 pub use num_dual;

@@ -11,11 +11,11 @@ use std::time::Instant;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
 
+use crate::cost::Objective;
 use crate::dense::clip_eigenvalues;
 use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
-use crate::cost::Objective;
 use crate::shooting::{
     Prediction, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
     terminal_second_order,

@@ -17,12 +17,12 @@ use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
 use crate::fwd::{self, Fwd64};
 
 use crate::active_set::ActiveSet;
+use crate::cost::Objective;
 use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
 use crate::sqp::{self, Penalties, Problem};
-use crate::cost::Objective;
 use crate::{Bounds, Constraint, HessianApproximation, Model, Settings, Softening, Stage};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
@@ -897,7 +897,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         ok
     }
 
-    fn direct_pass<const N: usize, M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+    fn direct_pass<
+        const N: usize,
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    >(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         gauss_newton: bool,
@@ -1871,7 +1876,7 @@ mod tests {
         }
     }
 
-impl MaxTerms<2, 2> for WithMax {
+    impl MaxTerms<2, 2> for WithMax {
         fn max_term_count(&self) -> usize {
             3
         }
@@ -1881,7 +1886,7 @@ impl MaxTerms<2, 2> for WithMax {
             out[1] = x[1] * 0.5 - 3.0;
             out[2] = u[0] * 0.1 - 2.0;
         }
-}
+    }
 
     #[test]
     fn active_set_solution_equals_the_interior_point_solution() {

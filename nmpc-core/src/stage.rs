@@ -21,7 +21,8 @@ use crate::Number;
 /// use nmpc_core::Stage;
 /// use nmpc_core::nalgebra::SVector;
 ///
-/// let (x, u, u_prev) = (SVector::from([1.0, 2.0]), SVector::from([0.5]), SVector::from([0.2]));
+/// let x = SVector::<f64, 2>::from([1.0, 2.0]);
+/// let (u, u_prev) = (SVector::<f64, 1>::from([0.5]), SVector::<f64, 1>::from([0.2]));
 /// let stage = Stage::new(1, 0.1, &x, &u, &u_prev);
 /// assert!((stage.du()[0] - 0.3).abs() < 1e-15);
 /// ```

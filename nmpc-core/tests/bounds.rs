@@ -11,7 +11,7 @@ use common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{Matrix2, SVector, Vector1, Vector2, Vector4};
 use nmpc_core::{
     Bounds, Controller, Cost, Discretized, Fixed, HessianApproximation, Integrator, IterationMode,
-    Model, Number, Settings, Softening, Status,
+    Model, Number, Settings, Softening, Stage, Status,
 };
 use proptest::prelude::*;
 
@@ -160,14 +160,8 @@ struct Regulate;
 impl Cost<2, 1> for Regulate {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         let e = x[0] - 0.5;
         e * e + x[1] * x[1] + u[0] * u[0] * 0.01
     }
@@ -180,15 +174,9 @@ struct FragileCost;
 impl Cost<2, 1> for FragileCost {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        j: usize,
-        t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        w: &(),
-    ) -> D {
-        Regulate.stage(j, t, x, u, w) + (-x[1] + 2.0).ln() * 1e-3
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, w: &()) -> D {
+        let (j, t, x, u) = (s.index, s.t, s.x, s.u);
+        Regulate.stage(&Stage::new(j, t, x, u, u), w) + (-x[1] + 2.0).ln() * 1e-3
     }
 }
 

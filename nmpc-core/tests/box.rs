@@ -9,7 +9,7 @@
 use nmpc_core::nalgebra::{SVector, Vector2};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Integrator, Number,
-    Settings, Softening, Status,
+    Settings, Softening, Stage, Status,
 };
 
 const DT: f64 = 0.5;
@@ -42,14 +42,8 @@ struct InputTracking;
 impl Cost<2, 2> for InputTracking {
     type Weights = Vector2<f64>;
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        t: f64,
-        _x: &SVector<D, 2>,
-        u: &SVector<D, 2>,
-        w: &Vector2<f64>,
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 2>, w: &Vector2<f64>) -> D {
+        let (t, u) = (s.t, s.u);
         let r = reference(t);
         let e0 = u[0] - r[0];
         let e1 = u[1] - r[1];
@@ -67,14 +61,8 @@ struct StateTracking {
 impl Cost<2, 2> for StateTracking {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 2>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 2>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         let e0 = x[0] - self.target[0];
         let e1 = x[1] - self.target[1];
         e0 * e0 + e1 * e1 + (u[0] * u[0] + u[1] * u[1]) * self.rho
@@ -396,14 +384,8 @@ impl Constraint<2, 2> for Disc {
         1
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        _u: &SVector<D, 2>,
-        out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 2>, out: &mut [D]) {
+        let x = s.x;
         out[0] = x[0] * x[0] + x[1] * x[1] - 1.0;
     }
 }

@@ -27,8 +27,8 @@ use common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector1, Vector2, Vector4};
 use nmpc_core::num_dual::{Dual2SVec64, DualSVec64, HyperDualSVec64};
 use nmpc_core::{
-    Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Integrator, Model, Number,
-    Settings, euler, jacobian_rows, rk4, seed_vector, seed_vector_at,
+    Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Integrator, LeastSquares, Model,
+    Number, Settings, Stage, euler, jacobian_rows, rk4, seed_vector, seed_vector_at,
 };
 use proptest::prelude::*;
 
@@ -134,14 +134,8 @@ impl Constraint<4, 1> for TipAndPower {
         3
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        j: usize,
-        t: f64,
-        x: &SVector<D, 4>,
-        u: &SVector<D, 1>,
-        out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, s: &Stage<'_, D, 4, 1>, out: &mut [D]) {
+        let (j, t, x, u) = (s.index, s.t, s.x, s.u);
         let tip = x[0] + x[1].sin() * 0.5;
         out[0] = tip - 1.0;
         out[1] = -tip - 1.0;
@@ -156,32 +150,21 @@ struct SwingUpResiduals;
 impl Cost<4, 1> for SwingUpResiduals {
     type Weights = f64;
 
-    fn stage<D: Number>(
-        &self,
-        j: usize,
-        t: f64,
-        x: &SVector<D, 4>,
-        u: &SVector<D, 1>,
-        w: &f64,
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 4, 1>, w: &f64) -> D {
+        let (j, t, x, u) = (s.index, s.t, s.x, s.u);
         let mut r = [D::from(0.0); 3];
-        self.residuals(j, t, x, u, w, &mut r);
+        self.residuals(&Stage::new(j, t, x, u, u), w, &mut r);
         (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) * 0.5
     }
+}
 
+impl LeastSquares<4, 1> for SwingUpResiduals {
     fn residual_count(&self) -> usize {
         3
     }
 
-    fn residuals<D: Number>(
-        &self,
-        _j: usize,
-        t: f64,
-        x: &SVector<D, 4>,
-        u: &SVector<D, 1>,
-        w: &f64,
-        out: &mut [D],
-    ) {
+    fn residuals<D: Number>(&self, s: &Stage<'_, D, 4, 1>, w: &f64, out: &mut [D]) {
+        let (t, x, u) = (s.t, s.x, s.u);
         out[0] = (x[1].cos() + 1.0) * w.sqrt();
         out[1] = x[0] * (1.0 + t) + x[2] * x[2] * 0.1;
         out[2] = u[0] * x[3].cos() * 0.03 + u[0] * 0.01;
@@ -221,11 +204,11 @@ proptest! {
         t in 0.0..10.0f64,
     ) {
         let cost = SwingUpCost;
-        let f = |x: &Vector4<f64>, u: &Vector1<f64>| cost.stage(j, t, x, u, &());
+        let f = |x: &Vector4<f64>, u: &Vector1<f64>| cost.stage(&Stage::new(j, t, x, u, u), &());
 
         // In x, u held: second-order duals over NX directions.
         let xd = seed_dual2(&x);
-        let v = cost.stage(j, t, &xd, &u.map(Dual2SVec64::<4>::from_re), &());
+        let v = cost.stage(&Stage::new(j, t, &xd, &u.map(Dual2SVec64::<4>::from_re), &u.map(Dual2SVec64::<4>::from_re)), &());
         let gx = v.v1.0.map(|g| g.transpose()).unwrap_or_else(Vector4::zeros);
         let hxx = v.v2.0.unwrap_or_else(SMatrix::zeros);
         let (gx_fd, hxx_fd) = central_gradient_hessian(|x| f(x, &u), &x);
@@ -235,7 +218,7 @@ proptest! {
 
         // In u, x held.
         let ud = seed_dual2(&u);
-        let v = cost.stage(j, t, &x.map(Dual2SVec64::<1>::from_re), &ud, &());
+        let v = cost.stage(&Stage::new(j, t, &x.map(Dual2SVec64::<1>::from_re), &ud, &ud), &());
         let gu = v.v1.0.map(|g| g.transpose()).unwrap_or_else(Vector1::zeros);
         let huu = v.v2.0.unwrap_or_else(SMatrix::zeros);
         let (gu_fd, huu_fd) = central_gradient_hessian(|u| f(&x, u), &u);
@@ -245,7 +228,7 @@ proptest! {
         // The cross block by hyper-dual numbers, against the mixed difference
         // of the stacked (x, u) Hessian.
         let (xh, uh) = seed_hyper_dual(&x, &u);
-        let hxu = cost.stage(j, t, &xh, &uh, &()).eps1eps2.0.unwrap_or_else(SMatrix::zeros);
+        let hxu = cost.stage(&Stage::new(j, t, &xh, &uh, &uh), &()).eps1eps2.0.unwrap_or_else(SMatrix::zeros);
         let z = SVector::<f64, 5>::from_fn(|i, _| if i < 4 { x[i] } else { u[0] });
         let split = |z: &SVector<f64, 5>| f(&z.fixed_rows::<4>(0).into_owned(), &Vector1::new(z[4]));
         let (_, hzz_fd) = central_gradient_hessian(split, &z);
@@ -277,13 +260,13 @@ proptest! {
         let g = TipAndPower;
         let eval = |x: &Vector4<f64>, u: &Vector1<f64>| {
             let mut out = [0.0; 3];
-            g.evaluate(j, t, x, u, &mut out);
+            g.evaluate(&Stage::new(j, t, x, u, u), &mut out);
             SVector::<f64, 3>::from(out)
         };
         let mut gx = [DualSVec64::<4>::from(0.0); 3];
-        g.evaluate(j, t, &seed_vector(&x), &u.map(DualSVec64::<4>::from), &mut gx);
+        g.evaluate(&Stage::new(j, t, &seed_vector(&x), &u.map(DualSVec64::<4>::from), &u.map(DualSVec64::<4>::from)), &mut gx);
         let mut gu = [DualSVec64::<1>::from(0.0); 3];
-        g.evaluate(j, t, &x.map(DualSVec64::<1>::from), &seed_vector(&u), &mut gu);
+        g.evaluate(&Stage::new(j, t, &x.map(DualSVec64::<1>::from), &seed_vector(&u), &seed_vector(&u)), &mut gu);
         let jx: SMatrix<f64, 3, 4> = jacobian_rows(&SVector::from(gx));
         let ju: SMatrix<f64, 3, 1> = jacobian_rows(&SVector::from(gu));
         assert_close(&SVector::from(gx.map(|v| v.re)), &eval(&x, &u), 1e-14, "g");
@@ -300,13 +283,13 @@ proptest! {
         let c = SwingUpResiduals;
         let eval = |x: &Vector4<f64>, u: &Vector1<f64>| {
             let mut out = [0.0; 3];
-            c.residuals(1, t, x, u, &w, &mut out);
+            c.residuals(&Stage::new(1, t, x, u, u), &w, &mut out);
             SVector::<f64, 3>::from(out)
         };
         let mut rx = [DualSVec64::<4>::from(0.0); 3];
-        c.residuals(1, t, &seed_vector(&x), &u.map(DualSVec64::<4>::from), &w, &mut rx);
+        c.residuals(&Stage::new(1, t, &seed_vector(&x), &u.map(DualSVec64::<4>::from), &u.map(DualSVec64::<4>::from)), &w, &mut rx);
         let mut ru = [DualSVec64::<1>::from(0.0); 3];
-        c.residuals(1, t, &x.map(DualSVec64::<1>::from), &seed_vector(&u), &w, &mut ru);
+        c.residuals(&Stage::new(1, t, &x.map(DualSVec64::<1>::from), &seed_vector(&u), &seed_vector(&u)), &w, &mut ru);
         let jx: SMatrix<f64, 3, 4> = jacobian_rows(&SVector::from(rx));
         let ju: SMatrix<f64, 3, 1> = jacobian_rows(&SVector::from(ru));
         assert_close(&jx, &central_jacobian(|x| eval(x, &u), &x), 1e-6, "dr/dx");
@@ -351,14 +334,8 @@ const PENDULUM_COST: PendulumCost = PendulumCost {
 impl Cost<2, 1> for PendulumCost {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
         common::quadratic_form(&self.q, &e) + u[0] * u[0] * self.rho
     }
@@ -397,7 +374,7 @@ fn objective(
     let mut j = 0.0;
     for (k, x) in xs.iter().enumerate() {
         let u = Vector1::new(plan[k.min(plan.len() - 1)]);
-        j += cost.stage(k + 1, (k + 1) as f64 * dt, x, &u, &());
+        j += cost.stage(&Stage::new(k + 1, (k + 1) as f64 * dt, x, &u, &u), &());
     }
     j + cost.terminal(np as f64 * dt, &xs[np - 1], &())
 }

@@ -10,7 +10,8 @@ use nmpc_core::nalgebra::{Matrix2, SMatrix, SVector, Vector1, Vector2};
 use nmpc_core::simulate::IntegratedPlant;
 use nmpc_core::{
     Bounds, Controller, Cost, Discretized, Dynamics, Error, Fixed, HessianApproximation,
-    Integrator, Number, SchedulerContext, SchedulerError, Settings, Softening, WeightScheduler,
+    Integrator, Number, SchedulerContext, SchedulerError, Settings, Softening, Stage,
+    WeightScheduler,
 };
 
 fn plant(sample_time: f64) -> Linear<2, 1> {
@@ -28,14 +29,8 @@ struct Energy;
 impl Cost<2, 1> for Energy {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         x[0] * x[0] + x[1] * x[1] + u[0] * u[0]
     }
 }

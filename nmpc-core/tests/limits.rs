@@ -8,7 +8,7 @@ use nmpc_core::nalgebra::{Matrix2, SMatrix, SVector};
 use nmpc_core::simulate::{LoopLimits, Plant, run_closed_loop, run_closed_loop_with};
 use nmpc_core::{
     Controller, Cost, Error, Fixed, Formulation, Integrator, MAX_PREDICTION_HORIZON, MAX_SUBSTEPS,
-    Model, Number, Settings, Status,
+    Model, Number, Settings, Stage, Status,
 };
 
 fn double_integrator() -> Linear<2, 1> {
@@ -25,14 +25,8 @@ struct Energy;
 impl Cost<2, 1> for Energy {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         x[0] * x[0] + x[1] * x[1] + u[0] * u[0]
     }
 }

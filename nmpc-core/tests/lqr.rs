@@ -13,7 +13,8 @@ mod common;
 use common::{Linear, quadratic_form, transpose_times};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use nmpc_core::{
-    Controller, Cost, Fixed, HessianApproximation, IterationMode, Number, Settings, Status,
+    Controller, Cost, Fixed, HessianApproximation, IterationMode, LeastSquares, NoConstraints,
+    Number, Settings, Stage, Status, WithResiduals,
 };
 
 /// A fixed, open-loop unstable 3-state, 2-input system (eigenvalues of `A`
@@ -53,34 +54,23 @@ impl Quadratic {
 impl Cost<3, 2> for Quadratic {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 3>,
-        u: &SVector<D, 2>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 3, 2>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         quadratic_form(&self.q, x) + quadratic_form(&self.r, u)
     }
 
     fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 3>, _w: &()) -> D {
         quadratic_form(&self.p, x)
     }
+}
 
+impl LeastSquares<3, 2> for Quadratic {
     fn residual_count(&self) -> usize {
         5
     }
 
-    fn residuals<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 3>,
-        u: &SVector<D, 2>,
-        _w: &(),
-        out: &mut [D],
-    ) {
+    fn residuals<D: Number>(&self, s: &Stage<'_, D, 3, 2>, _w: &(), out: &mut [D]) {
+        let (x, u) = (s.x, s.u);
         let s2 = std::f64::consts::SQRT_2;
         let rx = transpose_times(&self.lq, x);
         let ru = transpose_times(&self.lr, u);
@@ -178,8 +168,11 @@ fn condensed_least_squares(np: usize, nc: usize, x0: &Vector3<f64>) -> DVector<f
     lhs.svd(true, true).solve(&rhs, 1e-14).expect("SVD solve")
 }
 
-fn controller(settings: Settings) -> Controller<3, 2, Linear<3, 2>, Quadratic, Fixed<()>> {
+fn controller(
+    settings: Settings,
+) -> Controller<3, 2, Linear<3, 2>, Quadratic, Fixed<()>, NoConstraints, WithResiduals> {
     Controller::builder(plant(), Quadratic::new(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .build()
         .expect("valid settings")

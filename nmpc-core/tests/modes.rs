@@ -14,7 +14,8 @@ use common::quadratic_form;
 use nmpc_core::nalgebra::{Matrix2, SVector, Vector1, Vector2};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, HessianApproximation,
-    Integrator, IterationMode, Model, Number, SchedulerContext, Settings, Softening, Status,
+    Integrator, IterationMode, LeastSquares, Model, Number, SchedulerContext, Settings, Softening,
+    Stage, Status,
 };
 
 const NP: usize = 10;
@@ -58,14 +59,8 @@ fn swing() -> Swing {
 impl Cost<2, 1> for Swing {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
         quadratic_form(&self.q, &e) + u[0] * u[0] * self.rho
     }
@@ -74,20 +69,15 @@ impl Cost<2, 1> for Swing {
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
         quadratic_form(&self.q, &e) * 5.0
     }
+}
 
+impl LeastSquares<2, 1> for Swing {
     fn residual_count(&self) -> usize {
         3
     }
 
-    fn residuals<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        _w: &(),
-        out: &mut [D],
-    ) {
+    fn residuals<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &(), out: &mut [D]) {
+        let (x, u) = (s.x, s.u);
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
         let r = common::transpose_times(&self.l, &e);
         out[0] = r[0] * std::f64::consts::SQRT_2;
@@ -104,7 +94,7 @@ fn objective(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
     for k in 0..NP {
         let u = Vector1::new(plan[k.min(plan.len() - 1)]);
         x = m.predict(&x, &u);
-        j += c.stage(k + 1, (k + 1) as f64 * DT, &x, &u, &());
+        j += c.stage(&Stage::new(k + 1, (k + 1) as f64 * DT, &x, &u, &u), &());
     }
     j + c.terminal(NP as f64 * DT, &x, &())
 }
@@ -139,6 +129,7 @@ fn solve(
         ..Settings::with_horizons(NP, nc)
     };
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .build()
         .expect("build");
@@ -196,6 +187,7 @@ fn real_time_iterations_at_a_fixed_state_converge_to_the_sqp_solution() {
         ..Settings::with_horizons(NP, 1)
     };
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .build()
         .expect("build");
@@ -224,6 +216,7 @@ fn real_time_iterations_with_a_shifted_warm_start_settle_near_the_sqp_solution()
         ..Settings::with_horizons(NP, NP)
     };
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .build()
         .expect("build");
@@ -253,6 +246,7 @@ fn a_tight_kkt_tolerance_converges_instead_of_failing_the_line_search() {
         ..Settings::with_horizons(NP, 1)
     };
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .build()
         .expect("build");
@@ -277,6 +271,7 @@ fn the_objective_tolerance_stops_early_at_a_near_optimal_objective() {
             ..Settings::with_horizons(NP, 4)
         };
         let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+            .least_squares()
             .settings(settings)
             .build()
             .expect("build");
@@ -315,6 +310,7 @@ fn the_scheduler_is_called_once_per_step_with_the_step_context() {
         expected.set(expected.get() + 1);
     };
     let mut ctrl = Controller::builder(model(), swing(), scheduler)
+        .least_squares()
         .settings(Settings::with_horizons(NP, 4))
         .build()
         .expect("build");
@@ -341,14 +337,8 @@ impl Constraint<2, 1> for SpeedLimit {
         1
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 2>,
-        u: &SVector<D, 1>,
-        out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 1>, out: &mut [D]) {
+        let (x, u) = (s.x, s.u);
         out[0] = x[1] + u[0] * 1e-3 - 3.0;
     }
 }
@@ -360,6 +350,7 @@ fn the_qp_sparsity_pattern_never_changes() {
         ..Settings::with_horizons(NP, 5)
     };
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
+        .least_squares()
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", Vector1::new(8.0)).expect("bounds"))
         .state_bounds(

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use nmpc_core::nalgebra::{SMatrix, SVector};
-use nmpc_core::{Cost, Dynamics, Model, Number};
+use nmpc_core::{Cost, Dynamics, Model, Number, Stage};
 
 /// The cart-pole of `examples/dev_cart_pole.rs`: cart 1 kg, pole 0.3 kg on a
 /// 0.5 m massless rod, angle measured from hanging down. State
@@ -46,14 +46,8 @@ pub struct SwingUpCost;
 impl Cost<4, 1> for SwingUpCost {
     type Weights = ();
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 4>,
-        u: &SVector<D, 1>,
-        _w: &(),
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 4, 1>, _w: &()) -> D {
+        let (x, u) = (s.x, s.u);
         let upright = x[1].cos() + 1.0; // 0 when upright, 2 hanging down
         x[0] * x[0] * 1.0
             + upright * upright * 10.0
