@@ -23,7 +23,7 @@ use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
 use serde_json::json;
 
-#[path = "support/cart_pole.rs"]
+#[path = "../nmpc-core/tests/common/cart_pole.rs"]
 mod cart_pole;
 use cart_pole::{CART_POLE, SwingUpCost};
 

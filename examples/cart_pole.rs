@@ -7,7 +7,7 @@ use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop};
 use nmpc_core::{Bounds, Controller, Fixed, Settings};
 
-#[path = "support/cart_pole.rs"]
+#[path = "../nmpc-core/tests/common/cart_pole.rs"]
 mod cart_pole;
 use cart_pole::{CART_POLE, SwingUpCost};
 

@@ -10,7 +10,7 @@ use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop};
 use nmpc_core::{
     Bounds, Controller, Cost, Fixed, Model, Number, SchedulerContext, SchedulerError, Settings,
-    WeightScheduler,
+    Stage, WeightScheduler,
 };
 
 /// A point mass in the plane with linear drag: state (x, y, vx, vy), input
@@ -43,14 +43,8 @@ struct GoTo {
 impl Cost<4, 2> for GoTo {
     type Weights = Weights;
 
-    fn stage<D: Number>(
-        &self,
-        _j: usize,
-        _t: f64,
-        x: &SVector<D, 4>,
-        u: &SVector<D, 2>,
-        w: &Weights,
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 4, 2>, w: &Weights) -> D {
+        let (x, u) = (s.x, s.u);
         let ex = x[0] - self.target[0];
         let ey = x[1] - self.target[1];
         (ex * ex + ey * ey) * w.position

@@ -2,7 +2,7 @@
 //! and the voltage and joint-velocity bounds.
 
 use nalgebra::SVector;
-use nmpc_core::{Bounds, Constraint, Number};
+use nmpc_core::{Bounds, Constraint, Number, Stage};
 
 use crate::ArmParams;
 use crate::error::{Error, invalid};
@@ -59,14 +59,13 @@ impl Constraint<8, 4> for ClearanceConstraint {
         4 * self.obstacles.len()
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        _stage: usize,
-        t: f64,
-        x: &SVector<D, 8>,
-        _u: &SVector<D, 4>,
-        out: &mut [D],
-    ) {
+    /// The clearances depend on the joint angles only.
+    fn uses_previous_input(&self) -> bool {
+        false
+    }
+
+    fn evaluate<D: Number>(&self, s: &Stage<'_, D, 8, 4>, out: &mut [D]) {
+        let (t, x) = (s.t, s.x);
         let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
         pair_clearances(&self.params, &q, &self.obstacles, t, out);
         for v in out.iter_mut() {
@@ -116,7 +115,10 @@ mod tests {
         // q = 0: the arm lies along +x at z = 0; the obstacle sits on the column.
         let x = SVector::<f64, 8>::zeros();
         let mut out = [0.0; 4];
-        c.evaluate(1, 0.0, &x, &SVector::zeros(), &mut out);
+        c.evaluate(
+            &Stage::new(1, 0.0, &x, &SVector::zeros(), &SVector::zeros()),
+            &mut out,
+        );
         let want = [
             0.02 + 0.05,
             0.02 - (0.1 - 0.05),
@@ -148,12 +150,18 @@ mod tests {
             let x = SVector::<f64, 8>::from_fn(|i, _| if i < 4 { q[i] } else { 0.3 });
             let g = |x: &SVector<f64, 8>| {
                 let mut out = [0.0; 8];
-                c.evaluate(3, 7.0, x, &SVector::zeros(), &mut out);
+                c.evaluate(
+                    &Stage::new(3, 7.0, x, &SVector::zeros(), &SVector::zeros()),
+                    &mut out,
+                );
                 SVector::<f64, 8>::from(out)
             };
             let xd = nmpc_core::seed_vector(&x);
             let mut out = [num_dual::DualSVec64::<8>::from(0.0); 8];
-            c.evaluate(3, 7.0, &xd, &SVector::zeros(), &mut out);
+            c.evaluate(
+                &Stage::new(3, 7.0, &xd, &SVector::zeros(), &SVector::zeros()),
+                &mut out,
+            );
             let jac = nmpc_core::jacobian_rows(&SVector::<_, 8>::from(out));
             let fd = crate::test_util::central_jacobian(g, &x, 1e-6);
             approx::assert_relative_eq!(jac, fd, epsilon = 1e-7);

@@ -1,7 +1,7 @@
 //! The paper's normalised cost (robot-arm/docs/model.md#cost).
 
 use nalgebra::SVector;
-use nmpc_core::{Cost, Number};
+use nmpc_core::{Cost, MaxTerms, Number, Stage};
 
 use crate::ArmParams;
 use crate::error::{Error, invalid};
@@ -89,7 +89,7 @@ impl DistanceRanges {
 /// where the closest pair changes. Since the obstacle term is decreasing in
 /// the distance, `R phi(min_i d_i) = max_i R phi(d_i)`: by default
 /// ([`ObstacleTerm::Epigraph`]) the cost hands the solver one smooth term per
-/// link-obstacle pair as its max part ([`Cost::max_terms`]), which the SQP
+/// link-obstacle pair as its max part ([`nmpc_core::MaxTerms`]), which the SQP
 /// lifts into an epigraph variable, so the kink never enters a gradient. The
 /// objective is the same function either way.
 #[derive(Clone, Debug, PartialEq)]
@@ -217,14 +217,8 @@ impl ArmCost {
 impl Cost<8, 4> for ArmCost {
     type Weights = CostWeights;
 
-    fn stage<D: Number>(
-        &self,
-        _stage: usize,
-        t: f64,
-        x: &SVector<D, 8>,
-        _u: &SVector<D, 4>,
-        weights: &CostWeights,
-    ) -> D {
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 8, 4>, weights: &CostWeights) -> D {
+        let (t, x) = (s.t, s.x);
         let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
         let [p_lo, p_hi] = self.ranges.path;
         let dp = self.tracking_distance(t, &q);
@@ -238,6 +232,14 @@ impl Cost<8, 4> for ArmCost {
         cost
     }
 
+    /// The cost depends on the joint angles only: the solver takes no
+    /// derivatives in the previous input.
+    fn uses_previous_input(&self) -> bool {
+        false
+    }
+}
+
+impl MaxTerms<8, 4> for ArmCost {
     fn max_term_count(&self) -> usize {
         match self.obstacle_term {
             ObstacleTerm::Epigraph => 4 * self.obstacles.len(),
@@ -245,15 +247,8 @@ impl Cost<8, 4> for ArmCost {
         }
     }
 
-    fn max_terms<D: Number>(
-        &self,
-        _stage: usize,
-        t: f64,
-        x: &SVector<D, 8>,
-        _u: &SVector<D, 4>,
-        weights: &CostWeights,
-        out: &mut [D],
-    ) {
+    fn max_terms<D: Number>(&self, s: &Stage<'_, D, 8, 4>, weights: &CostWeights, out: &mut [D]) {
+        let (t, x) = (s.t, s.x);
         if weights.r == 0.0 {
             // R = 0: no obstacle term at all (robot-arm/docs/model.md#cost):
             // constant zero terms.
@@ -269,13 +264,11 @@ impl Cost<8, 4> for ArmCost {
 
     fn max_term<D: Number>(
         &self,
-        _stage: usize,
-        t: f64,
-        x: &SVector<D, 8>,
-        _u: &SVector<D, 4>,
+        s: &Stage<'_, D, 8, 4>,
         weights: &CostWeights,
         index: usize,
     ) -> Option<D> {
+        let (t, x) = (s.t, s.x);
         if weights.r == 0.0 {
             return Some(D::from(0.0));
         }
@@ -346,10 +339,10 @@ mod tests {
             let u = SVector::<Dual2SVec64<8>, 4>::zeros();
             let t = 3.0 * uniform(&mut seed);
             let mut all = vec![Dual2SVec64::<8>::from_re(0.0); cost.max_term_count()];
-            cost.max_terms(2, t, &x, &u, &w, &mut all);
+            cost.max_terms(&Stage::new(2, t, &x, &u, &u), &w, &mut all);
             for (k, want) in all.iter().enumerate() {
                 let one = cost
-                    .max_term(2, t, &x, &u, &w, k)
+                    .max_term(&Stage::new(2, t, &x, &u, &u), &w, k)
                     .expect("the arm computes one term");
                 assert_eq!(one.re, want.re);
                 assert_eq!(one.v1, want.v1);
@@ -378,21 +371,27 @@ mod tests {
         // per-pair terms is the paper's cost.
         let mut terms = [0.0; 8];
         assert_eq!(cost.max_term_count(), 8);
-        cost.max_terms(1, t, &state(q), &SVector::zeros(), &w, &mut terms);
-        let got = cost.stage(1, t, &state(q), &SVector::zeros(), &w)
-            + terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        cost.max_terms(
+            &Stage::new(1, t, &state(q), &SVector::zeros(), &SVector::zeros()),
+            &w,
+            &mut terms,
+        );
+        let got = cost.stage(
+            &Stage::new(1, t, &state(q), &SVector::zeros(), &SVector::zeros()),
+            &w,
+        ) + terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         assert_relative_eq!(got, want, epsilon = 1e-14);
         // The min formulation: the same value inside the stage cost.
         let min_form = cost.clone().with_obstacle_term(ObstacleTerm::Min);
         assert_eq!(min_form.max_term_count(), 0);
-        let got = min_form.stage(1, t, &state(q), &SVector::zeros(), &w);
+        let got = min_form.stage(
+            &Stage::new(1, t, &state(q), &SVector::zeros(), &SVector::zeros()),
+            &w,
+        );
         assert_relative_eq!(got, want, epsilon = 1e-14);
         // R = 0: the tracking term alone.
         let got0 = cost.stage(
-            1,
-            t,
-            &state(q),
-            &SVector::zeros(),
+            &Stage::new(1, t, &state(q), &SVector::zeros(), &SVector::zeros()),
             &CostWeights { q: 10.0, r: 0.0 },
         );
         assert_relative_eq!(
@@ -417,8 +416,15 @@ mod tests {
             .unwrap();
         let q = start_pose(&ArmParams::default(), &Vector3::new(0.6, -0.3, 0.2)).unwrap();
         let w = CostWeights { q: 10.0, r: 1.3 };
-        let (c, grad): (f64, SVector<f64, 8>) =
-            num_dual::gradient(|x| cost.stage(1, 0.0, &x, &SVector::zeros(), &w), &state(q));
+        let (c, grad): (f64, SVector<f64, 8>) = num_dual::gradient(
+            |x| {
+                cost.stage(
+                    &Stage::new(1, 0.0, &x, &SVector::zeros(), &SVector::zeros()),
+                    &w,
+                )
+            },
+            &state(q),
+        );
         assert!(c.abs() < 1e-12, "{c}");
         assert!(grad.iter().all(|g| g.is_finite()));
     }
@@ -433,8 +439,21 @@ mod tests {
             let w = CostWeights { q: 10.0, r: 0.8 };
             let x = state(q);
             let (_, grad, hess): (f64, SVector<f64, 8>, nalgebra::SMatrix<f64, 8, 8>) =
-                num_dual::hessian(|x| cost.stage(2, t, &x, &SVector::zeros(), &w), &x);
-            let f = |x: &SVector<f64, 8>| cost.stage(2, t, x, &SVector::zeros(), &w);
+                num_dual::hessian(
+                    |x| {
+                        cost.stage(
+                            &Stage::new(2, t, &x, &SVector::zeros(), &SVector::zeros()),
+                            &w,
+                        )
+                    },
+                    &x,
+                );
+            let f = |x: &SVector<f64, 8>| {
+                cost.stage(
+                    &Stage::new(2, t, x, &SVector::zeros(), &SVector::zeros()),
+                    &w,
+                )
+            };
             let h = 1e-5;
             for k in 0..8 {
                 let mut xp = x;
@@ -446,7 +465,10 @@ mod tests {
                 // Hessian column by central differences of the dual gradient.
                 let g = |x: &SVector<f64, 8>| {
                     let xd = nmpc_core::seed_vector(x);
-                    let v = cost.stage(2, t, &xd, &SVector::zeros(), &w);
+                    let v = cost.stage(
+                        &Stage::new(2, t, &xd, &SVector::zeros(), &SVector::zeros()),
+                        &w,
+                    );
                     nmpc_core::jacobian_rows(&SVector::<_, 1>::new(v)).transpose()
                 };
                 let col = (g(&xp) - g(&xm)) / (2.0 * h);

@@ -4,7 +4,8 @@
 use nalgebra::{SVector, Vector3};
 use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_with};
 use nmpc_core::{
-    Constraint, Controller, Number, SchedulerContext, SchedulerError, Status, WeightScheduler,
+    Constraint, Controller, Number, SchedulerContext, SchedulerError, Stage, Status,
+    WeightScheduler, WithMaxTerms,
 };
 
 use crate::scenario::SchedulerKind;
@@ -77,23 +78,27 @@ impl Constraint<8, 4> for OptionalClearance {
         self.0.as_ref().map_or(0, |c| c.count())
     }
 
-    fn evaluate<D: Number>(
-        &self,
-        stage: usize,
-        t: f64,
-        x: &SVector<D, 8>,
-        u: &SVector<D, 4>,
-        out: &mut [D],
-    ) {
+    fn evaluate<D: Number>(&self, s: &Stage<'_, D, 8, 4>, out: &mut [D]) {
         if let Some(c) = &self.0 {
-            c.evaluate(stage, t, x, u, out);
+            c.evaluate(s, out);
         }
+    }
+
+    fn uses_previous_input(&self) -> bool {
+        self.0.as_ref().is_some_and(|c| c.uses_previous_input())
     }
 }
 
 /// The controller of a scenario, as [`build_controller`] makes it.
-pub type ArmController =
-    Controller<8, 4, crate::ArmModel, crate::ArmCost, ArmScheduler, OptionalClearance>;
+pub type ArmController = Controller<
+    8,
+    4,
+    crate::ArmModel,
+    crate::ArmCost,
+    ArmScheduler,
+    OptionalClearance,
+    WithMaxTerms,
+>;
 
 /// The scenario's controller with the given scheduler.
 ///
@@ -110,6 +115,7 @@ pub fn build_controller(scenario: &Scenario, kind: &SchedulerKind) -> Result<Arm
     .input_bounds(scenario.input_bounds()?)
     .state_bounds(scenario.state_bounds()?)
     .constraints(OptionalClearance(scenario.clearance_constraint()?))
+    .max_terms()
     .build()?;
     Ok(controller)
 }

@@ -786,7 +786,8 @@ impl Scenario {
         .settings(settings.clone())
         .input_bounds(self.input_bounds()?)
         .state_bounds(self.state_bounds()?)
-        .constraints(crate::run::OptionalClearance(self.clearance_constraint()?));
+        .constraints(crate::run::OptionalClearance(self.clearance_constraint()?))
+        .max_terms();
         let size = builder.problem_size();
         let steps = self.steps();
         let np = settings.prediction_horizon as f64;

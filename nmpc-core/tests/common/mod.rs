@@ -4,63 +4,10 @@
 #![allow(dead_code)]
 
 use nmpc_core::nalgebra::{SMatrix, SVector};
-use nmpc_core::{Cost, Dynamics, Model, Number, Stage};
+use nmpc_core::{Model, Number};
 
-/// The cart-pole of `examples/dev_cart_pole.rs`: cart 1 kg, pole 0.3 kg on a
-/// 0.5 m massless rod, angle measured from hanging down. State
-/// `(cart position, angle, cart velocity, angular velocity)`, input the force.
-#[derive(Clone, Copy, Debug)]
-pub struct CartPole {
-    pub cart_mass: f64,
-    pub pole_mass: f64,
-    pub length: f64,
-    pub gravity: f64,
-}
-
-impl CartPole {
-    pub const EXAMPLE: CartPole = CartPole {
-        cart_mass: 1.0,
-        pole_mass: 0.3,
-        length: 0.5,
-        gravity: 9.81,
-    };
-}
-
-impl Dynamics<4, 1> for CartPole {
-    fn derivative<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 1>) -> SVector<D, 4> {
-        let (mc, mp, l, g) = (self.cart_mass, self.pole_mass, self.length, self.gravity);
-        let (s, c) = x[1].sin_cos();
-        let w = x[3];
-        let den = s * s * mp + mc;
-        let xdd = (u[0] + s * mp * (w * w * l + c * g)) / den;
-        let thdd = (-(u[0] * c) - c * s * w * w * (mp * l) - s * ((mc + mp) * g)) / (den * l);
-        SVector::from([x[2], w, xdd, thdd])
-    }
-}
-
-/// The swing-up cost of `examples/dev_cart_pole.rs`: upright (angle pi) at
-/// the origin, small force.
-#[derive(Clone, Copy, Debug)]
-pub struct SwingUpCost;
-
-impl Cost<4, 1> for SwingUpCost {
-    type Weights = ();
-
-    fn stage<D: Number>(&self, s: &Stage<'_, D, 4, 1>, _w: &()) -> D {
-        let (x, u) = (s.x, s.u);
-        let upright = x[1].cos() + 1.0; // 0 when upright, 2 hanging down
-        x[0] * x[0] * 1.0
-            + upright * upright * 10.0
-            + x[2] * x[2] * 0.1
-            + x[3] * x[3] * 0.1
-            + u[0] * u[0] * 1e-3
-    }
-
-    fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 4>, _w: &()) -> D {
-        let upright = x[1].cos() + 1.0;
-        (x[0] * x[0] + upright * upright * 10.0 + x[2] * x[2] + x[3] * x[3]) * 10.0
-    }
-}
+mod cart_pole;
+pub use cart_pole::{CartPole, SwingUpCost};
 
 /// A linear discrete-time predictor `x+ = A x + B u`, written by hand.
 #[derive(Clone, Copy, Debug)]
