@@ -183,12 +183,29 @@ fn move_penalty_plan_equals_the_least_squares_solution() {
                     );
                 }
                 // Quadratic: with exact second derivatives (including the
-                // blocks that couple neighbouring inputs) one step solves it,
-                // the next confirms. Multiple shooting's Gauss-Newton is its
-                // exact Hessian too (the settings' choice does not apply).
+                // blocks that couple neighbouring inputs) single shooting's
+                // first step solves it and the next confirms. Multiple
+                // shooting takes a few more on any LQ problem (its merit
+                // closes the defects): it must need no more than on the
+                // same problem without the move penalty, as a wrong or
+                // missing coupling block would make it converge linearly.
+                let bound = if formulation == Formulation::SingleShooting {
+                    2
+                } else {
+                    {
+                        let plain = MovePenalty { s: 0.0, ..WEIGHTS };
+                        let mut ctrl = Controller::builder(DoubleIntegrator, plain, Fixed(()))
+                            .least_squares()
+                            .settings(settings(np, nc, formulation, hessian))
+                            .initial_input(Vector1::new(u_last))
+                            .build()
+                            .expect("build");
+                        ctrl.step(0.0, &x0).expect("step").report.sqp_iterations
+                    }
+                };
                 assert!(
-                    step.report.sqp_iterations <= 2,
-                    "{case}: {} iterations",
+                    step.report.sqp_iterations <= bound,
+                    "{case}: {} iterations, at most {bound} expected",
                     step.report.sqp_iterations
                 );
             }
