@@ -1842,10 +1842,15 @@ mod tests {
         fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 2>, w: &f64) -> D {
             let (j, t, x, u) = (s.index, s.t, s.x, s.u);
             let e = x[0] - (t * 0.5).sin();
+            let du = s.du();
             e * e * e * e * *w
                 + x[1] * x[1] * (0.1 * j as f64)
                 + u[0] * u[1] * 0.05
                 + (u[0] * x[0]).sin() * 0.2
+                // Input moves, coupled to the state and the input.
+                + (du[0] * x[1]).sin() * 0.3
+                + du[1] * du[1] * u[0] * 0.7
+                + s.u_prev[0] * s.u_prev[1] * 0.4
         }
         fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 2>, _w: &f64) -> D {
             x[0].cos() * x[1] * 3.0
@@ -1861,7 +1866,7 @@ mod tests {
         fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 2>, out: &mut [D]) {
             let (t, x, u) = (s.t, s.x, s.u);
             out[0] = x[0] * x[0] + x[1] * x[1] - 4.0 + t;
-            out[1] = u[0] * x[1] - 1.0;
+            out[1] = u[0] * x[1] - 1.0 + (s.u_prev[1] * x[0]).sin() * 0.5;
         }
     }
 
@@ -2070,6 +2075,7 @@ mod tests {
                 *v = 0.3 - 0.17 * k as f64;
             }
             let x0 = SVector::from([0.4, -0.3]);
+            let last_input = SVector::from([0.15, -0.25]);
             assert!(ss.rollout(&model, &x0, false));
             let problem = Problem {
                 model: &model,
@@ -2081,7 +2087,7 @@ mod tests {
                 state_bounds: &xb,
                 t0: 0.7,
                 dt: 0.2,
-                last_input: &SVector::zeros(),
+                last_input: &last_input,
             };
             assert!(ss.linearize(&problem));
             let general = (
@@ -2113,6 +2119,117 @@ mod tests {
             close(&general.2, &direct.2, "sensitivities");
             close(&general.3, &direct.3, "constraint jacobian");
             close(&general.4, &direct.4, "constraint values");
+
+            // Against central differences: the gradient and the constraint
+            // rows of the objective and constraints as functions of the
+            // free inputs (the previous inputs follow them, the first
+            // stage's is the constant last input). The condensed Hessian
+            // leaves out the dynamics' curvature: it is checked on a linear
+            // model below.
+            let nuf = ss.nuf;
+            let h = 1e-6;
+            let base = ss.u.clone();
+            let mut at = |ss: &mut SingleShooting<2, 2>, c: usize, d: f64| {
+                ss.u.copy_from_slice(&base);
+                ss.u[c] += d;
+                assert!(ss.rollout(&model, &x0, false));
+                let objective = ss.merit(&problem).objective;
+                assert!(ss.linearize(&problem));
+                (objective, ss.grad.clone(), ss.g_val.clone())
+            };
+            for c in 0..nuf {
+                let (fp, _, vp) = at(&mut ss, c, h);
+                let (fm, _, vm) = at(&mut ss, c, -h);
+                let fd = (fp - fm) / (2.0 * h);
+                let g = general.0[c];
+                assert!(
+                    (fd - g).abs() <= 1e-6 * (1.0 + g.abs()),
+                    "gradient {c}: {g} vs {fd} (np {np}, nc {nc})"
+                );
+                for row in 0..vp.len() {
+                    let fd = (vp[row] - vm[row]) / (2.0 * h);
+                    let jv = general.3[row * nuf + c];
+                    assert!(
+                        (fd - jv).abs() <= 1e-6 * (1.0 + jv.abs()),
+                        "constraint row {row}, input {c}: {jv} vs {fd} (np {np}, nc {nc})"
+                    );
+                }
+            }
+        }
+    }
+
+    /// `x+ = A x + B u` with two inputs.
+    #[derive(Clone, Copy)]
+    struct LinearPair;
+
+    impl Model<2, 2> for LinearPair {
+        fn sample_time(&self) -> f64 {
+            0.2
+        }
+        fn predict<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 2>) -> SVector<D, 2> {
+            SVector::from([
+                x[0] + x[1] * 0.2 + u[0] * 0.02 - u[1] * 0.01,
+                x[1] * 0.9 - x[0] * 0.1 + u[0] * 0.2 + u[1] * 0.05,
+            ])
+        }
+    }
+
+    /// On a linear model the condensed Hessian is the objective's: both
+    /// paths' Hessians, with the blocks of the previous inputs (held ones
+    /// too), equal central differences of the gradient.
+    #[test]
+    fn previous_input_hessian_matches_finite_differences() {
+        for (np, nc) in [(4, 1), (5, 2), (4, 4)] {
+            let settings = Settings::with_horizons(np, nc);
+            let ub = Bounds::<2>::unbounded();
+            let xb = Bounds::<2>::unbounded();
+            let mut ss =
+                SingleShooting::<2, 2>::new(&settings, &ub, &xb, 0, 0, 0, SVector::zeros());
+            let x0 = SVector::from([0.4, -0.3]);
+            let last_input = SVector::from([0.15, -0.25]);
+            let problem = Problem {
+                model: &LinearPair,
+                cost: &Parted::<_, Plain>::new(&Quartic),
+                constraints: &NoConstraints,
+                w: &1.5,
+                settings: &settings,
+                input_bounds: &ub,
+                state_bounds: &xb,
+                t0: 0.7,
+                dt: 0.2,
+                last_input: &last_input,
+            };
+            let nuf = ss.nuf;
+            let base: Vec<f64> = (0..nuf).map(|k| 0.3 - 0.17 * k as f64).collect();
+            let h = 1e-5;
+            for direct in [false, true] {
+                let mut at = |ss: &mut SingleShooting<2, 2>, c: Option<usize>, d: f64| {
+                    ss.u.copy_from_slice(&base);
+                    if let Some(c) = c {
+                        ss.u[c] += d;
+                    }
+                    assert!(ss.rollout(&LinearPair, &x0, false));
+                    if direct {
+                        assert!(ss.linearize_direct::<8, _, _, _>(&problem));
+                    } else {
+                        assert!(ss.linearize(&problem));
+                    }
+                    (ss.grad.clone(), ss.hess.clone())
+                };
+                let (_, hess) = at(&mut ss, None, 0.0);
+                for c in 0..nuf {
+                    let (gp, _) = at(&mut ss, Some(c), h);
+                    let (gm, _) = at(&mut ss, Some(c), -h);
+                    for r in 0..nuf {
+                        let fd = (gp[r] - gm[r]) / (2.0 * h);
+                        let hv = hess[c * nuf + r];
+                        assert!(
+                            (fd - hv).abs() <= 1e-6 * (1.0 + hv.abs()),
+                            "direct {direct}, hessian ({r}, {c}): {hv} vs {fd} (np {np}, nc {nc})"
+                        );
+                    }
+                }
+            }
         }
     }
 }
