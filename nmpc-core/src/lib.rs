@@ -56,16 +56,30 @@
 //!   usually derived (`#[derive(Model)]`, feature `derive`, on by default), or
 //!   [`Discretized`] from continuous [`Dynamics`] and an [`Integrator`].
 //! - [`Cost`]: stage and terminal costs with weights that a
-//!   [`WeightScheduler`] chooses once per step ([`Fixed`] for constants); a
-//!   least-squares form for Gauss-Newton and a max part for non-smooth terms.
-//! - [`Constraint`]: nonlinear stage constraints, hard or soft; simple
-//!   [`Bounds`] on inputs and states.
+//!   [`WeightScheduler`] chooses once per step ([`Fixed`] for constants).
+//!   Each stage sees a [`Stage`]: its index and time, the predicted state,
+//!   its input and the input before (so input-move penalties are ordinary
+//!   terms). Capabilities of their own: a least-squares form for
+//!   Gauss-Newton ([`LeastSquares`], enabled by
+//!   [`ControllerBuilder::gauss_newton`]) and a max part for non-smooth
+//!   terms ([`MaxTerms`], enabled by [`ControllerBuilder::max_terms`]).
+//! - [`Constraint`]: nonlinear stage constraints on the same [`Stage`], hard
+//!   or soft; simple [`Bounds`] on inputs and states, and bounds on the
+//!   input moves ([`ControllerBuilder::input_rate_bounds`]).
 //! - [`Controller`]: built by [`Controller::builder`], stepped by
 //!   [`Controller::step`]; [`Settings`] choose horizons, Hessian, iteration
 //!   mode and limits; every step returns a [`Report`] whose [`Status`] says
 //!   how the solve ended. A failed solve is not an error: the input is then
 //!   the shifted last plan, clamped to the bounds.
 //! - [`simulate`]: plants, closed loops and their statistics.
+//!
+//! # Constants in generic code
+//!
+//! Models, costs and constraints are generic over [`Number`]. Arithmetic
+//! with an `f64` needs the `D` on the left: `x * 2.0` and `x + 1.0`
+//! compile, `C0 - x` and `E / t` do not (Rust's orphan rules forbid
+//! `impl Sub<D> for f64`). Write `D::from(C0) - x` and `t.recip() * E`; the
+//! table in [`Number`]'s docs lists the usual cases.
 //!
 //! The solver is condensed single shooting (the decision variables are the
 //! `Nc * nu` free inputs), globalised by a line search on an L1 merit

@@ -13,6 +13,27 @@ use crate::fwd::{self, Fwd64};
 /// writing it by hand takes two methods, [`Model::sample_time`] and
 /// [`Model::predict`], and the Jacobians then come from dual numbers through
 /// the provided [`Model::linearize`].
+///
+/// ```
+/// use nmpc_core::nalgebra::{Matrix2x1, SVector};
+/// use nmpc_core::{Model, Number};
+///
+/// /// A cart on a frictionless rail, exact discretisation over 0.1 s.
+/// struct Cart;
+///
+/// impl Model<2, 1> for Cart {
+///     fn sample_time(&self) -> f64 {
+///         0.1
+///     }
+///     fn predict<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+///         SVector::from([x[0] + x[1] * 0.1 + u[0] * 0.005, x[1] + u[0] * 0.1])
+///     }
+/// }
+///
+/// let lin = Cart.linearize(&SVector::from([0.0, 1.0]), &SVector::from([2.0]));
+/// assert!((lin.next[0] - 0.11).abs() < 1e-15);
+/// assert_eq!(lin.b, Matrix2x1::new(0.005, 0.1));
+/// ```
 pub trait Model<const NX: usize, const NU: usize> {
     /// The sampling time `T` in seconds: the period over which [`Model::predict`]
     /// holds the input constant (zero-order hold).
@@ -54,6 +75,28 @@ pub struct Linearization<const NX: usize, const NU: usize> {
 ///
 /// Used by [`crate::Discretized`] to build a [`Model`] with an integrator and by
 /// [`crate::simulate::IntegratedPlant`] to simulate the real system with finer steps.
+///
+/// ```
+/// use nmpc_core::nalgebra::SVector;
+/// use nmpc_core::{Discretized, Dynamics, Integrator, Model, Number};
+///
+/// /// Exponential decay driven by the input: `x' = -x / tau + u`.
+/// struct Decay {
+///     tau: f64,
+/// }
+///
+/// impl Dynamics<1, 1> for Decay {
+///     fn derivative<D: Number>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>) -> SVector<D, 1> {
+///         // `-x / tau` with the constant on the right (see `Number`).
+///         SVector::from([-x[0] * (1.0 / self.tau) + u[0]])
+///     }
+/// }
+///
+/// let model = Discretized::new(Decay { tau: 2.0 }, Integrator::Rk4 { substeps: 4 }, 0.5)?;
+/// let next = model.predict(&SVector::from([1.0]), &SVector::from([0.0]));
+/// assert!((next[0] - (-0.25f64).exp()).abs() < 1e-7);
+/// # Ok::<(), nmpc_core::Error>(())
+/// ```
 pub trait Dynamics<const NX: usize, const NU: usize> {
     /// The time derivative of the state.
     fn derivative<D: Number>(&self, x: &SVector<D, NX>, u: &SVector<D, NU>) -> SVector<D, NX>;

@@ -25,6 +25,38 @@ pub type SchedulerError = Box<dyn std::error::Error + Send + Sync + 'static>;
 ///
 /// Called exactly once per [`crate::Controller::step`], before the
 /// optimisation; the weights it returns hold for the whole prediction.
+/// [`Fixed`] gives constant weights, and any closure of the context is a
+/// scheduler; a type of its own suits a scheduler with state or failures.
+///
+/// ```
+/// use nmpc_core::nalgebra::SVector;
+/// use nmpc_core::{SchedulerContext, SchedulerError, WeightScheduler};
+///
+/// /// A larger weight while far from the origin; refuses a huge state.
+/// struct Distance;
+///
+/// impl WeightScheduler<2, 1> for Distance {
+///     type Weights = f64;
+///     fn weights(&mut self, c: &SchedulerContext<'_, 2, 1>) -> Result<f64, SchedulerError> {
+///         let d = c.state.norm();
+///         if d > 1e3 {
+///             return Err(format!("state norm {d} out of the scheduler's range").into());
+///         }
+///         Ok(if d > 1.0 { 10.0 } else { 1.0 })
+///     }
+/// }
+///
+/// let x = SVector::from([3.0, 4.0]);
+/// let context = SchedulerContext {
+///     step: 0,
+///     time: 0.0,
+///     state: &x,
+///     last_input: None,
+///     last_prediction: &[],
+/// };
+/// assert_eq!(Distance.weights(&context)?, 10.0);
+/// # Ok::<(), nmpc_core::SchedulerError>(())
+/// ```
 pub trait WeightScheduler<const NX: usize, const NU: usize> {
     /// The weights, the same type as the cost's [`crate::Cost::Weights`].
     type Weights: Clone + core::fmt::Debug;

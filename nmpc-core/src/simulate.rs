@@ -10,6 +10,26 @@ use crate::{
 };
 
 /// The real system the controller acts on: it may differ from the model.
+///
+/// [`IntegratedPlant`] simulates continuous dynamics; a plant of its own
+/// can add disturbances, delays or measurement noise.
+///
+/// ```
+/// use nmpc_core::nalgebra::SVector;
+/// use nmpc_core::simulate::Plant;
+///
+/// /// An integrator pushed by a constant disturbance.
+/// struct Pushed(f64);
+///
+/// impl Plant<1, 1> for Pushed {
+///     fn advance(&mut self, _t: f64, x: &SVector<f64, 1>, u: &SVector<f64, 1>, duration: f64) -> SVector<f64, 1> {
+///         x + (u.add_scalar(self.0)) * duration
+///     }
+/// }
+///
+/// let x = Pushed(0.5).advance(0.0, &SVector::from([1.0]), &SVector::from([-0.5]), 0.1);
+/// assert_eq!(x[0], 1.0);
+/// ```
 pub trait Plant<const NX: usize, const NU: usize> {
     /// The state after `duration` seconds from `x` at time `t` under the
     /// input `u`, held constant.
