@@ -100,7 +100,7 @@ fn arm_paper(
     let mut scenario = obstacles_near()?;
     scenario.controller.solver.mode = mode;
     if capped {
-        scenario.controller.solver.hessian = HessianApproximation::Exact;
+        scenario.controller.solver.hessian = Some(HessianApproximation::Exact);
         scenario.controller.solver.max_iterations = 2;
     }
     let trace = run_scenario(&scenario, &SchedulerKind::Fixed, |_, _| {})?;
@@ -182,10 +182,11 @@ fn arm_long(
 
 /// The cart-pole swing-up (as `examples/cart_pole.rs`), `steps` steps.
 fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Error>> {
-    let settings = Settings {
-        max_iterations: 30,
-        ..Settings::with_horizons(horizon, horizon)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(horizon)
+        .control_horizon(horizon)
+        .max_iterations(30)
+        .build()?;
     let mut controller = Controller::builder(CART_POLE, SwingUpCost, Fixed(()))
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", SVector::from([20.0]))?)

@@ -13,10 +13,11 @@ use cart_pole::{CART_POLE, SwingUpCost};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plant = CART_POLE;
-    let settings = Settings {
-        max_iterations: 30,
-        ..Settings::with_horizons(30, 30)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(30)
+        .control_horizon(30)
+        .max_iterations(30)
+        .build()?;
     let mut controller = Controller::builder(plant, SwingUpCost, Fixed(()))
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", SVector::from([20.0]))?)

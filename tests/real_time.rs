@@ -67,7 +67,7 @@ fn real_time_iteration_touches_no_obstacle_on_the_shipped_scenarios() {
 fn two_exact_hessian_iterations_a_step_track_as_well_as_full_sqp() {
     let full = run(|_| {});
     let capped = run(|s| {
-        s.controller.solver.hessian = HessianApproximation::Exact;
+        s.controller.solver.hessian = Some(HessianApproximation::Exact);
         s.controller.solver.max_iterations = 2;
     });
     assert!(

@@ -29,10 +29,12 @@ type CartPoleController = Controller<4, 1, Discretized<CartPole>, SwingUpCost, F
 fn controller() -> CartPoleController {
     let model =
         Discretized::new(CartPole::EXAMPLE, Integrator::Rk4 { substeps: 2 }, DT).expect("model");
-    let settings = Settings {
-        max_iterations: 15,
-        ..Settings::with_horizons(20, 20)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(20)
+        .control_horizon(20)
+        .max_iterations(15)
+        .build()
+        .expect("valid settings");
     Controller::builder(model, SwingUpCost, Fixed(()))
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", Vector1::new(20.0)).expect("bounds"))

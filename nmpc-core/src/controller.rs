@@ -8,10 +8,10 @@ use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
-use crate::sqp::Problem;
+use crate::sqp::{Pricing, Problem};
 use crate::{
     Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
-    ProblemSize, Settings, WeightScheduler,
+    ProblemSize, Settings, Softening, WeightScheduler,
 };
 
 /// The formulation chosen in the settings.
@@ -80,13 +80,15 @@ where
         self
     }
 
-    /// Bounds on every input of the horizon (hard: the QP never leaves them).
+    /// Bounds on every input of the horizon (hard: the QP never leaves them;
+    /// [`ControllerBuilder::build`] refuses bounds with a soft side).
     pub fn input_bounds(mut self, bounds: Bounds<NU>) -> Self {
         self.input_bounds = bounds;
         self
     }
 
-    /// Bounds on every predicted state `x_1..x_Np`, softened as
+    /// Bounds on every predicted state `x_1..x_Np`, each side softened as it
+    /// says ([`Bounds::soft`], [`Bounds::hard`]) or else as
     /// [`Settings::state_bound_softening`] says.
     pub fn state_bounds(mut self, bounds: Bounds<NX>) -> Self {
         self.state_bounds = bounds;
@@ -141,7 +143,9 @@ where
     /// # Errors
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
     /// non-positive sampling time of the model, or Gauss-Newton with a cost
-    /// that has no residuals), [`Error::WorkspaceTooLarge`] when the
+    /// that has no residuals, input bounds with a soft side, or a constraint
+    /// row whose own penalty is not positive and finite),
+    /// [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
     /// initial input.
@@ -180,24 +184,52 @@ where
                 value: self.initial_input[i],
             });
         }
+        if let Some((i, upper)) = self.input_bounds.first_soft_side() {
+            return Err(Error::InvalidSetting {
+                name: "input_bounds",
+                value: format!(
+                    "component {i}, {} side soft",
+                    if upper { "upper" } else { "lower" }
+                ),
+                reason: "input bounds are always hard (the plan clamps inputs into them): \
+                         soften state bounds or constraint rows instead",
+            });
+        }
+        for row in 0..self.constraints.count() {
+            if let Some(Softening::Soft { penalty }) = self.constraints.softening(row)
+                && !(penalty.is_finite() && penalty > 0.0)
+            {
+                return Err(Error::InvalidSetting {
+                    name: "constraint softening",
+                    value: format!("row {row}: penalty {penalty}"),
+                    reason: "the penalty must be positive and finite",
+                });
+            }
+        }
+        let g_price =
+            Pricing::of_constraints(&self.constraints, self.settings.constraint_softening);
+        let x_price =
+            Pricing::of_state_bounds(&self.state_bounds, self.settings.state_bound_softening);
         let u0 = self.input_bounds.clamp(&self.initial_input);
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                self.constraints.count(),
                 self.cost.residual_count(),
                 self.cost.max_term_count(),
                 u0,
+                g_price,
+                x_price,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                self.constraints.count(),
                 self.cost.max_term_count(),
                 u0,
+                g_price,
+                x_price,
             ))),
         };
         Ok(Controller {

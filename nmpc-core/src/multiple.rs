@@ -16,8 +16,8 @@ use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
-use crate::sqp::{self, Penalties, Problem};
-use crate::{Bounds, Constraint, Cost, Model, Settings, Softening};
+use crate::sqp::{self, Pricing, Problem};
+use crate::{Bounds, Constraint, Cost, Model, Settings};
 
 /// The QP's variable layout.
 #[derive(Clone, Copy, Debug)]
@@ -43,6 +43,10 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     lay: Layout,
     input_rows: Vec<(usize, bool)>,
     state_rows: Vec<(usize, bool)>,
+    /// The prices of the constraint rows and of the state rows; each soft
+    /// class has a slack per stage, at `slack0 + (j - 1) * classes + class`.
+    g_price: Pricing,
+    x_price: Pricing,
     rows_eq: usize,
     row_in: usize,
     row_g: usize,
@@ -89,8 +93,11 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
 struct Merit {
     objective: f64,
     defect: f64,
+    /// The hard rows' violations (summed over stages of each stage's largest).
     g_violation: f64,
     x_violation: f64,
+    /// The soft rows' price.
+    soft: f64,
     max_violation: f64,
 }
 
@@ -99,30 +106,27 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         settings: &Settings,
         input_bounds: &Bounds<NU>,
         state_bounds: &Bounds<NX>,
-        ng: usize,
         nh: usize,
         initial_input: SVector<f64, NU>,
+        g_price: Pricing,
+        x_price: Pricing,
     ) -> Self {
+        let ng = g_price.rows();
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
         let input_rows = input_rows(input_bounds, nc);
         let state_rows = state_bounds.finite_sides();
+        debug_assert_eq!(x_price.rows(), state_rows.len());
         let mut nvar = nuf + np * NX;
-        let g_slack = match settings.constraint_softening {
-            Softening::Soft { .. } if ng > 0 => {
-                nvar += np;
-                Some(nvar - np)
-            }
-            _ => None,
+        let mut slacks = |classes: usize| {
+            (classes > 0).then(|| {
+                nvar += np * classes;
+                nvar - np * classes
+            })
         };
-        let x_slack = match settings.state_bound_softening {
-            Softening::Soft { .. } if !state_rows.is_empty() => {
-                nvar += np;
-                Some(nvar - np)
-            }
-            _ => None,
-        };
+        let g_slack = slacks(g_price.classes());
+        let x_slack = slacks(x_price.classes());
         let n_slack = nvar - nuf - np * NX;
         let tau = if nh > 0 {
             nvar += np;
@@ -156,6 +160,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             lay,
             input_rows,
             state_rows,
+            g_price,
+            x_price,
             rows_eq,
             row_in,
             row_g,
@@ -197,7 +203,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
-        me.assemble_a(1.0, 1.0);
+        me.assemble_a();
         me.p_asm.finish_recording();
         me.a_asm.finish_recording();
         me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
@@ -280,7 +286,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// The constraint matrix: dynamics, input box, nonlinear rows, state
     /// bounds, max-term rows, slack signs.
-    fn assemble_a(&mut self, g_pen: f64, x_pen: f64) {
+    fn assemble_a(&mut self) {
         let lay = self.lay;
         self.a_asm.begin();
         // Column-major order is not needed: the solver sorts once.
@@ -324,8 +330,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 for i in 0..NU {
                     self.a_asm.put(row, uc + i, self.g_ju[src][i]);
                 }
-                if let Some(s0) = lay.g_slack {
-                    self.a_asm.put(row, s0 + j - 1, -1.0 / g_pen);
+                if let (Some(s0), Some(c)) = (lay.g_slack, self.g_price.class(r)) {
+                    let col = s0 + (j - 1) * self.g_price.classes() + c;
+                    self.a_asm.put(row, col, -1.0 / self.g_price.penalty(c));
                 }
             }
         }
@@ -336,8 +343,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 let (i, upper) = self.state_rows[k];
                 let row = self.row_x + (j - 1) * nsr + k;
                 self.a_asm.put(row, xc + i, if upper { 1.0 } else { -1.0 });
-                if let Some(s0) = lay.x_slack {
-                    self.a_asm.put(row, s0 + j - 1, -1.0 / x_pen);
+                if let (Some(s0), Some(c)) = (lay.x_slack, self.x_price.class(k)) {
+                    let col = s0 + (j - 1) * self.x_price.classes() + c;
+                    self.a_asm.put(row, col, -1.0 / self.x_price.penalty(c));
                 }
             }
         }
@@ -395,6 +403,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             defect: 0.0,
             g_violation: 0.0,
             x_violation: 0.0,
+            soft: 0.0,
             max_violation: 0.0,
         };
         for j in 1..=self.lay.np {
@@ -424,20 +433,27 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             if self.lay.ng > 0 {
                 constraints.evaluate(j, t, &xj, &ui, &mut self.gf);
-                let v = self.gf.iter().fold(0.0f64, |a, &g| a.max(g));
-                m.g_violation += v;
-                m.max_violation = m.max_violation.max(v);
+                let gf = &self.gf;
+                let (hard, soft) = self.g_price.stage_violation(|r| gf[r]);
+                m.g_violation += hard;
+                m.soft += soft;
+                m.max_violation = gf.iter().fold(m.max_violation, |a, &g| a.max(g));
             }
-            let mut v: f64 = 0.0;
-            for &(i, upper) in &self.state_rows {
-                v = v.max(if upper {
+            let side = |&(i, upper): &(usize, bool)| {
+                if upper {
                     xj[i] - state_bounds.upper()[i]
                 } else {
                     state_bounds.lower()[i] - xj[i]
-                });
-            }
-            m.x_violation += v;
-            m.max_violation = m.max_violation.max(v);
+                }
+            };
+            let (hard, soft) = self.x_price.stage_violation(|k| side(&self.state_rows[k]));
+            m.x_violation += hard;
+            m.soft += soft;
+            m.max_violation = self
+                .state_rows
+                .iter()
+                .map(side)
+                .fold(m.max_violation, f64::max);
         }
         m
     }
@@ -593,10 +609,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             q[xc..xc + NX].copy_from_slice(self.grad_x[j].as_slice());
         }
         if let Some(s0) = lay.g_slack {
-            q[s0..s0 + lay.np].fill(1.0);
+            q[s0..s0 + lay.np * self.g_price.classes()].fill(1.0);
         }
         if let Some(s0) = lay.x_slack {
-            q[s0..s0 + lay.np].fill(1.0);
+            q[s0..s0 + lay.np * self.x_price.classes()].fill(1.0);
         }
         if let Some(t0) = lay.tau {
             q[t0..t0 + lay.np].fill(1.0);
@@ -639,7 +655,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// `A' z` over the inputs and states plus the cost gradient: the
     /// Lagrangian's gradient, whose infinity norm is the stationarity part of
     /// the KKT residual.
-    fn kkt_residual(&mut self, g_hard: bool, x_hard: bool, merit: &Merit) -> f64 {
+    fn kkt_residual(&mut self, merit: &Merit) -> f64 {
         let lay = self.lay;
         let ncols = lay.nuf + lay.np * NX;
         let z = &self.solver.z;
@@ -662,8 +678,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         res = res.max(merit.defect);
         let b = &self.solver.b;
         for row in self.row_in..self.row_h {
-            let hard =
-                row < self.row_g || (row < self.row_x && g_hard) || (row >= self.row_x && x_hard);
+            let hard = row < self.row_g
+                || (row < self.row_x && self.g_price.is_hard((row - self.row_g) % self.lay.ng))
+                || (row >= self.row_x
+                    && self
+                        .x_price
+                        .is_hard((row - self.row_x) % self.state_rows.len()));
             let slack = if hard { b[row] } else { b[row].max(0.0) };
             res = res.max(z[row] * slack.max(0.0));
             if hard {
@@ -716,14 +736,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.xs[0] = *x0;
         self.has_states = true;
 
-        let Penalties {
-            g: g_pen,
-            x: x_pen,
-            g_hard,
-            x_hard,
-        } = Penalties::new(settings);
-        let mut g_merit = g_pen;
-        let mut x_merit = x_pen;
+        // The hard rows' merit penalties, grown with their multipliers.
+        let (mut g_merit, mut x_merit) = (0.0f64, 0.0f64);
+        let g_hard = lay.ng > 0 && self.g_price.any_hard();
+        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
         let mut report = sqp::initial_report();
         let mut merit = self.merit(p, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
@@ -743,23 +759,29 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
             self.assemble_p(reg);
-            self.assemble_a(g_pen.max(1e-300), x_pen.max(1e-300));
+            self.assemble_a();
             self.fill_qp_vectors(input_bounds, state_bounds);
             if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
                 report.status = Status::QpFailed(why);
                 break;
             }
             report.qp_iterations += self.solver.iterations as usize;
-            report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
+            report.kkt_residual = self.kkt_residual(&merit);
             // Exact penalties: above the multipliers of each group.
             let z = &self.solver.z;
             let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
             self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
-            if g_hard && lay.ng > 0 {
-                g_merit = g_merit.max(1.1 * stage_sums(&z[self.row_g..self.row_x], lay.np) + 1e-6);
+            if g_hard {
+                let sum = self
+                    .g_price
+                    .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
+                g_merit = g_merit.max(1.1 * sum + 1e-6);
             }
-            if x_hard && !self.state_rows.is_empty() {
-                x_merit = x_merit.max(1.1 * stage_sums(&z[self.row_x..self.row_h], lay.np) + 1e-6);
+            if x_hard {
+                let sum = self
+                    .x_price
+                    .hard_multiplier_sum(&z[self.row_x..self.row_h], lay.np);
+                x_merit = x_merit.max(1.1 * sum + 1e-6);
             }
             self.row_activities();
             let slope = self.slope(&merit, g_merit, x_merit);
@@ -826,13 +848,18 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         // Row activities `A d` over inputs and states (not slacks).
         let act = &self.act;
         let b = &self.solver.b;
-        let stage_group = |first: usize, per: usize| -> f64 {
-            // sum_j max(0, max_r (A d - b)), the group's linearised violation.
+        let stage_group = |first: usize, price: &Pricing, pen: f64| -> f64 {
+            // The group's linearised violation part of the merit: per stage,
+            // the hard rows' largest (A d - b) at the merit penalty, and the
+            // soft rows' price.
+            let per = price.rows();
             (0..lay.np)
                 .map(|j| {
-                    (0..per)
-                        .map(|r| act[first + j * per + r] - b[first + j * per + r])
-                        .fold(0.0f64, f64::max)
+                    let (hard, soft) = price.stage_violation(|r| {
+                        let row = first + j * per + r;
+                        act[row] - b[row]
+                    });
+                    pen * hard + soft
                 })
                 .sum()
         };
@@ -850,11 +877,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         }
         if lay.ng > 0 {
-            slope += g_merit * (stage_group(self.row_g, lay.ng) - merit.g_violation);
+            slope += stage_group(self.row_g, &self.g_price, g_merit);
         }
         if !self.state_rows.is_empty() {
-            slope += x_merit * (stage_group(self.row_x, self.state_rows.len()) - merit.x_violation);
+            slope += stage_group(self.row_x, &self.x_price, x_merit);
         }
+        slope -= g_merit * merit.g_violation + x_merit * merit.x_violation + merit.soft;
         slope - self.eq_pen * merit.defect
     }
 
@@ -879,18 +907,8 @@ pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec
         .collect()
 }
 
-fn stage_sums(z: &[f64], np: usize) -> f64 {
-    if z.is_empty() {
-        return 0.0;
-    }
-    let per = z.len() / np;
-    (0..np)
-        .map(|j| z[j * per..(j + 1) * per].iter().sum::<f64>())
-        .fold(0.0, f64::max)
-}
-
 fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
-    m.objective + eq_pen * m.defect + g_pen * m.g_violation + x_pen * m.x_violation
+    m.objective + eq_pen * m.defect + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {

@@ -31,24 +31,40 @@ pub const MAX_ITERATIONS: usize = 10_000;
 pub const DEFAULT_MEMORY_LIMIT: usize = 4 << 30;
 
 /// How the optimal control problem becomes a nonlinear program.
+///
+/// With the `serde` feature it reads and writes as `"single"` or
+/// `"multiple"` (also `"single-shooting"`, `"multiple-shooting"`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum Formulation {
     /// Condensed single shooting: the decision variables are the `Nc * nu`
     /// free inputs; states are functions of them (the paper's formulation).
     #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "single", alias = "single-shooting"))]
     SingleShooting,
     /// Multiple shooting: the predicted states are decision variables too,
     /// the dynamics are equality constraints of a sparse QP, and the cost of
     /// an iteration grows linearly with the horizon. The Hessian is the exact
     /// cost Hessian per stage (generalised Gauss-Newton), made positive
-    /// semi-definite per stage, plus the regularisation on the diagonal;
-    /// `HessianApproximation` is not used.
+    /// semi-definite per stage, plus the regularisation on the diagonal:
+    /// [`HessianApproximation::Exact`] is the only Hessian it accepts
+    /// ([`Settings::validate`] refuses the others rather than ignore them).
+    #[cfg_attr(
+        feature = "serde",
+        serde(rename = "multiple", alias = "multiple-shooting")
+    )]
     MultipleShooting,
 }
 
 /// The quadratic model of the cost that each SQP iteration minimises.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+///
+/// Single shooting accepts each; multiple shooting only
+/// [`HessianApproximation::Exact`] (see [`Formulation::MultipleShooting`]).
+/// With the `serde` feature it reads and writes as `"exact"`,
+/// `"gauss-newton"` or `"bfgs"` (also `"damped-bfgs"`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum HessianApproximation {
     /// The exact Hessian of the cost with respect to states and inputs (second
@@ -57,28 +73,49 @@ pub enum HessianApproximation {
     /// curvature is left out), then made positive definite by clipping its
     /// eigenvalues at `regularization`.
     #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "exact"))]
     Exact,
     /// `J^T J` of the cost's residuals ([`crate::Cost::residuals`]); needs a
     /// cost with a least-squares form.
+    #[cfg_attr(feature = "serde", serde(rename = "gauss-newton"))]
     GaussNewton,
     /// A damped (Powell) BFGS update of the condensed Hessian, started from
     /// the exact one at each control step.
+    #[cfg_attr(feature = "serde", serde(rename = "bfgs", alias = "damped-bfgs"))]
     DampedBfgs,
 }
 
 /// How many SQP iterations a control step takes.
+///
+/// With the `serde` feature it reads and writes as `"sqp"` or `"rti"` (also
+/// `"real-time-iteration"`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub enum IterationMode {
     /// Iterate until the KKT tolerance, the iteration cap or the time budget.
     #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "sqp"))]
     Sqp,
     /// Real-time iteration: one SQP iteration per control step, warm-started
     /// from the shifted last solution.
+    #[cfg_attr(
+        feature = "serde",
+        serde(rename = "rti", alias = "real-time-iteration")
+    )]
     RealTimeIteration,
 }
 
 /// Whether constraints may be violated at a price.
+///
+/// With the `serde` feature it reads and writes as `"hard"` or
+/// `{ soft = { penalty = 1e4 } }` (TOML; `{"soft": {"penalty": 1e4}}` in
+/// JSON); a penalty that is not positive and finite is refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "lowercase", deny_unknown_fields)
+)]
 pub enum Softening {
     /// Constraints must hold; a QP that cannot satisfy them fails.
     Hard,
@@ -98,12 +135,71 @@ impl Default for Softening {
     }
 }
 
+impl Softening {
+    /// The price per unit of violation: the penalty when soft, `None` when
+    /// hard.
+    pub fn penalty(self) -> Option<f64> {
+        match self {
+            Softening::Hard => None,
+            Softening::Soft { penalty } => Some(penalty),
+        }
+    }
+
+    /// Checks the penalty of a soft choice (positive and finite); `name`
+    /// names the setting or bound in the error.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] naming `name` and the penalty.
+    pub(crate) fn check(self, name: &'static str) -> Result<(), Error> {
+        match self {
+            Softening::Soft { penalty } if !(penalty.is_finite() && penalty > 0.0) => Err(invalid(
+                name,
+                penalty,
+                "the penalty must be positive and finite",
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Settings of the controller and its SQP solver.
 ///
-/// A plain struct with public fields and a [`Default`]; the builder validates
-/// it ([`Settings::validate`]) and refuses invalid values with an error that
-/// names them.
+/// Made by [`Settings::builder`] (which validates), [`Settings::default`] or
+/// [`Settings::with_horizons`]. The fields are public to read, and to set on
+/// a value one has (`settings.max_iterations = 50`); the struct is
+/// `#[non_exhaustive]`, so that outside this crate it cannot be written as a
+/// literal and new settings are not breaking changes. A value changed field
+/// by field is validated where it is used: the controller's builder runs
+/// [`Settings::validate`] and refuses invalid values, and combinations that
+/// would be ignored, with an error that names them.
+///
+/// ```
+/// use nmpc_core::{HessianApproximation, Settings};
+///
+/// let settings = Settings::builder()
+///     .prediction_horizon(20)
+///     .control_horizon(5)
+///     .hessian(HessianApproximation::DampedBfgs)
+///     .build()?;
+/// assert_eq!(settings.control_horizon, 5);
+///
+/// // Errors name the field and its value.
+/// let err = Settings::builder().control_horizon(30).build().unwrap_err();
+/// assert!(err.to_string().contains("control_horizon"), "{err}");
+/// # Ok::<(), nmpc_core::Error>(())
+/// ```
+///
+/// With the `serde` feature, `Settings` reads and writes every field under
+/// its own name; missing fields take their defaults, an unknown field is
+/// refused by name, `time_budget` is in seconds (a number) and
+/// `memory_limit` in bytes, and the result is validated as by the builder.
 #[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(remote = "Self", default, deny_unknown_fields)
+)]
+#[non_exhaustive]
 pub struct Settings {
     /// Prediction horizon `Np`, in samples (at least 1).
     pub prediction_horizon: usize,
@@ -132,13 +228,19 @@ pub struct Settings {
     pub objective_tolerance: f64,
     /// Also stop when the step has used this much time (checked between
     /// iterations).
+    #[cfg_attr(
+        feature = "serde",
+        serde(with = "seconds", skip_serializing_if = "Option::is_none")
+    )]
     pub time_budget: Option<Duration>,
     /// The smallest eigenvalue allowed in the Hessian model (Levenberg-Marquardt
     /// style regularisation), positive.
     pub regularization: f64,
-    /// Softening of the nonlinear stage constraints.
+    /// Softening of the nonlinear stage constraints' rows that do not choose
+    /// their own ([`crate::Constraint::softening`]).
     pub constraint_softening: Softening,
-    /// Softening of the state bounds.
+    /// Softening of the state bounds' sides that do not choose their own
+    /// ([`Bounds::soft`], [`Bounds::hard`]).
     pub state_bound_softening: Softening,
     /// Armijo constant of the line search, in (0, 0.5).
     pub armijo: f64,
@@ -192,10 +294,22 @@ impl Settings {
         }
     }
 
-    /// Checks every setting.
+    /// A builder that starts from [`Settings::default`] and validates at
+    /// [`SettingsBuilder::build`].
+    pub fn builder() -> SettingsBuilder {
+        SettingsBuilder {
+            settings: Self::default(),
+        }
+    }
+
+    /// Checks every setting, and refuses combinations in which one setting
+    /// would be ignored (multiple shooting with a Hessian other than
+    /// [`HessianApproximation::Exact`]).
     ///
     /// # Errors
-    /// [`Error::InvalidSetting`] naming the first setting out of its domain.
+    /// [`Error::InvalidSetting`] naming the first setting out of its domain
+    /// and its value (for a combination, the setting that would be ignored
+    /// and the one that overrides it).
     pub fn validate(&self) -> Result<(), Error> {
         if self.prediction_horizon == 0 {
             return Err(invalid(
@@ -273,19 +387,18 @@ impl Settings {
                 "the regularisation must be positive and finite",
             ));
         }
-        for (name, s) in [
-            ("constraint_softening", self.constraint_softening),
-            ("state_bound_softening", self.state_bound_softening),
-        ] {
-            if let Softening::Soft { penalty } = s
-                && !(penalty.is_finite() && penalty > 0.0)
-            {
-                return Err(invalid(
-                    name,
-                    penalty,
-                    "the penalty must be positive and finite",
-                ));
-            }
+        self.constraint_softening.check("constraint_softening")?;
+        self.state_bound_softening.check("state_bound_softening")?;
+        if self.formulation == Formulation::MultipleShooting
+            && self.hessian != HessianApproximation::Exact
+        {
+            return Err(Error::InvalidSetting {
+                name: "hessian",
+                value: format!("{:?} (formulation = MultipleShooting)", self.hessian),
+                reason: "multiple shooting uses its own Hessian (the exact cost Hessian per \
+                         stage, generalised Gauss-Newton) and would ignore this one: choose \
+                         HessianApproximation::Exact with it, or single shooting",
+            });
         }
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(invalid("armijo", self.armijo, "must lie in (0, 0.5)"));
@@ -306,11 +419,145 @@ impl Settings {
     }
 }
 
+/// Builds validated [`Settings`]: each method sets the field of its name
+/// (documented on [`Settings`]); unset fields keep their defaults.
+#[derive(Clone, Debug)]
+#[must_use = "a builder does nothing until `build` is called"]
+pub struct SettingsBuilder {
+    settings: Settings,
+}
+
+macro_rules! setters {
+    ($($(#[$doc:meta])* $name:ident: $ty:ty;)*) => {
+        impl SettingsBuilder {
+            $(
+                $(#[$doc])*
+                pub fn $name(mut self, value: $ty) -> Self {
+                    self.settings.$name = value;
+                    self
+                }
+            )*
+        }
+    };
+}
+
+setters! {
+    /// [`Settings::prediction_horizon`].
+    prediction_horizon: usize;
+    /// [`Settings::control_horizon`].
+    control_horizon: usize;
+    /// [`Settings::formulation`].
+    formulation: Formulation;
+    /// [`Settings::hessian`].
+    hessian: HessianApproximation;
+    /// [`Settings::mode`].
+    mode: IterationMode;
+    /// [`Settings::max_iterations`].
+    max_iterations: usize;
+    /// [`Settings::kkt_tolerance`].
+    kkt_tolerance: f64;
+    /// [`Settings::objective_tolerance`].
+    objective_tolerance: f64;
+    /// [`Settings::time_budget`].
+    time_budget: Option<Duration>;
+    /// [`Settings::regularization`].
+    regularization: f64;
+    /// [`Settings::constraint_softening`].
+    constraint_softening: Softening;
+    /// [`Settings::state_bound_softening`].
+    state_bound_softening: Softening;
+    /// [`Settings::armijo`].
+    armijo: f64;
+    /// [`Settings::min_step`].
+    min_step: f64;
+    /// [`Settings::memory_limit`], in bytes.
+    memory_limit: usize;
+}
+
+impl SettingsBuilder {
+    /// The settings, validated.
+    ///
+    /// # Errors
+    /// As [`Settings::validate`].
+    pub fn build(self) -> Result<Settings, Error> {
+        self.settings.validate()?;
+        Ok(self.settings)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl serde::Serialize for Settings {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        // The derived field-by-field form (`serde(remote = "Self")`).
+        Settings::serialize(self, serializer)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for Settings {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let settings = Settings::deserialize(deserializer)?;
+        settings.validate().map_err(serde::de::Error::custom)?;
+        Ok(settings)
+    }
+}
+
+/// `Option<Duration>` as seconds, a non-negative finite number (or absent).
+#[cfg(feature = "serde")]
+mod seconds {
+    use std::time::Duration;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(value: &Option<Duration>, s: S) -> Result<S::Ok, S::Error> {
+        match value {
+            Some(d) => s.serialize_some(&d.as_secs_f64()),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Duration>, D::Error> {
+        Option::<f64>::deserialize(d)?
+            .map(|secs| {
+                Duration::try_from_secs_f64(secs).map_err(|_| {
+                    serde::de::Error::custom(format!(
+                        "invalid time_budget {secs}: give a non-negative, finite number of seconds"
+                    ))
+                })
+            })
+            .transpose()
+    }
+}
+
 /// Lower and upper bounds on a vector; infinite entries are unbounded.
+///
+/// Each finite side of a state bound is hard or soft as
+/// [`Settings::state_bound_softening`] says, unless it chooses its own
+/// ([`Bounds::soft`], [`Bounds::hard`] and their one-sided forms); sides
+/// with the same price share a slack per stage, sides with different prices
+/// are priced separately (see [`crate::Constraint::softening`]). Input bounds
+/// are always hard: the controller's builder refuses input bounds with a
+/// softened side.
+///
+/// ```
+/// use nmpc_core::{Bounds, Softening, nalgebra::SVector};
+///
+/// // Two states: the first may exceed +-1 at 100 per unit, the second's
+/// // bound is hard whatever the settings say.
+/// let bounds = Bounds::symmetric("state", SVector::from([1.0, 2.0]))?
+///     .soft(0, 100.0)?
+///     .hard(1)?;
+/// assert_eq!(bounds.upper_softening(0), Some(Softening::Soft { penalty: 100.0 }));
+/// assert_eq!(bounds.lower_softening(1), Some(Softening::Hard));
+/// # Ok::<(), nmpc_core::Error>(())
+/// ```
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bounds<const N: usize> {
     lower: SVector<f64, N>,
     upper: SVector<f64, N>,
+    /// Each side's own softening; `None`: the settings' default.
+    lower_softening: [Option<Softening>; N],
+    upper_softening: [Option<Softening>; N],
 }
 
 impl<const N: usize> Bounds<N> {
@@ -319,6 +566,8 @@ impl<const N: usize> Bounds<N> {
         Self {
             lower: SVector::repeat(f64::NEG_INFINITY),
             upper: SVector::repeat(f64::INFINITY),
+            lower_softening: [None; N],
+            upper_softening: [None; N],
         }
     }
 
@@ -355,7 +604,12 @@ impl<const N: usize> Bounds<N> {
                 });
             }
         }
-        Ok(Self { lower, upper })
+        Ok(Self {
+            lower,
+            upper,
+            lower_softening: [None; N],
+            upper_softening: [None; N],
+        })
     }
 
     /// `-limit <= v <= limit` for every component.
@@ -364,6 +618,131 @@ impl<const N: usize> Bounds<N> {
     /// As [`Bounds::new`]; a negative limit is a lower bound above its upper.
     pub fn symmetric(kind: &'static str, limit: SVector<f64, N>) -> Result<Self, Error> {
         Self::new(kind, -limit, limit)
+    }
+
+    /// Both sides of component `index` soft at `penalty` per unit of
+    /// violation (per stage, in the merit function and the QP).
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when `index` is not below `N` or the penalty
+    /// is not positive and finite.
+    pub fn soft(self, index: usize, penalty: f64) -> Result<Self, Error> {
+        self.soften(index, true, true, Softening::Soft { penalty })
+    }
+
+    /// The lower side of component `index` soft at `penalty`.
+    ///
+    /// # Errors
+    /// As [`Bounds::soft`].
+    pub fn soft_lower(self, index: usize, penalty: f64) -> Result<Self, Error> {
+        self.soften(index, true, false, Softening::Soft { penalty })
+    }
+
+    /// The upper side of component `index` soft at `penalty`.
+    ///
+    /// # Errors
+    /// As [`Bounds::soft`].
+    pub fn soft_upper(self, index: usize, penalty: f64) -> Result<Self, Error> {
+        self.soften(index, false, true, Softening::Soft { penalty })
+    }
+
+    /// Every side soft at `penalty`.
+    ///
+    /// # Errors
+    /// As [`Bounds::soft`].
+    pub fn soft_all(mut self, penalty: f64) -> Result<Self, Error> {
+        for i in 0..N {
+            self = self.soft(i, penalty)?;
+        }
+        Ok(self)
+    }
+
+    /// Both sides of component `index` hard, whatever the settings' default.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when `index` is not below `N`.
+    pub fn hard(self, index: usize) -> Result<Self, Error> {
+        self.soften(index, true, true, Softening::Hard)
+    }
+
+    /// Component `index`'s sides (`lower`, `upper`: which) softened as
+    /// `softening` says.
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] when `index` is not below `N` or the penalty
+    /// is invalid.
+    pub fn with_softening(
+        self,
+        index: usize,
+        lower: bool,
+        upper: bool,
+        softening: Softening,
+    ) -> Result<Self, Error> {
+        self.soften(index, lower, upper, softening)
+    }
+
+    fn soften(
+        mut self,
+        index: usize,
+        lower: bool,
+        upper: bool,
+        softening: Softening,
+    ) -> Result<Self, Error> {
+        if index >= N {
+            return Err(Error::InvalidSetting {
+                name: "bound softening",
+                value: format!("component {index} (the bounds have {N})"),
+                reason: "no such component",
+            });
+        }
+        softening.check("bound softening")?;
+        if lower {
+            self.lower_softening[index] = Some(softening);
+        }
+        if upper {
+            self.upper_softening[index] = Some(softening);
+        }
+        Ok(self)
+    }
+
+    /// The lower side of component `index`'s own softening, or `None` when
+    /// it takes the settings' default (also for `index >= N`).
+    pub fn lower_softening(&self, index: usize) -> Option<Softening> {
+        self.lower_softening.get(index).copied().flatten()
+    }
+
+    /// The upper side of component `index`'s own softening, or `None` when
+    /// it takes the settings' default (also for `index >= N`).
+    pub fn upper_softening(&self, index: usize) -> Option<Softening> {
+        self.upper_softening.get(index).copied().flatten()
+    }
+
+    /// The first finite side that chose to be soft, as `(component,
+    /// is_upper)`.
+    pub(crate) fn first_soft_side(&self) -> Option<(usize, bool)> {
+        self.finite_sides().into_iter().find(|&(i, upper)| {
+            let own = if upper {
+                self.upper_softening[i]
+            } else {
+                self.lower_softening[i]
+            };
+            matches!(own, Some(Softening::Soft { .. }))
+        })
+    }
+
+    /// The softening of a side, with `default` for sides without their own.
+    pub(crate) fn side_softening(
+        &self,
+        index: usize,
+        upper: bool,
+        default: Softening,
+    ) -> Softening {
+        let own = if upper {
+            self.upper_softening[index]
+        } else {
+            self.lower_softening[index]
+        };
+        own.unwrap_or(default)
     }
 
     /// The lower bounds.

@@ -21,8 +21,8 @@ use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
-use crate::sqp::{self, Penalties, Problem};
-use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings, Softening};
+use crate::sqp::{self, Pricing, Problem};
+use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
 /// inputs `u_0..u_{Np-1}`, and whether they are finite.
@@ -68,6 +68,10 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     nr: usize,
     input_rows: Vec<(usize, bool)>,
     state_rows: Vec<BoundRow>,
+    /// The prices of the constraint rows and of the state rows; each soft
+    /// class has a slack per stage, at `slack0 + (j - 1) * classes + class`.
+    g_price: Pricing,
+    x_price: Pricing,
     g_slack: Option<usize>,
     x_slack: Option<usize>,
     nvar: usize,
@@ -138,8 +142,11 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
 #[derive(Clone, Copy, Debug)]
 struct Merit {
     objective: f64,
+    /// The hard rows' violations (summed over stages of each stage's largest).
     g_violation: f64,
     x_violation: f64,
+    /// The soft rows' price.
+    soft: f64,
     max_violation: f64,
 }
 
@@ -149,6 +156,7 @@ impl Merit {
         objective: f64::NAN,
         g_violation: f64::NAN,
         x_violation: f64::NAN,
+        soft: f64::NAN,
         max_violation: f64::NAN,
     };
 }
@@ -158,11 +166,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         settings: &Settings,
         input_bounds: &Bounds<NU>,
         state_bounds: &Bounds<NX>,
-        ng: usize,
         nr: usize,
         nh: usize,
         initial_input: SVector<f64, NU>,
+        g_price: Pricing,
+        x_price: Pricing,
     ) -> Self {
+        let ng = g_price.rows();
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
@@ -172,21 +182,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             .into_iter()
             .map(|(component, upper)| BoundRow { component, upper })
             .collect();
+        debug_assert_eq!(x_price.rows(), state_rows.len());
         let mut nvar = nuf;
-        let g_slack = match settings.constraint_softening {
-            Softening::Soft { .. } if ng > 0 => {
-                nvar += np;
-                Some(nvar - np)
-            }
-            _ => None,
+        let mut slacks = |classes: usize| {
+            (classes > 0).then(|| {
+                nvar += np * classes;
+                nvar - np * classes
+            })
         };
-        let x_slack = match settings.state_bound_softening {
-            Softening::Soft { .. } if !state_rows.is_empty() => {
-                nvar += np;
-                Some(nvar - np)
-            }
-            _ => None,
-        };
+        let g_slack = slacks(g_price.classes());
+        let x_slack = slacks(x_price.classes());
         let n_slack = nvar - nuf;
         let tau = if nh > 0 {
             nvar += np;
@@ -203,15 +208,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let ncols = |j: usize| j.min(nc) * NU;
         let ir = input_rows.clone();
         let sr_len = state_rows.len();
+        let (gp, xp) = (g_price.clone(), x_price.clone());
         let a_pattern = move |row: usize, col: usize| -> bool {
             if row < row_g {
                 ir[row].0 == col
             } else if row < row_x {
-                let j = (row - row_g) / ng + 1;
-                col < ncols(j) || g_slack.is_some_and(|s| col == s + j - 1)
+                let (j, r) = ((row - row_g) / ng + 1, (row - row_g) % ng);
+                col < ncols(j) || slack_col(g_slack, &gp, j, r) == Some(col)
             } else if row < row_h {
-                let j = (row - row_x) / sr_len + 1;
-                col < ncols(j) || x_slack.is_some_and(|s| col == s + j - 1)
+                let (j, r) = ((row - row_x) / sr_len + 1, (row - row_x) % sr_len);
+                col < ncols(j) || slack_col(x_slack, &xp, j, r) == Some(col)
             } else if row < row_s {
                 let j = (row - row_h) / nh + 1;
                 col < ncols(j) || tau.is_some_and(|s| col == s + j - 1)
@@ -233,6 +239,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             nr,
             input_rows,
             state_rows,
+            g_price,
+            x_price,
             g_slack,
             x_slack,
             nvar,
@@ -385,6 +393,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let mut objective = 0.0;
         let mut g_violation = 0.0;
         let mut x_violation = 0.0;
+        let mut soft = 0.0;
         let mut max_violation: f64 = 0.0;
         for j in 1..=self.np {
             let t = t0 + j as f64 * dt;
@@ -404,32 +413,40 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             if self.ng > 0 {
                 constraints.evaluate(j, t, x, u, &mut self.gf);
-                let v = self.gf.iter().fold(0.0f64, |m, &g| m.max(g));
-                g_violation += v;
-                max_violation = max_violation.max(v);
+                let gf = &self.gf;
+                let (hard, priced) = self.g_price.stage_violation(|r| gf[r]);
+                g_violation += hard;
+                soft += priced;
+                max_violation = gf.iter().fold(max_violation, |m, &g| m.max(g));
             }
-            let mut v: f64 = 0.0;
-            for r in &self.state_rows {
+            let side = |r: &BoundRow| {
                 let xi = x[r.component];
-                v = v.max(if r.upper {
+                if r.upper {
                     xi - state_bounds.upper()[r.component]
                 } else {
                     state_bounds.lower()[r.component] - xi
-                });
-            }
-            x_violation += v;
-            max_violation = max_violation.max(v);
+                }
+            };
+            let (hard, priced) = self.x_price.stage_violation(|k| side(&self.state_rows[k]));
+            x_violation += hard;
+            soft += priced;
+            max_violation = self
+                .state_rows
+                .iter()
+                .map(side)
+                .fold(max_violation, f64::max);
         }
         Merit {
             objective,
             g_violation,
             x_violation,
+            soft,
             max_violation,
         }
     }
 
     fn merit_value(m: &Merit, g_pen: f64, x_pen: f64) -> f64 {
-        m.objective + g_pen * m.g_violation + x_pen * m.x_violation
+        m.objective + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
     }
 
     pub fn solve<M, C, G>(
@@ -462,12 +479,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
 
-        let Penalties {
-            g: mut g_pen,
-            x: mut x_pen,
-            g_hard,
-            x_hard,
-        } = Penalties::new(settings);
+        // The hard rows' merit penalties, grown with their multipliers.
+        let (mut g_pen, mut x_pen) = (0.0f64, 0.0f64);
+        let g_hard = self.ng > 0 && self.g_price.any_hard();
+        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
         let mut report = sqp::initial_report();
 
         // The few-inputs path rolls the plan out inside its first dual pass
@@ -512,7 +527,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             // The QP's rows first: the BFGS update needs the new constraint
             // Jacobian with the old multipliers.
-            self.build_qp(input_bounds, state_bounds, g_pen, x_pen);
+            self.build_qp(input_bounds, state_bounds);
             self.hessian_model(settings, iter);
             self.fill_qp_hessian();
             if self.solve_by_active_set() {
@@ -524,17 +539,23 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             } else {
                 report.qp_iterations += self.solver.iterations as usize;
             }
-            report.kkt_residual = self.kkt_residual(g_hard, x_hard);
+            report.kkt_residual = self.kkt_residual();
             if settings.hessian == HessianApproximation::DampedBfgs {
                 self.store_lagrangian_gradient();
             }
             // Exact penalties for hard constraints: above the multipliers' sums.
-            if g_hard && self.ng > 0 {
-                g_pen = g_pen.max(1.1 * self.stage_multiplier_sum(self.row_g, self.ng) + 1e-6);
+            let z = &self.solver.z;
+            if g_hard {
+                let sum = self
+                    .g_price
+                    .hard_multiplier_sum(&z[self.row_g..self.row_x], self.np);
+                g_pen = g_pen.max(1.1 * sum + 1e-6);
             }
-            if x_hard && !self.state_rows.is_empty() {
-                x_pen = x_pen
-                    .max(1.1 * self.stage_multiplier_sum(self.row_x, self.state_rows.len()) + 1e-6);
+            if x_hard {
+                let sum = self
+                    .x_price
+                    .hard_multiplier_sum(&z[self.row_x..self.row_h], self.np);
+                x_pen = x_pen.max(1.1 * sum + 1e-6);
             }
 
             // Directional derivative of the L1 merit along the QP step.
@@ -549,10 +570,8 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 .map(|(g, d)| g * d)
                 .sum::<f64>()
                 + self.linearised_max_change()
-                + g_pen * (self.linearised_violation(self.row_g, self.ng) - merit.g_violation)
-                + x_pen
-                    * (self.linearised_violation(self.row_x, self.state_rows.len())
-                        - merit.x_violation);
+                + self.linearised_violation(g_pen, x_pen)
+                - (Self::merit_value(&merit, g_pen, x_pen) - merit.objective);
             let phi0 = Self::merit_value(&merit, g_pen, x_pen);
 
             let mut alpha = 1.0;
@@ -1190,13 +1209,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         }
     }
 
-    fn build_qp(
-        &mut self,
-        input_bounds: &Bounds<NU>,
-        state_bounds: &Bounds<NX>,
-        g_pen: f64,
-        x_pen: f64,
-    ) {
+    fn build_qp(&mut self, input_bounds: &Bounds<NU>, state_bounds: &Bounds<NX>) {
         let (nuf, np, ng) = (self.nuf, self.np, self.ng);
         let qp = &mut self.qp;
         qp.q[..nuf].copy_from_slice(&self.grad);
@@ -1204,10 +1217,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // `penalty * s`, priced 1), so that a large penalty does not dominate
         // the QP's data and with it the interior point's relative accuracy.
         if let Some(s0) = self.g_slack {
-            qp.q[s0..s0 + np].fill(1.0);
+            qp.q[s0..s0 + np * self.g_price.classes()].fill(1.0);
         }
         if let Some(s0) = self.x_slack {
-            qp.q[s0..s0 + np].fill(1.0);
+            qp.q[s0..s0 + np * self.x_price.classes()].fill(1.0);
         }
         qp.a.fill(0.0);
         for (row, &(col, upper)) in self.input_rows.iter().enumerate() {
@@ -1227,8 +1240,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 for c in 0..nuf {
                     *qp.a_mut(row, c) = self.g_jac[src * nuf + c];
                 }
-                if let Some(s0) = self.g_slack {
-                    *qp.a_mut(row, s0 + j - 1) = -1.0 / g_pen;
+                if let (Some(col), Some(c)) = (
+                    slack_col(self.g_slack, &self.g_price, j, r),
+                    self.g_price.class(r),
+                ) {
+                    *qp.a_mut(row, col) = -1.0 / self.g_price.penalty(c);
                 }
                 qp.b[row] = -self.g_val[src];
             }
@@ -1244,8 +1260,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 for c in 0..nuf {
                     *qp.a_mut(row, c) = sign * s[c * NX + i];
                 }
-                if let Some(s0) = self.x_slack {
-                    *qp.a_mut(row, s0 + j - 1) = -1.0 / x_pen;
+                if let (Some(col), Some(c)) = (
+                    slack_col(self.x_slack, &self.x_price, j, k),
+                    self.x_price.class(k),
+                ) {
+                    *qp.a_mut(row, col) = -1.0 / self.x_price.penalty(c);
                 }
                 qp.b[row] = if br.upper {
                     state_bounds.upper()[i] - self.xs[j][i]
@@ -1278,7 +1297,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Stationarity, complementarity and hard-constraint violation at the
     /// current point with the QP's multipliers.
-    fn kkt_residual(&self, g_hard: bool, x_hard: bool) -> f64 {
+    fn kkt_residual(&self) -> f64 {
         let (nuf, m) = (self.nuf, self.qp.m);
         let z = &self.solver.z;
         let mut res: f64 = 0.0;
@@ -1299,8 +1318,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
         for row in 0..self.row_h {
-            let hard_row =
-                row < self.row_g || (row < self.row_x && g_hard) || (row >= self.row_x && x_hard);
+            let hard_row = row < self.row_g
+                || (row < self.row_x && self.g_price.is_hard((row - self.row_g) % self.ng))
+                || (row >= self.row_x
+                    && self
+                        .x_price
+                        .is_hard((row - self.row_x) % self.state_rows.len()));
             let mut slack = self.qp.b[row];
             if !hard_row {
                 // The slack absorbs the violation: the row holds with equality.
@@ -1341,27 +1364,31 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let (nuf, np, nh) = (self.nuf, self.np, self.nh);
         self.start_x.fill(0.0);
         self.start_w.clear();
-        // Each soft group's slack at its stage's largest violation (the QP's
+        // Each soft class's slack at its stage's largest violation (the QP's
         // slack is penalty-scaled: its column holds -1/penalty).
         let groups = [
-            (self.g_slack, self.row_g, self.ng),
-            (self.x_slack, self.row_x, self.state_rows.len()),
+            (self.g_slack, &self.g_price, self.row_g),
+            (self.x_slack, &self.x_price, self.row_x),
         ];
-        for (slack, first_row, rows) in groups {
+        for (slack, price, first_row) in groups {
             let Some(s0) = slack else { continue };
+            let rows = price.rows();
             for j in 0..np {
-                let stage_rows = first_row + j * rows..first_row + (j + 1) * rows;
-                let coef = self.qp.a[(s0 + j) * self.qp.m + first_row + j * rows];
-                let (worst_row, worst) = stage_rows
-                    .map(|r| (r, -self.qp.b[r]))
-                    .fold((usize::MAX, 0.0), |b, c| if c.1 > b.1 { c } else { b });
-                if worst_row == usize::MAX {
-                    // No violation: the slack sits on its lower bound.
-                    self.start_w.push(self.row_s + (s0 + j - nuf));
-                } else {
-                    // a d + coef s <= b at d = 0 with coef = -1/penalty.
-                    self.start_x[s0 + j] = worst / -coef;
-                    self.start_w.push(worst_row);
+                for c in 0..price.classes() {
+                    let col = s0 + j * price.classes() + c;
+                    let (worst_row, worst) = (0..rows)
+                        .filter(|&r| price.class(r) == Some(c))
+                        .map(|r| first_row + j * rows + r)
+                        .map(|r| (r, -self.qp.b[r]))
+                        .fold((usize::MAX, 0.0), |b, c| if c.1 > b.1 { c } else { b });
+                    if worst_row == usize::MAX {
+                        // No violation: the slack sits on its lower bound.
+                        self.start_w.push(self.row_s + (col - nuf));
+                    } else {
+                        // a d - s / penalty <= b at d = 0.
+                        self.start_x[col] = worst * price.penalty(c);
+                        self.start_w.push(worst_row);
+                    }
                 }
             }
         }
@@ -1454,37 +1481,41 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         total
     }
 
-    /// The sum over stages of the largest violation, at the QP's step, of a
-    /// group's linearised rows (input increments only, no slack).
-    fn linearised_violation(&self, first_row: usize, rows_per_stage: usize) -> f64 {
+    /// The violation part of the merit function (the hard rows' at the
+    /// merit penalties `g_pen`, `x_pen`, and the soft rows' price) for the
+    /// rows linearised at the QP's step (input increments only, no slack).
+    fn linearised_violation(&self, g_pen: f64, x_pen: f64) -> f64 {
         let (nuf, m) = (self.nuf, self.qp.m);
         let d = &self.solver.x;
+        let row_value = |row: usize| {
+            let mut v = -self.qp.b[row];
+            for c in 0..nuf {
+                v += self.qp.a[c * m + row] * d[c];
+            }
+            v
+        };
         let mut total = 0.0;
         for j in 0..self.np {
-            let mut worst: f64 = 0.0;
-            for row in first_row + j * rows_per_stage..first_row + (j + 1) * rows_per_stage {
-                let mut v = -self.qp.b[row];
-                for c in 0..nuf {
-                    v += self.qp.a[c * m + row] * d[c];
+            for (price, first_row, pen) in [
+                (&self.g_price, self.row_g, g_pen),
+                (&self.x_price, self.row_x, x_pen),
+            ] {
+                let rows = price.rows();
+                if rows > 0 {
+                    let (hard, soft) =
+                        price.stage_violation(|r| row_value(first_row + j * rows + r));
+                    total += pen * hard + soft;
                 }
-                worst = worst.max(v);
             }
-            total += worst;
         }
         total
     }
+}
 
-    /// The largest per-stage sum of multipliers of a row group.
-    fn stage_multiplier_sum(&self, first_row: usize, rows_per_stage: usize) -> f64 {
-        let z = &self.solver.z;
-        (0..self.np)
-            .map(|j| {
-                z[first_row + j * rows_per_stage..first_row + (j + 1) * rows_per_stage]
-                    .iter()
-                    .sum::<f64>()
-            })
-            .fold(0.0, f64::max)
-    }
+/// The column of the slack that row `row` of stage `j` (from 1) shares, for
+/// a group whose slacks start at `slack0`; `None` for a hard row.
+fn slack_col(slack0: Option<usize>, price: &Pricing, j: usize, row: usize) -> Option<usize> {
+    Some(slack0? + (j - 1) * price.classes() + price.class(row)?)
 }
 
 /// The largest condensed QP the active-set method is tried on.
@@ -1624,7 +1655,7 @@ mod tests {
     //! quantities by different routes (dual numbers through the horizon
     //! versus per-stage Jacobians chained by matrix products); they must agree.
     use super::*;
-    use crate::{Discretized, Dynamics, Integrator, NoConstraints, Number};
+    use crate::{Discretized, Dynamics, Integrator, NoConstraints, Number, Softening};
 
     #[derive(Clone, Copy)]
     struct Pendulum;
@@ -1742,9 +1773,10 @@ mod tests {
                 &ub,
                 &xb,
                 0,
-                0,
                 3,
                 SVector::from([0.2f64.min(umax), (-0.1f64).max(-umax)]),
+                Pricing::new([]),
+                Pricing::of_state_bounds(&xb, settings.state_bound_softening),
             );
             let x0 = SVector::from([0.4, -0.3]);
             assert!(ss.rollout(&model, &x0, false));
@@ -1760,7 +1792,7 @@ mod tests {
                 dt: 0.2,
             };
             assert!(ss.linearize(&problem));
-            ss.build_qp(&ub, &xb, 1.0, 50.0);
+            ss.build_qp(&ub, &xb);
             ss.hessian_model(&settings, 0);
             ss.fill_qp_hessian();
             if !ss.solve_by_active_set() {
@@ -1829,10 +1861,11 @@ mod tests {
                     &settings,
                     &ub,
                     &xb,
-                    0,
                     3,
                     0,
                     SVector::from([0.1, -0.1]),
+                    Pricing::new([]),
+                    Pricing::new([]),
                 );
                 ss.speculate = speculate;
                 let mut x = SVector::from([0.9, -0.4]);
@@ -1884,10 +1917,11 @@ mod tests {
                 &settings,
                 &ub,
                 &xb,
-                2,
                 0,
                 0,
                 SVector::from([0.3, -0.2]),
+                Pricing::of_constraints(&Ring, settings.constraint_softening),
+                Pricing::new([]),
             );
             for (k, v) in ss.u.iter_mut().enumerate() {
                 *v = 0.3 - 0.17 * k as f64;

@@ -33,32 +33,39 @@ enum Starve {
 }
 
 fn settings(starve: Starve, hessian: HessianApproximation) -> Settings {
-    let base = Settings {
-        hessian,
-        ..Settings::with_horizons(10, 10)
-    };
+    let base = Settings::builder()
+        .prediction_horizon(10)
+        .control_horizon(10)
+        .hessian(hessian)
+        .build()
+        .expect("valid settings");
     match starve {
-        Starve::OneIteration => Settings {
-            max_iterations: 1,
-            ..base
-        },
-        Starve::NanosecondBudget => Settings {
-            time_budget: Some(Duration::from_nanos(1)),
-            ..base
-        },
-        Starve::RealTime => Settings {
-            mode: IterationMode::RealTimeIteration,
-            ..base
-        },
-        Starve::FewIterations => Settings {
-            max_iterations: 3,
-            ..base
-        },
-        Starve::HardInfeasibleStateBounds => Settings {
-            state_bound_softening: Softening::Hard,
-            max_iterations: 3,
-            ..base
-        },
+        Starve::OneIteration => {
+            let mut s = base;
+            s.max_iterations = 1;
+            s
+        }
+        Starve::NanosecondBudget => {
+            let mut s = base;
+            s.time_budget = Some(Duration::from_nanos(1));
+            s
+        }
+        Starve::RealTime => {
+            let mut s = base;
+            s.mode = IterationMode::RealTimeIteration;
+            s
+        }
+        Starve::FewIterations => {
+            let mut s = base;
+            s.max_iterations = 3;
+            s
+        }
+        Starve::HardInfeasibleStateBounds => {
+            let mut s = base;
+            s.state_bound_softening = Softening::Hard;
+            s.max_iterations = 3;
+            s
+        }
     }
 }
 
@@ -203,10 +210,12 @@ proptest! {
         rti in any::<bool>(),
     ) {
         let bounds = Bounds::symmetric("input", Vector1::new(2.0)).expect("bounds");
-        let settings = Settings {
-            mode: if rti { IterationMode::RealTimeIteration } else { IterationMode::Sqp },
-            ..Settings::with_horizons(8, 4)
-        };
+        let settings = Settings::builder()
+            .prediction_horizon(8)
+            .control_horizon(4)
+            .mode(if rti { IterationMode::RealTimeIteration } else { IterationMode::Sqp })
+            .build()
+.expect("valid settings");
         let mut ctrl = Controller::builder(Fragile, Regulate, Fixed(()))
             .settings(settings)
             .input_bounds(bounds)

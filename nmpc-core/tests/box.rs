@@ -226,10 +226,12 @@ fn check_bound_solution(softening: Softening) {
         target: Vector2::new(3.0, x0[1]),
         rho: 0.1,
     };
-    let settings = Settings {
-        state_bound_softening: softening,
-        ..Settings::with_horizons(np, np)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(np)
+        .control_horizon(np)
+        .state_bound_softening(softening)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), cost, Fixed(()))
         .settings(settings)
         .state_bounds(state_bounds())
@@ -285,10 +287,12 @@ fn a_soft_state_bound_with_a_small_penalty_is_violated_and_says_so() {
         target: Vector2::new(3.0, x0[1]),
         rho: 0.1,
     };
-    let settings = Settings {
-        state_bound_softening: Softening::Soft { penalty: 1.0 },
-        ..Settings::with_horizons(np, np)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(np)
+        .control_horizon(np)
+        .state_bound_softening(Softening::Soft { penalty: 1.0 })
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), cost, Fixed(()))
         .settings(settings)
         .state_bounds(state_bounds())
@@ -313,10 +317,12 @@ fn a_soft_state_bound_with_a_small_penalty_is_violated_and_says_so() {
 fn infeasible_start(
     softening: Softening,
 ) -> Controller<2, 2, Discretized<Integrate>, StateTracking, Fixed<()>> {
-    let settings = Settings {
-        state_bound_softening: softening,
-        ..Settings::with_horizons(6, 6)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(6)
+        .control_horizon(6)
+        .state_bound_softening(softening)
+        .build()
+        .expect("valid settings");
     Controller::builder(
         model(),
         StateTracking {
@@ -418,11 +424,13 @@ fn a_nonlinear_constraint_gives_the_projection_onto_the_disc() {
             (Vector2::new(0.5, -0.5), Vector2::new(-2.0, 0.5)),
             (Vector2::new(0.2, 0.1), Vector2::new(0.3, -0.4)),
         ] {
-            let settings = Settings {
-                constraint_softening: softening,
-                max_iterations: 50,
-                ..Settings::with_horizons(1, 1)
-            };
+            let settings = Settings::builder()
+                .prediction_horizon(1)
+                .control_horizon(1)
+                .constraint_softening(softening)
+                .max_iterations(50)
+                .build()
+                .expect("valid settings");
             let mut ctrl =
                 Controller::builder(model(), StateTracking { target, rho: 0.0 }, Fixed(()))
                     .settings(settings)

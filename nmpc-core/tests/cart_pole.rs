@@ -23,10 +23,12 @@ const FORCE_LIMIT: f64 = 20.0;
 fn swing_up(plant: CartPole) -> ClosedLoop<4, 1, ()> {
     let model =
         Discretized::new(CartPole::EXAMPLE, Integrator::Rk4 { substeps: 2 }, DT).expect("model");
-    let settings = Settings {
-        max_iterations: 15,
-        ..Settings::with_horizons(20, 20)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(20)
+        .control_horizon(20)
+        .max_iterations(15)
+        .build()
+        .expect("valid settings");
     let mut controller = Controller::builder(model, SwingUpCost, Fixed(()))
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", Vector1::new(FORCE_LIMIT)).expect("bounds"))

@@ -454,7 +454,12 @@ proptest! {
     ) {
         let np = 12;
         let x0 = Vector2::new(th, w);
-        let settings = Settings { max_iterations: 1, ..Settings::with_horizons(np, nc) };
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(nc)
+            .max_iterations(1)
+            .build()
+.expect("valid settings");
         let mut ctrl = Controller::builder(pendulum_model(), PENDULUM_COST, Fixed(()))
             .settings(settings)
             .initial_input(Vector1::new(u0))
@@ -491,7 +496,12 @@ proptest! {
     ) {
         let (np, dt) = (12, 0.1);
         let x0 = Vector2::new(th, w);
-        let settings = Settings { max_iterations: 100, ..Settings::with_horizons(np, nc) };
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(nc)
+            .max_iterations(100)
+            .build()
+.expect("valid settings");
         let mut ctrl = Controller::builder(pendulum_model(), PENDULUM_COST, Fixed(()))
             .settings(settings)
             .build()

@@ -94,9 +94,10 @@ fn zero_horizons_are_refused() {
 
 #[test]
 fn zero_iterations_are_refused() {
-    let settings = Settings {
-        max_iterations: 0,
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.max_iterations = 0;
+        s
     };
     assert_invalid(build(settings), "max_iterations", &["= 0"]);
 }
@@ -109,28 +110,32 @@ fn bad_tolerances_and_regularisations_are_refused() {
         (f64::NAN, "NaN"),
         (f64::INFINITY, "inf"),
     ] {
-        let settings = Settings {
-            kkt_tolerance: value,
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.kkt_tolerance = value;
+            s
         };
         assert_invalid(build(settings), "kkt_tolerance", &[text]);
-        let settings = Settings {
-            regularization: value,
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.regularization = value;
+            s
         };
         assert_invalid(build(settings), "regularization", &[text]);
         // Zero turns the objective test off; the rest is refused.
         if value != 0.0 {
-            let settings = Settings {
-                objective_tolerance: value,
-                ..Settings::default()
+            let settings = {
+                let mut s = Settings::default();
+                s.objective_tolerance = value;
+                s
             };
             assert_invalid(build(settings), "objective_tolerance", &[text]);
         }
     }
-    let settings = Settings {
-        objective_tolerance: 0.0,
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.objective_tolerance = 0.0;
+        s
     };
     assert!(build(settings).is_ok());
 }
@@ -143,22 +148,25 @@ fn bad_penalties_are_refused() {
         (f64::NAN, "NaN"),
         (f64::INFINITY, "inf"),
     ] {
-        let settings = Settings {
-            constraint_softening: Softening::Soft { penalty: value },
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.constraint_softening = Softening::Soft { penalty: value };
+            s
         };
         assert_invalid(build(settings), "constraint_softening", &[text]);
-        let settings = Settings {
-            state_bound_softening: Softening::Soft { penalty: value },
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.state_bound_softening = Softening::Soft { penalty: value };
+            s
         };
         assert_invalid(build(settings), "state_bound_softening", &[text]);
     }
     // Hard constraints need no penalty.
-    let settings = Settings {
-        constraint_softening: Softening::Hard,
-        state_bound_softening: Softening::Hard,
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.constraint_softening = Softening::Hard;
+        s.state_bound_softening = Softening::Hard;
+        s
     };
     assert!(build(settings).is_ok());
 }
@@ -166,31 +174,35 @@ fn bad_penalties_are_refused() {
 #[test]
 fn bad_line_search_constants_and_time_budget_are_refused() {
     for armijo in [0.0, 0.5, 0.7, -0.1, f64::NAN] {
-        let settings = Settings {
-            armijo,
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.armijo = armijo;
+            s
         };
         assert_invalid(build(settings), "armijo", &[&armijo.to_string()]);
     }
     for min_step in [0.0, 1.0, 2.0, f64::NAN] {
-        let settings = Settings {
-            min_step,
-            ..Settings::default()
+        let settings = {
+            let mut s = Settings::default();
+            s.min_step = min_step;
+            s
         };
         assert_invalid(build(settings), "min_step", &[&min_step.to_string()]);
     }
-    let settings = Settings {
-        time_budget: Some(Duration::ZERO),
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.time_budget = Some(Duration::ZERO);
+        s
     };
     assert_invalid(build(settings), "time_budget", &["0 s"]);
 }
 
 #[test]
 fn gauss_newton_needs_residuals() {
-    let settings = Settings {
-        hessian: HessianApproximation::GaussNewton,
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.hessian = HessianApproximation::GaussNewton;
+        s
     };
     assert_invalid(build(settings), "hessian", &["GaussNewton", "residual"]);
 }

@@ -18,12 +18,14 @@ fn solve(
     cart_limit: Option<f64>,
 ) -> (SVector<f64, 1>, Vec<f64>, f64, Status) {
     let model = Discretized::new(CartPole::EXAMPLE, Integrator::Rk4 { substeps: 2 }, 0.05).unwrap();
-    let settings = Settings {
-        formulation,
-        max_iterations: 200,
-        kkt_tolerance: 1e-8,
-        ..Settings::with_horizons(np, nc)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(np)
+        .control_horizon(nc)
+        .formulation(formulation)
+        .max_iterations(200)
+        .kkt_tolerance(1e-8)
+        .build()
+        .expect("valid settings");
     let state_bounds = match cart_limit {
         Some(l) => Bounds::new(
             "state",

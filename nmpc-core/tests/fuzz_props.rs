@@ -30,9 +30,10 @@ fn regressions() {
     .unwrap_err();
     assert!(err.to_string().contains("admits no finite value"), "{err}");
     // An iteration cap of billions: a failing step iterated for minutes.
-    let err = nmpc_core::Settings {
-        max_iterations: 4_000_000_000,
-        ..nmpc_core::Settings::default()
+    let err = {
+        let mut s = nmpc_core::Settings::default();
+        s.max_iterations = 4_000_000_000;
+        s
     }
     .validate()
     .unwrap_err();

@@ -96,9 +96,10 @@ fn a_workspace_above_the_memory_limit_is_refused_before_allocating() {
 
 #[test]
 fn a_zero_memory_limit_is_an_invalid_setting() {
-    let settings = Settings {
-        memory_limit: 0,
-        ..Settings::default()
+    let settings = {
+        let mut s = Settings::default();
+        s.memory_limit = 0;
+        s
     };
     let err = Controller::builder(double_integrator(), Energy, Fixed(()))
         .settings(settings)

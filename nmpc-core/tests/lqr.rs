@@ -308,10 +308,12 @@ fn gauss_newton_reaches_the_riccati_solution() {
     let np = 12;
     let (gains, p0) = riccati(np);
     for x0 in initial_states() {
-        let settings = Settings {
-            hessian: HessianApproximation::GaussNewton,
-            ..Settings::with_horizons(np, np)
-        };
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(np)
+            .hessian(HessianApproximation::GaussNewton)
+            .build()
+            .expect("valid settings");
         let mut ctrl = controller(settings);
         let step = ctrl.step(0.0, &x0).expect("step");
         let want = -gains[0] * x0;
@@ -338,10 +340,12 @@ fn gauss_newton_reaches_the_least_squares_solution_with_move_blocking() {
     let (np, nc) = (10, 4);
     for x0 in initial_states() {
         let want = condensed_least_squares(np, nc, &x0);
-        let settings = Settings {
-            hessian: HessianApproximation::GaussNewton,
-            ..Settings::with_horizons(np, nc)
-        };
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(nc)
+            .hessian(HessianApproximation::GaussNewton)
+            .build()
+            .expect("valid settings");
         let mut ctrl = controller(settings);
         let step = ctrl.step(0.0, &x0).expect("step");
         for blk in 0..nc {
@@ -356,11 +360,13 @@ fn damped_bfgs_reaches_the_riccati_solution() {
     let np = 12;
     let (gains, _) = riccati(np);
     for x0 in initial_states() {
-        let settings = Settings {
-            hessian: HessianApproximation::DampedBfgs,
-            max_iterations: 50,
-            ..Settings::with_horizons(np, np)
-        };
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(np)
+            .hessian(HessianApproximation::DampedBfgs)
+            .max_iterations(50)
+            .build()
+            .expect("valid settings");
         let mut ctrl = controller(settings);
         // Several steps at the same state: from the second on, the warm start
         // is the shifted plan and BFGS has to do the work.
@@ -385,10 +391,12 @@ fn real_time_iteration_at_a_fixed_state_gives_the_sqp_solution() {
     let np = 12;
     let (gains, _) = riccati(np);
     let x0 = Vector3::new(-0.5, 2.0, 0.3);
-    let settings = Settings {
-        mode: IterationMode::RealTimeIteration,
-        ..Settings::with_horizons(np, np)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(np)
+        .control_horizon(np)
+        .mode(IterationMode::RealTimeIteration)
+        .build()
+        .expect("valid settings");
     let mut ctrl = controller(settings);
     let want = -gains[0] * x0;
     for k in 0..5 {

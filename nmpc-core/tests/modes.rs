@@ -133,11 +133,13 @@ fn solve(
     nc: usize,
     max_iterations: usize,
 ) -> (Vec<f64>, Status) {
-    let settings = Settings {
-        hessian,
-        max_iterations,
-        ..Settings::with_horizons(NP, nc)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(NP)
+        .control_horizon(nc)
+        .hessian(hessian)
+        .max_iterations(max_iterations)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
         .settings(settings)
         .build()
@@ -191,10 +193,12 @@ fn real_time_iterations_at_a_fixed_state_converge_to_the_sqp_solution() {
     let x0 = Vector2::new(-0.8, 2.0);
     let (sqp, status) = solve(HessianApproximation::Exact, &x0, 1, 50);
     assert!(status.is_converged(), "{status}");
-    let settings = Settings {
-        mode: IterationMode::RealTimeIteration,
-        ..Settings::with_horizons(NP, 1)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(NP)
+        .control_horizon(1)
+        .mode(IterationMode::RealTimeIteration)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
         .settings(settings)
         .build()
@@ -219,10 +223,12 @@ fn real_time_iterations_with_a_shifted_warm_start_settle_near_the_sqp_solution()
     // to, not exactly at, the SQP solution.
     let x0 = Vector2::new(0.0, 0.0);
     let (sqp, _) = solve(HessianApproximation::Exact, &x0, NP, 50);
-    let settings = Settings {
-        mode: IterationMode::RealTimeIteration,
-        ..Settings::with_horizons(NP, NP)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(NP)
+        .control_horizon(NP)
+        .mode(IterationMode::RealTimeIteration)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
         .settings(settings)
         .build()
@@ -247,11 +253,13 @@ fn a_tight_kkt_tolerance_converges_instead_of_failing_the_line_search() {
     // step would pass the Armijo test and the solve would end in
     // `LineSearchFailed` at a point whose KKT residual is 2.5e-7.
     let x0 = Vector2::new(-1.2, 0.0);
-    let settings = Settings {
-        max_iterations: 100,
-        kkt_tolerance: 1e-7,
-        ..Settings::with_horizons(NP, 1)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(NP)
+        .control_horizon(1)
+        .max_iterations(100)
+        .kkt_tolerance(1e-7)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
         .settings(settings)
         .build()
@@ -269,13 +277,15 @@ fn a_tight_kkt_tolerance_converges_instead_of_failing_the_line_search() {
 fn the_objective_tolerance_stops_early_at_a_near_optimal_objective() {
     let x0 = Vector2::new(-1.2, 0.0);
     let solve = |objective_tolerance: f64| {
-        let settings = Settings {
-            max_iterations: 100,
-            kkt_tolerance: 1e-9,
-            objective_tolerance,
-            hessian: HessianApproximation::DampedBfgs,
-            ..Settings::with_horizons(NP, 4)
-        };
+        let settings = Settings::builder()
+            .prediction_horizon(NP)
+            .control_horizon(4)
+            .max_iterations(100)
+            .kkt_tolerance(1e-9)
+            .objective_tolerance(objective_tolerance)
+            .hessian(HessianApproximation::DampedBfgs)
+            .build()
+            .expect("valid settings");
         let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
             .settings(settings)
             .build()
@@ -355,10 +365,12 @@ impl Constraint<2, 1> for SpeedLimit {
 
 #[test]
 fn the_qp_sparsity_pattern_never_changes() {
-    let settings = Settings {
-        state_bound_softening: Softening::Hard,
-        ..Settings::with_horizons(NP, 5)
-    };
+    let settings = Settings::builder()
+        .prediction_horizon(NP)
+        .control_horizon(5)
+        .state_bound_softening(Softening::Hard)
+        .build()
+        .expect("valid settings");
     let mut ctrl = Controller::builder(model(), swing(), Fixed(()))
         .settings(settings)
         .input_bounds(Bounds::symmetric("input", Vector1::new(8.0)).expect("bounds"))

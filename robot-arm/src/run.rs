@@ -77,6 +77,10 @@ impl Constraint<8, 4> for OptionalClearance {
         self.0.as_ref().map_or(0, |c| c.count())
     }
 
+    fn softening(&self, row: usize) -> Option<nmpc_core::Softening> {
+        self.0.as_ref().and_then(|c| c.softening(row))
+    }
+
     fn evaluate<D: Number>(
         &self,
         stage: usize,

@@ -114,16 +114,17 @@ pub struct ControllerConfig {
     /// The smoothing length of the tracking distance, m (default 0.001).
     pub tracking_smoothing: f64,
     /// The SQP solver's settings (`hessian`, `iteration`, `max_iterations`,
-    /// `kkt_tolerance`, `regularization`; defaults: damped BFGS, full SQP,
-    /// 20, 1e-6, 1e-6).
+    /// `kkt_tolerance`, `regularization`, `formulation`; defaults: damped
+    /// BFGS in single shooting, full SQP, 20, 1e-6, 1e-6, single shooting).
     pub solver: SolverConfig,
 }
 
 /// The solver's part of `[controller]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolverConfig {
-    /// The Hessian model (`hessian = "bfgs" | "exact"`).
-    pub hessian: nmpc_core::HessianApproximation,
+    /// The Hessian model (`hessian = "bfgs" | "exact"`), or `None` for the
+    /// formulation's default ([`SolverConfig::hessian`]).
+    pub hessian: Option<nmpc_core::HessianApproximation>,
     /// Full SQP or one iteration per step (`iteration = "sqp" | "rti"`).
     pub mode: nmpc_core::IterationMode,
     /// The cap on SQP iterations per step.
@@ -150,10 +151,7 @@ const OBJECTIVE_TOLERANCE: f64 = 1e-8;
 impl Default for SolverConfig {
     fn default() -> Self {
         Self {
-            // Measured on the paper's scenarios: the same closed loops as the
-            // exact (generalised Gauss-Newton) Hessian, with fewer steps at
-            // the iteration cap.
-            hessian: nmpc_core::HessianApproximation::DampedBfgs,
+            hessian: None,
             mode: nmpc_core::IterationMode::Sqp,
             max_iterations: 20,
             kkt_tolerance: 1e-6,
@@ -169,25 +167,21 @@ impl Default for SolverConfig {
     }
 }
 
-#[derive(Clone, Copy, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum RawHessian {
-    Bfgs,
-    Exact,
-}
-
-#[derive(Clone, Copy, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum RawFormulation {
-    Single,
-    Multiple,
-}
-
-#[derive(Clone, Copy, Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum RawIteration {
-    Sqp,
-    Rti,
+impl SolverConfig {
+    /// The Hessian model to run: the one chosen, else the formulation's
+    /// default. Single shooting defaults to damped BFGS (measured on the
+    /// paper's scenarios: the same closed loops as the exact, generalised
+    /// Gauss-Newton, Hessian, with fewer steps at the iteration cap);
+    /// multiple shooting has only its own, exact one.
+    pub fn hessian(&self) -> nmpc_core::HessianApproximation {
+        self.hessian.unwrap_or(
+            if self.formulation == nmpc_core::Formulation::MultipleShooting {
+                nmpc_core::HessianApproximation::Exact
+            } else {
+                nmpc_core::HessianApproximation::DampedBfgs
+            },
+        )
+    }
 }
 
 /// The closed-loop simulation's part of a scenario (`[simulation]`).
@@ -282,13 +276,13 @@ struct RawController {
     path_distance_range: Option<[f64; 2]>,
     obstacle_distance_range: Option<[f64; 2]>,
     tracking_smoothing: Option<f64>,
-    hessian: Option<RawHessian>,
-    iteration: Option<RawIteration>,
+    hessian: Option<nmpc_core::HessianApproximation>,
+    iteration: Option<nmpc_core::IterationMode>,
     max_iterations: Option<usize>,
     kkt_tolerance: Option<f64>,
     objective_tolerance: Option<f64>,
     regularization: Option<f64>,
-    formulation: Option<RawFormulation>,
+    formulation: Option<nmpc_core::Formulation>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -919,26 +913,39 @@ impl Scenario {
             "controller.regularization",
             c.regularization.unwrap_or(d.regularization),
         )?;
+        let formulation = c.formulation.unwrap_or(d.formulation);
+        match c.hessian {
+            Some(nmpc_core::HessianApproximation::GaussNewton) => {
+                return Err(ck.err(
+                    "controller.hessian",
+                    "\"gauss-newton\": the arm's cost has no least-squares residuals; give \
+                     \"bfgs\" or \"exact\"",
+                ));
+            }
+            Some(h)
+                if formulation == nmpc_core::Formulation::MultipleShooting
+                    && h != nmpc_core::HessianApproximation::Exact =>
+            {
+                let name =
+                    toml::Value::try_from(h).map_or_else(|_| format!("{h:?}"), |v| v.to_string());
+                return Err(ck.err(
+                    "controller.hessian",
+                    format!(
+                        "{name}: multiple shooting (controller.formulation = \"multiple\") uses \
+                         its own, exact Hessian; give \"exact\" or leave the Hessian out"
+                    ),
+                ));
+            }
+            _ => {}
+        }
         let solver = SolverConfig {
-            hessian: match c.hessian {
-                None => d.hessian,
-                Some(RawHessian::Bfgs) => nmpc_core::HessianApproximation::DampedBfgs,
-                Some(RawHessian::Exact) => nmpc_core::HessianApproximation::Exact,
-            },
-            mode: match c.iteration {
-                None => d.mode,
-                Some(RawIteration::Sqp) => nmpc_core::IterationMode::Sqp,
-                Some(RawIteration::Rti) => nmpc_core::IterationMode::RealTimeIteration,
-            },
+            hessian: c.hessian,
+            mode: c.iteration.unwrap_or(d.mode),
             max_iterations,
             kkt_tolerance,
             objective_tolerance,
             regularization,
-            formulation: match c.formulation {
-                None => d.formulation,
-                Some(RawFormulation::Single) => nmpc_core::Formulation::SingleShooting,
-                Some(RawFormulation::Multiple) => nmpc_core::Formulation::MultipleShooting,
-            },
+            formulation,
         };
         Ok(ControllerConfig {
             solver,
@@ -1165,7 +1172,7 @@ impl Scenario {
             self.controller.prediction_horizon,
             self.controller.control_horizon,
         );
-        s.hessian = self.controller.solver.hessian;
+        s.hessian = self.controller.solver.hessian();
         s.mode = self.controller.solver.mode;
         s.max_iterations = self.controller.solver.max_iterations;
         s.kkt_tolerance = self.controller.solver.kkt_tolerance;

@@ -417,7 +417,7 @@ fn every_field_loads_and_is_documented() {
     assert_eq!(
         s.controller.solver,
         crate::SolverConfig {
-            hessian: nmpc_core::HessianApproximation::Exact,
+            hessian: Some(nmpc_core::HessianApproximation::Exact),
             mode: nmpc_core::IterationMode::RealTimeIteration,
             max_iterations: 7,
             kkt_tolerance: 1e-5,

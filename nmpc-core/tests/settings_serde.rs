@@ -1,0 +1,91 @@
+//! The `serde` feature: settings read from TOML and JSON are validated,
+//! unknown fields are refused by name, and what is written reads back.
+
+use std::time::Duration;
+
+use nmpc_core::{Formulation, HessianApproximation, IterationMode, Settings, Softening};
+
+#[test]
+fn toml_with_every_kind_of_field_reads_as_written() {
+    let text = r#"
+prediction_horizon = 20
+control_horizon = 5
+formulation = "single"
+hessian = "bfgs"
+mode = "rti"
+time_budget = 0.0025
+memory_limit = 1048576
+state_bound_softening = "hard"
+constraint_softening = { soft = { penalty = 250.0 } }
+"#;
+    let s: Settings = toml::from_str(text).expect("valid settings");
+    let mut expected = Settings::with_horizons(20, 5);
+    expected.hessian = HessianApproximation::DampedBfgs;
+    expected.mode = IterationMode::RealTimeIteration;
+    expected.time_budget = Some(Duration::from_micros(2500));
+    expected.memory_limit = 1 << 20;
+    expected.state_bound_softening = Softening::Hard;
+    expected.constraint_softening = Softening::Soft { penalty: 250.0 };
+    assert_eq!(s, expected);
+
+    // Written and read again, in both formats.
+    let back: Settings = toml::from_str(&toml::to_string(&s).unwrap()).unwrap();
+    assert_eq!(back, s);
+    let json = serde_json::to_string(&s).unwrap();
+    assert!(json.contains("\"time_budget\":0.0025"), "{json}");
+    assert!(json.contains("\"hessian\":\"bfgs\""), "{json}");
+    let back: Settings = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, s);
+}
+
+#[test]
+fn missing_fields_take_their_defaults() {
+    let s: Settings = toml::from_str("").unwrap();
+    assert_eq!(s, Settings::default());
+    let s: Settings = serde_json::from_str(r#"{"formulation": "multiple-shooting"}"#).unwrap();
+    assert_eq!(s.formulation, Formulation::MultipleShooting);
+    assert_eq!(s.hessian, HessianApproximation::Exact);
+}
+
+#[test]
+fn unknown_fields_are_refused_by_name_with_their_line() {
+    let err =
+        toml::from_str::<Settings>("prediction_horizon = 4\nmax_iteration = 3\n").unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("max_iteration"), "{msg}");
+    assert!(msg.contains("line 2"), "{msg}");
+    let err = serde_json::from_str::<Settings>(r#"{"hesian": "exact"}"#).unwrap_err();
+    assert!(err.to_string().contains("hesian"), "{err}");
+    let err = toml::from_str::<Settings>("constraint_softening = { soft = { price = 3.0 } }")
+        .unwrap_err();
+    assert!(err.to_string().contains("price"), "{err}");
+}
+
+#[test]
+fn deserialised_settings_are_validated() {
+    for (text, field) in [
+        (
+            "prediction_horizon = 4\ncontrol_horizon = 5",
+            "control_horizon",
+        ),
+        ("kkt_tolerance = -1.0", "kkt_tolerance"),
+        ("max_iterations = 0", "max_iterations"),
+        (
+            "state_bound_softening = { soft = { penalty = 0.0 } }",
+            "state_bound_softening",
+        ),
+        ("time_budget = 0.0", "time_budget"),
+        ("time_budget = -1.0", "time_budget"),
+        ("formulation = \"multiple\"\nhessian = \"bfgs\"", "hessian"),
+    ] {
+        let err = toml::from_str::<Settings>(text).unwrap_err().to_string();
+        assert!(err.contains(field), "{text}: {err}");
+    }
+    let err = toml::from_str::<Settings>("formulation = \"multiple\"\nhessian = \"gauss-newton\"")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("GaussNewton") && err.contains("MultipleShooting"),
+        "{err}"
+    );
+}
