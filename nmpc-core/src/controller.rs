@@ -8,7 +8,7 @@ use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
-use crate::sqp::{Pricing, Problem};
+use crate::sqp::{Problem, RowPrices};
 use crate::{
     Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
     ProblemSize, Settings, Softening, WeightScheduler,
@@ -129,6 +129,8 @@ where
             constraints: self.constraints.count(),
             max_terms: self.cost.max_term_count(),
             residuals: self.cost.residual_count(),
+            soft_classes: RowPrices::new(&self.settings, &self.state_bounds, &self.constraints)
+                .classes(),
         }
     }
 
@@ -206,10 +208,7 @@ where
                 });
             }
         }
-        let g_price =
-            Pricing::of_constraints(&self.constraints, self.settings.constraint_softening);
-        let x_price =
-            Pricing::of_state_bounds(&self.state_bounds, self.settings.state_bound_softening);
+        let prices = RowPrices::new(&self.settings, &self.state_bounds, &self.constraints);
         let u0 = self.input_bounds.clamp(&self.initial_input);
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
@@ -219,8 +218,7 @@ where
                 self.cost.residual_count(),
                 self.cost.max_term_count(),
                 u0,
-                g_price,
-                x_price,
+                prices,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
                 &self.settings,
@@ -228,8 +226,7 @@ where
                 &self.state_bounds,
                 self.cost.max_term_count(),
                 u0,
-                g_price,
-                x_price,
+                prices,
             ))),
         };
         Ok(Controller {

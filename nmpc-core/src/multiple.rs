@@ -16,7 +16,7 @@ use crate::fwd::{self, Fwd64};
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
-use crate::sqp::{self, Pricing, Problem};
+use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::{Bounds, Constraint, Cost, Model, Settings};
 
 /// The QP's variable layout.
@@ -108,9 +108,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         state_bounds: &Bounds<NX>,
         nh: usize,
         initial_input: SVector<f64, NU>,
-        g_price: Pricing,
-        x_price: Pricing,
+        prices: RowPrices,
     ) -> Self {
+        let RowPrices {
+            constraints: g_price,
+            state_bounds: x_price,
+        } = prices;
         let ng = g_price.rows();
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;

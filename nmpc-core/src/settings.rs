@@ -799,6 +799,11 @@ pub struct ProblemSize {
     pub max_terms: usize,
     /// Least-squares residuals per stage ([`crate::Cost::residual_count`]).
     pub residuals: usize,
+    /// Slacks per stage of the soft constraint rows and state-bound sides:
+    /// one per distinct penalty in each of the two groups (see
+    /// [`crate::Constraint::softening`]). The estimate takes at least one per
+    /// group present, so that 0 errs on the large side.
+    pub soft_classes: usize,
 }
 
 impl Settings {
@@ -820,8 +825,10 @@ impl Settings {
         let nr = size.residuals as f64;
         let sx = size.state_bound_sides as f64;
         let nuf = nc * nu;
-        // One slack (or epigraph variable) per stage for each kind present.
-        let slacks = np * ((ng > 0.0) as u8 + (sx > 0.0) as u8 + (nh > 0.0) as u8) as f64;
+        // One slack per stage for each soft class (at least one for each
+        // group present), and one epigraph variable per stage.
+        let groups = ((ng > 0.0) as u8 + (sx > 0.0) as u8) as f64;
+        let slacks = np * (groups.max(size.soft_classes as f64) + (nh > 0.0) as u8 as f64);
         let input_rows = nc * size.input_bound_sides as f64;
         let stage_rows = np * (ng + sx + nh);
         const F64: f64 = 8.0;

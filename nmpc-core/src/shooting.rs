@@ -21,7 +21,7 @@ use crate::dense::clip_eigenvalues;
 use crate::model::seed_vector;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
-use crate::sqp::{self, Pricing, Problem};
+use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::{Bounds, Constraint, Cost, HessianApproximation, Model, Settings};
 
 /// The plan a formulation returns: the predicted states `x_1..x_Np` and
@@ -169,9 +169,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         nr: usize,
         nh: usize,
         initial_input: SVector<f64, NU>,
-        g_price: Pricing,
-        x_price: Pricing,
+        prices: RowPrices,
     ) -> Self {
+        let RowPrices {
+            constraints: g_price,
+            state_bounds: x_price,
+        } = prices;
         let ng = g_price.rows();
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
@@ -1775,8 +1778,10 @@ mod tests {
                 0,
                 3,
                 SVector::from([0.2f64.min(umax), (-0.1f64).max(-umax)]),
-                Pricing::new([]),
-                Pricing::of_state_bounds(&xb, settings.state_bound_softening),
+                RowPrices {
+                    constraints: Pricing::new([]),
+                    state_bounds: Pricing::of_state_bounds(&xb, settings.state_bound_softening),
+                },
             );
             let x0 = SVector::from([0.4, -0.3]);
             assert!(ss.rollout(&model, &x0, false));
@@ -1864,8 +1869,10 @@ mod tests {
                     3,
                     0,
                     SVector::from([0.1, -0.1]),
-                    Pricing::new([]),
-                    Pricing::new([]),
+                    RowPrices {
+                        constraints: Pricing::new([]),
+                        state_bounds: Pricing::new([]),
+                    },
                 );
                 ss.speculate = speculate;
                 let mut x = SVector::from([0.9, -0.4]);
@@ -1920,8 +1927,10 @@ mod tests {
                 0,
                 0,
                 SVector::from([0.3, -0.2]),
-                Pricing::of_constraints(&Ring, settings.constraint_softening),
-                Pricing::new([]),
+                RowPrices {
+                    constraints: Pricing::of_constraints(&Ring, settings.constraint_softening),
+                    state_bounds: Pricing::new([]),
+                },
             );
             for (k, v) in ss.u.iter_mut().enumerate() {
                 *v = 0.3 - 0.17 * k as f64;

@@ -36,6 +36,34 @@ impl<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G> Copy
 {
 }
 
+/// The prices of both softenable groups, as the controller is built.
+#[derive(Clone, Debug)]
+pub(crate) struct RowPrices {
+    /// The nonlinear constraints' rows.
+    pub constraints: Pricing,
+    /// The finite sides of the state bounds.
+    pub state_bounds: Pricing,
+}
+
+impl RowPrices {
+    /// Each row's and side's own softening, else the settings' default.
+    pub fn new<const NX: usize, const NU: usize, G: Constraint<NX, NU>>(
+        settings: &Settings,
+        state_bounds: &Bounds<NX>,
+        constraints: &G,
+    ) -> Self {
+        Self {
+            constraints: Pricing::of_constraints(constraints, settings.constraint_softening),
+            state_bounds: Pricing::of_state_bounds(state_bounds, settings.state_bound_softening),
+        }
+    }
+
+    /// Slacks per stage.
+    pub fn classes(&self) -> usize {
+        self.constraints.classes() + self.state_bounds.classes()
+    }
+}
+
 /// How the rows of one softenable group (the nonlinear constraints' rows, or
 /// the finite sides of the state bounds) are priced, the same at every
 /// stage: hard rows, and soft rows in classes of equal penalty. Each class

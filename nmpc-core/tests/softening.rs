@@ -90,7 +90,11 @@ fn one_soft_and_one_hard_state_bound() {
             .build()
             .expect("build");
         let step = ctrl.step(0.0, &Vector2::zeros()).expect("step");
-        assert!(step.report.status.is_converged(), "{formulation:?}: {}", step.report.status);
+        assert!(
+            step.report.status.is_converged(),
+            "{formulation:?}: {}",
+            step.report.status
+        );
         // Every stage is reached in one move from the one before: each is
         // at the same optimum.
         for x in step.predicted_states {
@@ -105,9 +109,11 @@ fn one_soft_and_one_hard_state_bound() {
 }
 
 #[test]
-fn the_settings_default_prices_sides_without_their_own() {
-    // The same bounds with no side of their own: both at the default price 1,
-    // max(1, 3 - 1) = 2.
+fn sides_without_their_own_share_the_settings_default_price() {
+    // The same bounds with no side of their own: both at the default price
+    // 1, so they share a stage's slack s, charged once: both states at
+    // 1 + s, minimising 2 * 0.5 (2 - s)^2 + s gives s = 1.5 (alone, each
+    // would stop at max(1, 3 - 1) = 2).
     let bounds = Bounds::new(
         "state",
         Vector2::repeat(f64::NEG_INFINITY),
@@ -126,7 +132,7 @@ fn the_settings_default_prices_sides_without_their_own() {
     let step = ctrl.step(0.0, &Vector2::zeros()).expect("step");
     assert!(step.report.status.is_converged(), "{}", step.report.status);
     for x in step.predicted_states {
-        assert!((x - Vector2::new(2.0, 2.0)).amax() <= TOL, "{x:?}");
+        assert!((x - Vector2::new(2.5, 2.5)).amax() <= TOL, "{x:?}");
     }
 }
 
@@ -185,7 +191,11 @@ fn the_cheaper_constraint_row_gives_way() {
                 .expect("build");
             let step = ctrl.step(0.0, &Vector1::new(0.0)).expect("step");
             let what = format!("{formulation:?} {rows:?}");
-            assert!(step.report.status.is_converged(), "{what}: {}", step.report.status);
+            assert!(
+                step.report.status.is_converged(),
+                "{what}: {}",
+                step.report.status
+            );
             for x in step.predicted_states {
                 assert!((x[0] - want).abs() <= TOL, "{what}: {x:?}");
             }
@@ -208,11 +218,22 @@ fn softening_mistakes_are_refused_by_name() {
         b.soft_all(-1.0).unwrap_err(),
     ] {
         assert!(
-            matches!(err, Error::InvalidSetting { name: "bound softening", .. }),
+            matches!(
+                err,
+                Error::InvalidSetting {
+                    name: "bound softening",
+                    ..
+                }
+            ),
             "{err}"
         );
     }
-    assert!(b.soft(2, 1.0).unwrap_err().to_string().contains("component 2"));
+    assert!(
+        b.soft(2, 1.0)
+            .unwrap_err()
+            .to_string()
+            .contains("component 2")
+    );
 
     // Input bounds are hard.
     let pull = Pull {
@@ -268,7 +289,10 @@ fn multiple_shooting_refuses_a_hessian_it_would_ignore() {
         nmpc_core::HessianApproximation::DampedBfgs,
         nmpc_core::HessianApproximation::GaussNewton,
     ] {
-        Settings::builder().hessian(hessian).build().expect("single shooting");
+        Settings::builder()
+            .hessian(hessian)
+            .build()
+            .expect("single shooting");
     }
     Settings::builder()
         .formulation(Formulation::MultipleShooting)

@@ -243,8 +243,31 @@ fn nonsense_horizons_and_times_are_refused() {
     );
     assert_contains(
         &with("[controller]\nhessian = \"newton\""),
-        &["unknown variant", "newton"],
+        &["unknown variant", "newton", "line"],
     );
+    assert_contains(
+        &with("[controller]\nhessian = \"gauss-newton\""),
+        &["`controller.hessian`", "no least-squares residuals"],
+    );
+    assert_contains(
+        &with("[controller]\nhessian = \"bfgs\"\nformulation = \"multiple\""),
+        &["`controller.hessian`", "\"bfgs\"", "controller.formulation"],
+    );
+    assert_contains(
+        &with("[controller]\niteration = \"fast\""),
+        &["unknown variant", "fast", "sqp", "rti"],
+    );
+    // Without a Hessian of its own, each formulation runs its default.
+    for (formulation, hessian) in [
+        ("single", nmpc_core::HessianApproximation::DampedBfgs),
+        ("multiple", nmpc_core::HessianApproximation::Exact),
+    ] {
+        let text = format!("{RECTANGLE}\n[controller]\nformulation = \"{formulation}\"\n");
+        let s = Scenario::from_str(&text, "f.toml").unwrap();
+        assert_eq!(s.controller.solver.hessian, None);
+        assert_eq!(s.settings().hessian, hessian, "{formulation}");
+        s.settings().validate().unwrap();
+    }
     assert_contains(
         &with("[controller]\nq = -1"),
         &["`controller.q`", "non-negative"],
