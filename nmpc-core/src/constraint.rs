@@ -12,7 +12,8 @@ use crate::{Number, Stage};
 /// [`crate::ControllerBuilder::state_bounds`]) and cost nothing to linearise;
 /// so are bounds on the input moves
 /// ([`crate::ControllerBuilder::input_rate_bounds`]). Constraints are hard or
-/// softened with slacks and an exact penalty, as the settings say
+/// softened with slacks and an exact penalty: each row as
+/// [`Constraint::softening`] says, by default as the settings say
 /// ([`crate::Settings::constraint_softening`]).
 ///
 /// ```
@@ -42,6 +43,41 @@ use crate::{Number, Stage};
 pub trait Constraint<const NX: usize, const NU: usize> {
     /// The number of constraints per stage; constant for the controller's life.
     fn count(&self) -> usize;
+
+    /// Row `row`'s own softening (the same at every stage), or `None` (the
+    /// default) for the settings' [`crate::Settings::constraint_softening`].
+    ///
+    /// At a stage, the soft rows with the same penalty share one slack: they
+    /// cost `penalty * (their largest violation)`, an exact L1 penalty per
+    /// stage and price (exact once the penalty exceeds the sum of their
+    /// multipliers). Rows with different penalties are priced separately, so
+    /// that the cheaper one gives way first. Read once, when the controller
+    /// is built.
+    ///
+    /// ```
+    /// use nmpc_core::{Constraint, Number, Softening, Stage};
+    ///
+    /// /// `x0 <= 1` at 10 per unit of violation, `x1 <= 1` hard.
+    /// struct Limits;
+    ///
+    /// impl Constraint<2, 1> for Limits {
+    ///     fn count(&self) -> usize {
+    ///         2
+    ///     }
+    ///     fn softening(&self, row: usize) -> Option<Softening> {
+    ///         Some(if row == 0 { Softening::Soft { penalty: 10.0 } } else { Softening::Hard })
+    ///     }
+    ///     fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 1>, out: &mut [D]) {
+    ///         out[0] = s.x[0] - 1.0;
+    ///         out[1] = s.x[1] - 1.0;
+    ///     }
+    /// }
+    /// # assert_eq!(Constraint::<2, 1>::softening(&Limits, 1), Some(Softening::Hard));
+    /// ```
+    fn softening(&self, row: usize) -> Option<crate::Softening> {
+        let _ = row;
+        None
+    }
 
     /// Writes `g_j` into `out` (of length [`Constraint::count`]); a value
     /// `<= 0` is satisfied.
@@ -80,6 +116,10 @@ impl<G: Constraint<NX, NU>, const NX: usize, const NU: usize> Constraint<NX, NU>
         (**self).evaluate(stage, out);
     }
 
+    fn softening(&self, row: usize) -> Option<crate::Softening> {
+        (**self).softening(row)
+    }
+
     fn uses_previous_input(&self) -> bool {
         (**self).uses_previous_input()
     }
@@ -95,6 +135,15 @@ where
         self.0.count() + self.1.count()
     }
 
+    fn softening(&self, row: usize) -> Option<crate::Softening> {
+        let first = self.0.count();
+        if row < first {
+            self.0.softening(row)
+        } else {
+            self.1.softening(row - first)
+        }
+    }
+
     fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]) {
         let (first, second) = out.split_at_mut(self.0.count());
         self.0.evaluate(stage, first);
@@ -108,16 +157,20 @@ where
 
 /// Bounds on the input moves, `|u_{j-1,i} - u_{j-2,i}| <= du_max_i`, as
 /// stage constraints: for each component with a finite bound the rows
-/// `du - du_max <= 0` and `-du - du_max <= 0`, after the user's rows.
+/// `du - du_max <= 0` and `-du - du_max <= 0`, after the user's rows, each
+/// softened as the builder was told.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct InputRate<const NU: usize> {
     /// The bounded components and their bounds.
     bounded: Vec<(usize, f64)>,
+    /// How every row is enforced.
+    softening: Option<crate::Softening>,
 }
 
 impl<const NU: usize> InputRate<NU> {
-    pub fn new(max_rate: &SVector<f64, NU>) -> Self {
+    pub fn new(max_rate: &SVector<f64, NU>, softening: crate::Softening) -> Self {
         Self {
+            softening: Some(softening),
             bounded: max_rate
                 .iter()
                 .enumerate()
@@ -131,6 +184,10 @@ impl<const NU: usize> InputRate<NU> {
 impl<const NX: usize, const NU: usize> Constraint<NX, NU> for InputRate<NU> {
     fn count(&self) -> usize {
         2 * self.bounded.len()
+    }
+
+    fn softening(&self, _row: usize) -> Option<crate::Softening> {
+        self.softening
     }
 
     fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]) {

@@ -10,7 +10,7 @@ use crate::multiple::MultipleShooting;
 use crate::report::Report;
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
-use crate::sqp::Problem;
+use crate::sqp::{Problem, RowPrices};
 use crate::{
     Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, LeastSquares,
     MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings, Softening, WeightScheduler,
@@ -171,13 +171,15 @@ where
         self
     }
 
-    /// Bounds on every input of the horizon (hard: the QP never leaves them).
+    /// Bounds on every input of the horizon (hard: the QP never leaves them;
+    /// [`ControllerBuilder::build`] refuses bounds with a soft side).
     pub fn input_bounds(mut self, bounds: Bounds<NU>) -> Self {
         self.input_bounds = bounds;
         self
     }
 
-    /// Bounds on every predicted state `x_1..x_Np`, softened as
+    /// Bounds on every predicted state `x_1..x_Np`, each side softened as it
+    /// says ([`Bounds::soft`], [`Bounds::hard`]) or else as
     /// [`Settings::state_bound_softening`] says.
     pub fn state_bounds(mut self, bounds: Bounds<NX>) -> Self {
         self.state_bounds = bounds;
@@ -209,9 +211,8 @@ where
     /// step, the initial input). An infinite component is unbounded.
     ///
     /// The bounds are stage constraints after [`Self::constraints`]' rows,
-    /// hard or soft as `softening` says (soft: an exact L1 penalty, as for
-    /// [`Settings::constraint_softening`]; the two must agree when both
-    /// kinds of rows are present, which [`Self::build`] checks).
+    /// hard or soft as `softening` says (soft: an exact L1 penalty with its
+    /// own price, as a constraint row's [`Constraint::softening`]).
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a negative or NaN component, or a
@@ -248,7 +249,7 @@ where
     fn rate_rows(&self) -> InputRate<NU> {
         self.input_rate
             .as_ref()
-            .map(|r| InputRate::new(&r.max_rate))
+            .map(|r| InputRate::new(&r.max_rate, r.softening))
             .unwrap_or_default()
     }
 
@@ -269,6 +270,12 @@ where
             constraints: self.constraints.count() + Constraint::<NX, NU>::count(&self.rate_rows()),
             max_terms: P::max_term_count(&self.cost),
             residuals: P::residual_count(&self.cost),
+            soft_classes: RowPrices::new(
+                &self.settings,
+                &self.state_bounds,
+                &(&self.constraints, &self.rate_rows()),
+            )
+            .classes(),
         }
     }
 
@@ -283,27 +290,14 @@ where
     /// # Errors
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
     /// non-positive sampling time of the model, or Gauss-Newton with a cost
-    /// that has no residuals), [`Error::WorkspaceTooLarge`] when the
+    /// that has no residuals, input bounds with a soft side, or a constraint
+    /// row whose own penalty is not positive and finite),
+    /// [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
     /// initial input.
-    pub fn build(mut self) -> Result<Controller<NX, NU, M, C, S, G, P>, Error> {
-        // The rate rows follow the softening of the constraints they join.
+    pub fn build(self) -> Result<Controller<NX, NU, M, C, S, G, P>, Error> {
         let rate = self.rate_rows();
-        if let Some(bound) = &self.input_rate
-            && Constraint::<NX, NU>::count(&rate) > 0
-        {
-            if self.constraints.count() == 0 {
-                self.settings.constraint_softening = bound.softening;
-            } else if self.settings.constraint_softening != bound.softening {
-                return Err(Error::InvalidSetting {
-                    name: "input_rate_bounds",
-                    value: format!("{:?}", bound.softening),
-                    reason: "the rate bounds' softening must equal Settings::constraint_softening \
-                             when there are nonlinear constraints too",
-                });
-            }
-        }
         self.settings.validate()?;
         let estimate = self.workspace_estimate();
         if estimate > self.settings.memory_limit as f64 {
@@ -346,8 +340,34 @@ where
                 value: self.initial_input[i],
             });
         }
+        if let Some((i, upper)) = self.input_bounds.first_soft_side() {
+            return Err(Error::InvalidSetting {
+                name: "input_bounds",
+                value: format!(
+                    "component {i}, {} side soft",
+                    if upper { "upper" } else { "lower" }
+                ),
+                reason: "input bounds are always hard (the plan clamps inputs into them): \
+                         soften state bounds or constraint rows instead",
+            });
+        }
+        for row in 0..self.constraints.count() {
+            if let Some(Softening::Soft { penalty }) = self.constraints.softening(row)
+                && !(penalty.is_finite() && penalty > 0.0)
+            {
+                return Err(Error::InvalidSetting {
+                    name: "constraint softening",
+                    value: format!("row {row}: penalty {penalty}"),
+                    reason: "the penalty must be positive and finite",
+                });
+            }
+        }
+        let prices = RowPrices::new(
+            &self.settings,
+            &self.state_bounds,
+            &(&self.constraints, &rate),
+        );
         let u0 = self.input_bounds.clamp(&self.initial_input);
-        let ng = self.constraints.count() + Constraint::<NX, NU>::count(&rate);
         let g_prev = self.constraints.uses_previous_input()
             || Constraint::<NX, NU>::uses_previous_input(&rate);
         let shooting = match self.settings.formulation {
@@ -355,19 +375,19 @@ where
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                ng,
                 P::residual_count(&self.cost),
                 P::max_term_count(&self.cost),
                 u0,
+                prices,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
                 &self.settings,
                 &self.input_bounds,
                 &self.state_bounds,
-                ng,
                 P::max_term_count(&self.cost),
                 (self.cost.uses_previous_input(), g_prev),
                 u0,
+                prices,
             ))),
         };
         Ok(Controller {

@@ -139,12 +139,11 @@ fn settings(
     formulation: Formulation,
     hessian: HessianApproximation,
 ) -> Settings {
-    Settings {
-        formulation,
-        hessian,
-        kkt_tolerance: 1e-10,
-        ..Settings::with_horizons(np, nc)
-    }
+    let mut s = Settings::with_horizons(np, nc);
+    s.formulation = formulation;
+    s.hessian = hessian;
+    s.kkt_tolerance = 1e-10;
+    s
 }
 
 /// Horizons for the few-inputs path (`Nc * nu <= 8`), the general path, and
@@ -162,6 +161,12 @@ fn move_penalty_plan_equals_the_least_squares_solution() {
                 HessianApproximation::Exact,
                 HessianApproximation::GaussNewton,
             ] {
+                // Multiple shooting has its own Hessian and refuses another.
+                if formulation == Formulation::MultipleShooting
+                    && hessian != HessianApproximation::Exact
+                {
+                    continue;
+                }
                 let mut ctrl = Controller::builder(DoubleIntegrator, WEIGHTS, Fixed(()))
                     .least_squares()
                     .settings(settings(np, nc, formulation, hessian))
@@ -304,11 +309,9 @@ fn a_binding_rate_bound_ramps_the_inputs() {
         for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
             for softening in [Softening::Hard, Softening::Soft { penalty: 1e5 }] {
                 let case = format!("Np {np}, Nc {nc}, {formulation:?}, {softening:?}");
-                let s = Settings {
-                    formulation,
-                    max_iterations: 50,
-                    ..Settings::with_horizons(np, nc)
-                };
+                let mut s = Settings::with_horizons(np, nc);
+                s.formulation = formulation;
+                s.max_iterations = 50;
                 let mut ctrl = Controller::builder(Integrator, FarTarget, Fixed(()))
                     .settings(s.clone())
                     .initial_input(Vector1::new(u_last))
@@ -333,10 +336,8 @@ fn a_binding_rate_bound_ramps_the_inputs() {
                 let plan: Vec<f64> = step.predicted_inputs.iter().map(|u| u[0]).collect();
 
                 // The same bound as a user constraint gives the same plan.
-                let s = Settings {
-                    constraint_softening: softening,
-                    ..s
-                };
+                let mut s = s;
+                s.constraint_softening = softening;
                 let mut by_hand = Controller::builder(Integrator, FarTarget, Fixed(()))
                     .settings(s)
                     .initial_input(Vector1::new(u_last))
@@ -385,23 +386,22 @@ fn bad_rate_bounds_are_refused_by_name() {
         .err()
         .expect("refused");
     assert!(err.to_string().contains("penalty"), "{err}");
-    // Rate rows join the constraints: their softening must agree.
-    let err = builder()
+    // Rate rows are priced on their own, beside differently softened rows.
+    builder()
         .constraints(RateByHand(1.0))
         .input_rate_bounds(Vector1::new(1.0), Softening::Soft { penalty: 10.0 })
         .expect("valid")
         .build()
-        .err()
-        .expect("conflicting softening refused");
-    assert!(err.to_string().contains("softening"), "{err}");
+        .expect("rate rows and constraint rows softened apart");
 }
 
 #[test]
 fn gauss_newton_settings_without_residuals_fail_at_build_naming_it() {
     let err = Controller::builder(Integrator, FarTarget, Fixed(()))
-        .settings(Settings {
-            hessian: HessianApproximation::GaussNewton,
-            ..Settings::with_horizons(3, 3)
+        .settings({
+            let mut s = Settings::with_horizons(3, 3);
+            s.hessian = HessianApproximation::GaussNewton;
+            s
         })
         .build()
         .err()

@@ -78,6 +78,10 @@ impl Constraint<8, 4> for OptionalClearance {
         self.0.as_ref().map_or(0, |c| c.count())
     }
 
+    fn softening(&self, row: usize) -> Option<nmpc_core::Softening> {
+        self.0.as_ref().and_then(|c| c.softening(row))
+    }
+
     fn evaluate<D: Number>(&self, s: &Stage<'_, D, 8, 4>, out: &mut [D]) {
         if let Some(c) = &self.0 {
             c.evaluate(s, out);
