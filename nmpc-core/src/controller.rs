@@ -221,7 +221,7 @@ where
         max_rate: SVector<f64, NU>,
         softening: Softening,
     ) -> Result<Self, Error> {
-        if let Some(i) = max_rate.iter().position(|v| !(*v >= 0.0)) {
+        if let Some(i) = max_rate.iter().position(|v| v.is_nan() || *v < 0.0) {
             return Err(Error::InvalidSetting {
                 name: "input_rate_bounds",
                 value: format!("component {i}: {}", max_rate[i]),

@@ -2129,7 +2129,7 @@ mod tests {
             let nuf = ss.nuf;
             let h = 1e-6;
             let base = ss.u.clone();
-            let mut at = |ss: &mut SingleShooting<2, 2>, c: usize, d: f64| {
+            let at = |ss: &mut SingleShooting<2, 2>, c: usize, d: f64| {
                 ss.u.copy_from_slice(&base);
                 ss.u[c] += d;
                 assert!(ss.rollout(&model, &x0, false));
@@ -2203,7 +2203,7 @@ mod tests {
             let base: Vec<f64> = (0..nuf).map(|k| 0.3 - 0.17 * k as f64).collect();
             let h = 1e-5;
             for direct in [false, true] {
-                let mut at = |ss: &mut SingleShooting<2, 2>, c: Option<usize>, d: f64| {
+                let at = |ss: &mut SingleShooting<2, 2>, c: Option<usize>, d: f64| {
                     ss.u.copy_from_slice(&base);
                     if let Some(c) = c {
                         ss.u[c] += d;

@@ -7,6 +7,8 @@ use nmpc_core::nalgebra::{SMatrix, SVector};
 use nmpc_core::{Model, Number};
 
 mod cart_pole;
+// Not every test crate uses the cart-pole.
+#[allow(unused_imports)]
 pub use cart_pole::{CartPole, SwingUpCost};
 
 /// A linear discrete-time predictor `x+ = A x + B u`, written by hand.
