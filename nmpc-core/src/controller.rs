@@ -282,8 +282,10 @@ where
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
-    /// non-positive sampling time of the model, or Gauss-Newton with a cost
-    /// that has no residuals), [`Error::WorkspaceTooLarge`] when the
+    /// non-positive sampling time of the model, Gauss-Newton settings
+    /// without [`Self::gauss_newton`] or [`Self::least_squares`], or rate
+    /// bounds whose softening differs from the constraints'),
+    /// [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
     /// initial input.

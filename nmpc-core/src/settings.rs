@@ -58,7 +58,7 @@ pub enum HessianApproximation {
     /// eigenvalues at `regularization`.
     #[default]
     Exact,
-    /// `J^T J` of the cost's residuals ([`crate::Cost::residuals`]); needs a
+    /// `J^T J` of the cost's residuals ([`crate::LeastSquares::residuals`]); needs a
     /// cost with a least-squares form.
     GaussNewton,
     /// A damped (Powell) BFGS update of the condensed Hessian, started from
@@ -416,9 +416,9 @@ pub struct ProblemSize {
     pub state_bound_sides: usize,
     /// Nonlinear constraint rows per stage ([`crate::Constraint::count`]).
     pub constraints: usize,
-    /// Max terms per stage ([`crate::Cost::max_term_count`]).
+    /// Max terms per stage ([`crate::MaxTerms::max_term_count`]).
     pub max_terms: usize,
-    /// Least-squares residuals per stage ([`crate::Cost::residual_count`]).
+    /// Least-squares residuals per stage ([`crate::LeastSquares::residual_count`]).
     pub residuals: usize,
 }
 

@@ -42,7 +42,8 @@
 //! let model = scenario.model()?;
 //! let x1 = model.predict(&x0, &nalgebra::SVector::<f64, 4>::repeat(24.0));
 //! let cost = scenario.cost()?;
-//! let j = cost.stage(1, 0.5, &x1, &nalgebra::SVector::zeros(), &CostWeights { q: 10.0, r: 0.8 });
+//! let u = nalgebra::SVector::zeros();
+//! let j = cost.stage(&nmpc_core::Stage::new(1, 0.5, &x1, &u, &u), &CostWeights { q: 10.0, r: 0.8 });
 //! let q1 = x1.fixed_rows::<4>(0).into_owned();
 //! let clearance = min_clearance(&scenario.robot, &q1, &scenario.obstacles, 0.5).unwrap();
 //! assert!(j > 0.0 && clearance.distance > 0.0);
