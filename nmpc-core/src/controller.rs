@@ -222,7 +222,7 @@ where
         max_rate: SVector<f64, NU>,
         softening: Softening,
     ) -> Result<Self, Error> {
-        if let Some(i) = max_rate.iter().position(|v| !(*v >= 0.0)) {
+        if let Some(i) = max_rate.iter().position(|v| v.is_nan() || *v < 0.0) {
             return Err(Error::InvalidSetting {
                 name: "input_rate_bounds",
                 value: format!("component {i}: {}", max_rate[i]),
@@ -289,9 +289,10 @@ where
     ///
     /// # Errors
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
-    /// non-positive sampling time of the model, or Gauss-Newton with a cost
-    /// that has no residuals, input bounds with a soft side, or a constraint
-    /// row whose own penalty is not positive and finite),
+    /// non-positive sampling time of the model, Gauss-Newton settings
+    /// without [`Self::gauss_newton`] or [`Self::least_squares`], input
+    /// bounds with a soft side, or a constraint row whose own penalty is not
+    /// positive and finite),
     /// [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite

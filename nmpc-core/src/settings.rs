@@ -75,7 +75,7 @@ pub enum HessianApproximation {
     #[default]
     #[cfg_attr(feature = "serde", serde(rename = "exact"))]
     Exact,
-    /// `J^T J` of the cost's residuals ([`crate::Cost::residuals`]); needs a
+    /// `J^T J` of the cost's residuals ([`crate::LeastSquares::residuals`]); needs a
     /// cost with a least-squares form.
     #[cfg_attr(feature = "serde", serde(rename = "gauss-newton"))]
     GaussNewton,
@@ -795,9 +795,9 @@ pub struct ProblemSize {
     pub state_bound_sides: usize,
     /// Nonlinear constraint rows per stage ([`crate::Constraint::count`]).
     pub constraints: usize,
-    /// Max terms per stage ([`crate::Cost::max_term_count`]).
+    /// Max terms per stage ([`crate::MaxTerms::max_term_count`]).
     pub max_terms: usize,
-    /// Least-squares residuals per stage ([`crate::Cost::residual_count`]).
+    /// Least-squares residuals per stage ([`crate::LeastSquares::residual_count`]).
     pub residuals: usize,
     /// Slacks per stage of the soft constraint rows and state-bound sides:
     /// one per distinct penalty in each of the two groups (see
