@@ -155,6 +155,15 @@ pub fn controller_step(data: &[u8]) {
     };
     let target = d.f64_or(0.5);
     let weight = d.f64_or(1e-3);
+    // A side of its own: soft at an arbitrary price, or hard.
+    let state = match d.u8() % 3 {
+        0 => state,
+        1 => match state.soft_upper(1, d.f64_or(10.0)) {
+            Ok(state) => state,
+            Err(_) => return,
+        },
+        _ => state.hard(0).expect("component 0 exists"),
+    };
     let Ok(mut controller) = Controller::builder(Pendulum, Target(target), Fixed(weight))
         .settings(settings)
         .input_bounds(input)
