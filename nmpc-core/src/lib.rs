@@ -103,7 +103,7 @@ pub use report::{QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,
-    MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, Softening,
+    MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, SettingsBuilder, Softening,
 };
 
 pub use nalgebra;
