@@ -83,6 +83,7 @@ mod integrator;
 mod model;
 mod multiple;
 mod number;
+pub mod ocp_qp;
 mod qp;
 mod report;
 mod scheduler;

@@ -1,0 +1,864 @@
+//! The interior-point iteration: one inequality "side" per finite bound or
+//! row side, each with its slack `t >= 0` and multiplier `lam >= 0` (and for
+//! a soft side the violation `s >= 0` with its multiplier `mu`, where
+//! `lam + mu = rho`); Mehrotra's predictor-corrector on the Riccati-solved
+//! Newton system.
+
+// The iteration runs over several parallel per-stage arrays.
+#![expect(clippy::needless_range_loop)]
+
+use nalgebra::{SMatrix, SVector};
+
+use super::riccati::Riccati;
+use super::{
+    IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDims, VecBounds,
+};
+
+/// What a side bounds.
+#[derive(Clone, Copy, Debug)]
+enum Target {
+    X(usize),
+    U(usize),
+    Local(usize),
+    Row(usize),
+}
+
+/// One side `sigma * a'z - beta + s = t >= 0` (`sigma` is `+1` for a lower
+/// bound, `-1` for an upper one).
+#[derive(Clone, Copy, Debug)]
+struct Side {
+    target: Target,
+    upper: bool,
+    sigma: f64,
+    beta: f64,
+    /// The penalty; infinite for a hard side.
+    rho: f64,
+    t: f64,
+    lam: f64,
+    s: f64,
+    mu: f64,
+    dt: f64,
+    dlam: f64,
+    ds: f64,
+    dmu: f64,
+    /// The barrier weight `1 / (t/lam + s/mu)`.
+    omega: f64,
+    /// The value `a'z` at the iterate, then `a'dz` of the step.
+    az: f64,
+    rp: f64,
+    rs: f64,
+    rc: f64,
+    rm: f64,
+}
+
+impl Side {
+    fn soft(&self) -> bool {
+        self.rho.is_finite()
+    }
+}
+
+/// Solves [`OcpQp`]s of one shape; allocates only at construction.
+pub struct OcpQpSolver<const NX: usize, const NU: usize> {
+    settings: IpmSettings,
+    dims: Vec<StageDims>,
+    sides: Vec<Side>,
+    side_off: Vec<usize>,
+    x: Vec<SVector<f64, NX>>,
+    u: Vec<SVector<f64, NU>>,
+    e: Vec<f64>,
+    pi: Vec<SVector<f64, NX>>,
+    /// Stationarity without the dynamics' terms, per stage.
+    rzx: Vec<SVector<f64, NX>>,
+    rzu: Vec<SVector<f64, NU>>,
+    rze: Vec<f64>,
+    /// Per general row (flat over stages): `a'z` or `a'dz`, the summed
+    /// barrier weight and the summed right-hand side coefficient.
+    row_off: Vec<usize>,
+    row_val: Vec<f64>,
+    row_w: Vec<f64>,
+    row_g: Vec<f64>,
+    ric: Riccati<NX, NU>,
+    a: Vec<SMatrix<f64, NX, NX>>,
+    b: Vec<SMatrix<f64, NX, NU>>,
+    solution: OcpQpSolution<NX, NU>,
+}
+
+impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
+    /// A solver for QPs shaped like `qp` (its horizon and every stage's
+    /// [`StageDims`]).
+    pub fn new(qp: &OcpQp<NX, NU>, settings: IpmSettings) -> Self {
+        let dims: Vec<StageDims> = qp.stages.iter().map(|s| s.dims()).collect();
+        let stages = dims.len();
+        let locals: Vec<usize> = dims.iter().map(|d| d.locals).collect();
+        let mut row_off = vec![0];
+        let mut capacity = 0;
+        for d in &dims {
+            row_off.push(row_off.last().copied().unwrap_or(0) + d.rows);
+            capacity += 2 * (NX + NU + d.rows + d.locals);
+        }
+        let rows = row_off[stages];
+        let nloc: usize = locals.iter().sum();
+        let zero_side = Side {
+            target: Target::X(0),
+            upper: false,
+            sigma: 1.0,
+            beta: 0.0,
+            rho: f64::INFINITY,
+            t: 0.0,
+            lam: 0.0,
+            s: 0.0,
+            mu: 0.0,
+            dt: 0.0,
+            dlam: 0.0,
+            ds: 0.0,
+            dmu: 0.0,
+            omega: 0.0,
+            az: 0.0,
+            rp: 0.0,
+            rs: 0.0,
+            rc: 0.0,
+            rm: 0.0,
+        };
+        let mut sides = Vec::with_capacity(capacity);
+        sides.push(zero_side);
+        sides.clear();
+        Self {
+            settings,
+            sides,
+            side_off: vec![0; stages + 1],
+            x: vec![SVector::zeros(); stages],
+            u: vec![SVector::zeros(); stages],
+            e: vec![0.0; nloc],
+            pi: vec![SVector::zeros(); stages],
+            rzx: vec![SVector::zeros(); stages],
+            rzu: vec![SVector::zeros(); stages],
+            rze: vec![0.0; nloc],
+            row_off,
+            row_val: vec![0.0; rows],
+            row_w: vec![0.0; rows],
+            row_g: vec![0.0; rows],
+            ric: Riccati::new(&locals),
+            a: vec![SMatrix::zeros(); stages],
+            b: vec![SMatrix::zeros(); stages],
+            solution: OcpQpSolution::new(qp),
+            dims,
+        }
+    }
+
+    /// The last solve's result.
+    pub fn solution(&self) -> &OcpQpSolution<NX, NU> {
+        &self.solution
+    }
+
+    /// Solves `qp` from a cold start. Returns the status (also in
+    /// [`Self::solution`]), or an error naming what is wrong with the data.
+    pub fn solve(&mut self, qp: &OcpQp<NX, NU>) -> Result<OcpQpStatus, OcpQpError> {
+        self.validate(qp)?;
+        let n = self.dims.len() - 1;
+        for k in 0..n {
+            self.a[k] = qp.stages[k].a;
+            self.b[k] = qp.stages[k].b;
+        }
+        self.build_sides(qp);
+        self.initialise(qp);
+        let (scale_d, scale_p) = scales(qp);
+        let tol = self.settings;
+        let mut status = OcpQpStatus::MaxIterations;
+        let mut iterations = 0;
+        loop {
+            let (stat, feas, mu) = self.residuals(qp);
+            if std::env::var("OCPDBG").is_ok() { eprintln!("it {iterations} stat {stat:e} feas {feas:e} mu {mu:e}"); }
+            if !(stat.is_finite() && feas.is_finite() && mu.is_finite()) {
+                status = OcpQpStatus::NumericalError;
+                break;
+            }
+            if stat <= tol.tol_stationarity * scale_d
+                && feas <= tol.tol_feasibility * scale_p
+                && mu <= tol.tol_complementarity * scale_d
+            {
+                status = OcpQpStatus::Solved;
+                break;
+            }
+            if self.infeasibility_certificate(qp, scale_d, scale_p) {
+                status = OcpQpStatus::Infeasible;
+                break;
+            }
+            if iterations >= tol.max_iterations {
+                break;
+            }
+            iterations += 1;
+            if !self.factorize(qp) {
+                eprintln!("FACT fail at {iterations} mu {mu:e} stat {stat:e} feas {feas:e}");
+                status = OcpQpStatus::NumericalError;
+                break;
+            }
+            // Predictor: the affine-scaling step.
+            for sd in &mut self.sides {
+                sd.rc = sd.t * sd.lam;
+                sd.rm = sd.s * sd.mu;
+            }
+            self.direction(qp);
+            let alpha = self.max_step().min(1.0);
+            let count = self.sides.len() + self.sides.iter().filter(|s| s.soft()).count();
+            let mut mu_aff = 0.0;
+            for sd in &self.sides {
+                mu_aff += (sd.t + alpha * sd.dt) * (sd.lam + alpha * sd.dlam);
+                if sd.soft() {
+                    mu_aff += (sd.s + alpha * sd.ds) * (sd.mu + alpha * sd.dmu);
+                }
+            }
+            let mu_aff = mu_aff / count.max(1) as f64;
+            let centring = if mu > 0.0 { (mu_aff / mu).powi(3).min(1.0) } else { 0.0 };
+            // Corrector: centred, with the second-order term of the predictor.
+            for sd in &mut self.sides {
+                sd.rc = sd.t * sd.lam + sd.dt * sd.dlam - centring * mu;
+                if sd.soft() {
+                    sd.rm = sd.s * sd.mu + sd.ds * sd.dmu - centring * mu;
+                }
+            }
+            self.direction(qp);
+            let alpha = (tol.step_fraction * self.max_step()).min(1.0);
+            self.update(alpha);
+        }
+        self.write_solution(qp, status, iterations);
+        Ok(status)
+    }
+
+    fn validate(&self, qp: &OcpQp<NX, NU>) -> Result<(), OcpQpError> {
+        let shape = |stage, what, expected: usize, actual: usize| {
+            if expected == actual {
+                Ok(())
+            } else {
+                Err(OcpQpError::Shape {
+                    stage,
+                    what,
+                    expected,
+                    actual,
+                })
+            }
+        };
+        shape(0, "the horizon (stages)", self.dims.len(), qp.stages.len())?;
+        if !qp.initial_state.iter().all(|v| v.is_finite()) {
+            return Err(OcpQpError::NonFinite {
+                stage: 0,
+                what: "the initial state",
+            });
+        }
+        let n = self.dims.len() - 1;
+        for (k, (st, d)) in qp.stages.iter().zip(&self.dims).enumerate() {
+            shape(k, "rows_x", d.rows, st.rows_x.len())?;
+            shape(k, "rows_u", d.rows, st.rows_u.len())?;
+            shape(k, "rows_e", d.rows * d.locals, st.rows_e.len())?;
+            shape(k, "local_cost", d.locals, st.local_cost.len())?;
+            for (what, b, len) in [("row_bounds", &st.row_bounds, d.rows), ("local_bounds", &st.local_bounds, d.locals)] {
+                shape(k, what, len, b.len())?;
+                shape(k, what, len, b.upper.len())?;
+                shape(k, what, len, b.lower_penalty.len())?;
+                shape(k, what, len, b.upper_penalty.len())?;
+            }
+            let finite = |what, ok: bool| {
+                if ok {
+                    Ok(())
+                } else {
+                    Err(OcpQpError::NonFinite { stage: k, what })
+                }
+            };
+            let all = |m: &[f64]| m.iter().all(|v| v.is_finite());
+            finite("q_xx", all(st.q_xx.as_slice()))?;
+            finite("q_x", all(st.q_x.as_slice()))?;
+            finite("rows_x", st.rows_x.iter().all(|r| all(r.as_slice())))?;
+            finite("rows_e", all(&st.rows_e))?;
+            finite("local_cost", all(&st.local_cost))?;
+            if k < n {
+                finite("s_ux", all(st.s_ux.as_slice()))?;
+                finite("r_uu", all(st.r_uu.as_slice()))?;
+                finite("r_u", all(st.r_u.as_slice()))?;
+                finite("a", all(st.a.as_slice()))?;
+                finite("b", all(st.b.as_slice()))?;
+                finite("b_offset", all(st.b_offset.as_slice()))?;
+                finite("rows_u", st.rows_u.iter().all(|r| all(r.as_slice())))?;
+            }
+            let bx = &st.x_bounds;
+            check_bounds(k, "state", bx.lower.as_slice(), bx.upper.as_slice(), bx.lower_penalty.as_slice(), bx.upper_penalty.as_slice())?;
+            if k < n {
+                let bu = &st.u_bounds;
+                check_bounds(k, "input", bu.lower.as_slice(), bu.upper.as_slice(), bu.lower_penalty.as_slice(), bu.upper_penalty.as_slice())?;
+            }
+            let check_vec = |what, b: &VecBounds| check_bounds(k, what, &b.lower, &b.upper, &b.lower_penalty, &b.upper_penalty);
+            check_vec("row", &st.row_bounds)?;
+            check_vec("local", &st.local_bounds)?;
+        }
+        Ok(())
+    }
+
+    /// One side per finite bound side, grouped by stage.
+    fn build_sides(&mut self, qp: &OcpQp<NX, NU>) {
+        let n = self.dims.len() - 1;
+        self.sides.clear();
+        let push = |sides: &mut Vec<Side>, target, lower: f64, upper: f64, rl: f64, ru: f64| {
+            for (is_upper, bound, rho) in [(false, lower, rl), (true, upper, ru)] {
+                if bound.is_finite() {
+                    sides.push(Side {
+                        target,
+                        upper: is_upper,
+                        sigma: if is_upper { -1.0 } else { 1.0 },
+                        beta: if is_upper { -bound } else { bound },
+                        rho,
+                        t: 0.0,
+                        lam: 0.0,
+                        s: 0.0,
+                        mu: 0.0,
+                        dt: 0.0,
+                        dlam: 0.0,
+                        ds: 0.0,
+                        dmu: 0.0,
+                        omega: 0.0,
+                        az: 0.0,
+                        rp: 0.0,
+                        rs: 0.0,
+                        rc: 0.0,
+                        rm: 0.0,
+                    });
+                }
+            }
+        };
+        for (k, st) in qp.stages.iter().enumerate() {
+            self.side_off[k] = self.sides.len();
+            let bx = &st.x_bounds;
+            for i in 0..NX {
+                push(&mut self.sides, Target::X(i), bx.lower[i], bx.upper[i], bx.lower_penalty[i], bx.upper_penalty[i]);
+            }
+            if k < n {
+                let bu = &st.u_bounds;
+                for i in 0..NU {
+                    push(&mut self.sides, Target::U(i), bu.lower[i], bu.upper[i], bu.lower_penalty[i], bu.upper_penalty[i]);
+                }
+            }
+            let bl = &st.local_bounds;
+            for i in 0..bl.len() {
+                push(&mut self.sides, Target::Local(i), bl.lower[i], bl.upper[i], bl.lower_penalty[i], bl.upper_penalty[i]);
+            }
+            let br = &st.row_bounds;
+            for i in 0..br.len() {
+                push(&mut self.sides, Target::Row(i), br.lower[i], br.upper[i], br.lower_penalty[i], br.upper_penalty[i]);
+            }
+        }
+        self.side_off[n + 1] = self.sides.len();
+    }
+
+    /// A cold start: states and inputs zero (but `x_0`), slacks at least
+    /// one, multipliers one.
+    fn initialise(&mut self, qp: &OcpQp<NX, NU>) {
+        self.x.fill(SVector::zeros());
+        self.x[0] = qp.initial_state;
+        self.u.fill(SVector::zeros());
+        self.e.fill(0.0);
+        self.pi.fill(SVector::zeros());
+        self.side_values(qp, false);
+        for sd in &mut self.sides {
+            let v = sd.sigma * sd.az - sd.beta;
+            if sd.soft() {
+                sd.s = 1.0;
+                sd.mu = 1.0;
+            }
+            sd.t = (v + sd.s).max(1.0);
+            sd.lam = 1.0;
+        }
+    }
+
+    /// `a'z` of every side at the iterate, or `a'dz` of the step.
+    fn side_values(&mut self, qp: &OcpQp<NX, NU>, step: bool) {
+        let n = self.dims.len() - 1;
+        for k in 0..=n {
+            let (x, u) = if step {
+                (self.ric.dx[k], self.ric.du[k])
+            } else {
+                (self.x[k], self.u[k])
+            };
+            let lo = self.ric.loc_off[k];
+            let ne = self.dims[k].locals;
+            let e = if step {
+                &self.ric.de[lo..lo + ne]
+            } else {
+                &self.e[lo..lo + ne]
+            };
+            let st = &qp.stages[k];
+            let ro = self.row_off[k];
+            for r in 0..self.dims[k].rows {
+                let mut v = st.rows_x[r].dot(&x);
+                if k < n {
+                    v += st.rows_u[r].dot(&u);
+                }
+                for j in 0..ne {
+                    v += st.rows_e[r * ne + j] * e[j];
+                }
+                self.row_val[ro + r] = v;
+            }
+            for sd in &mut self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                sd.az = match sd.target {
+                    Target::X(i) => x[i],
+                    Target::U(i) => u[i],
+                    Target::Local(i) => e[i],
+                    Target::Row(r) => self.row_val[ro + r],
+                };
+            }
+        }
+    }
+
+    /// Computes every residual; returns the largest stationarity residual,
+    /// the largest feasibility residual and the mean complementarity.
+    fn residuals(&mut self, qp: &OcpQp<NX, NU>) -> (f64, f64, f64) {
+        let n = self.dims.len() - 1;
+        self.side_values(qp, false);
+        let mut feas: f64 = 0.0;
+        let mut comp = 0.0;
+        let mut count = 0usize;
+        for sd in &mut self.sides {
+            sd.rp = sd.sigma * sd.az - sd.beta + sd.s - sd.t;
+            feas = feas.max(sd.rp.abs());
+            comp += sd.t * sd.lam;
+            count += 1;
+            if sd.soft() {
+                sd.rs = sd.rho - sd.lam - sd.mu;
+                feas = feas.max(sd.rs.abs());
+                comp += sd.s * sd.mu;
+                count += 1;
+            }
+        }
+        let mut stat: f64 = 0.0;
+        for k in 0..=n {
+            let st = &qp.stages[k];
+            let (x, u) = (self.x[k], self.u[k]);
+            let mut gx = st.q_xx * x + st.q_x;
+            let mut gu = SVector::<f64, NU>::zeros();
+            if k < n {
+                gx += st.s_ux.tr_mul(&u);
+                gu = st.s_ux * x + st.r_uu * u + st.r_u;
+                let d = st.a * x + st.b * u + st.b_offset - self.x[k + 1];
+                feas = feas.max(d.amax());
+                self.ric.f[k] = d;
+            }
+            let lo = self.ric.loc_off[k];
+            let ne = self.dims[k].locals;
+            let ge = &mut self.rze[lo..lo + ne];
+            ge.copy_from_slice(&st.local_cost);
+            let ro = self.row_off[k];
+            self.row_g[ro..ro + self.dims[k].rows].fill(0.0);
+            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                let c = sd.sigma * sd.lam;
+                match sd.target {
+                    Target::X(i) => gx[i] -= c,
+                    Target::U(i) => gu[i] -= c,
+                    Target::Local(i) => ge[i] -= c,
+                    Target::Row(r) => self.row_g[ro + r] += c,
+                }
+            }
+            for r in 0..self.dims[k].rows {
+                let c = self.row_g[ro + r];
+                if c != 0.0 {
+                    gx -= st.rows_x[r] * c;
+                    if k < n {
+                        gu -= st.rows_u[r] * c;
+                    }
+                    for j in 0..ne {
+                        ge[j] -= st.rows_e[r * ne + j] * c;
+                    }
+                }
+            }
+            self.rzx[k] = gx;
+            self.rzu[k] = gu;
+            for &g in ge.iter() {
+                stat = stat.max(g.abs());
+            }
+            if k > 0 {
+                let mut full = gx - self.pi[k - 1];
+                if k < n {
+                    full += st.a.tr_mul(&self.pi[k]);
+                }
+                stat = stat.max(full.amax());
+            }
+            if k < n {
+                stat = stat.max((gu + st.b.tr_mul(&self.pi[k])).amax());
+            }
+        }
+        let mu = if count > 0 { comp / count as f64 } else { 0.0 };
+        (stat, feas, mu)
+    }
+
+    /// Barrier weights and the stage Hessians of the Newton system, then the
+    /// Riccati factorisation.
+    fn factorize(&mut self, qp: &OcpQp<NX, NU>) -> bool {
+        let n = self.dims.len() - 1;
+        let ric = &mut self.ric;
+        for k in 0..=n {
+            let st = &qp.stages[k];
+            let mut q = st.q_xx;
+            let mut s = SMatrix::<f64, NU, NX>::zeros();
+            let mut r = SMatrix::<f64, NU, NU>::zeros();
+            if k < n {
+                s = st.s_ux;
+                r = st.r_uu;
+            }
+            let lo = ric.loc_off[k];
+            let ne = self.dims[k].locals;
+            let hee = &mut ric.hee[ric.hee_off[k]..ric.hee_off[k + 1]];
+            hee.fill(0.0);
+            for j in 0..ne {
+                ric.hex[lo + j] = SVector::zeros();
+                ric.heu[lo + j] = SVector::zeros();
+            }
+            let ro = self.row_off[k];
+            let rows = self.dims[k].rows;
+            self.row_w[ro..ro + rows].fill(0.0);
+            for sd in &mut self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                sd.omega = if sd.soft() {
+                    1.0 / (sd.t / sd.lam + sd.s / sd.mu)
+                } else {
+                    sd.lam / sd.t
+                };
+                match sd.target {
+                    Target::X(i) => q[(i, i)] += sd.omega,
+                    Target::U(i) => r[(i, i)] += sd.omega,
+                    Target::Local(i) => hee[i * ne + i] += sd.omega,
+                    Target::Row(j) => self.row_w[ro + j] += sd.omega,
+                }
+            }
+            for j in 0..rows {
+                let w = self.row_w[ro + j];
+                if w == 0.0 {
+                    continue;
+                }
+                let cx = st.rows_x[j];
+                let wcx = cx * w;
+                q += wcx * cx.transpose();
+                let cu = if k < n { st.rows_u[j] } else { SVector::zeros() };
+                if k < n {
+                    let wcu = cu * w;
+                    s += wcu * cx.transpose();
+                    r += wcu * cu.transpose();
+                }
+                for a in 0..ne {
+                    let ca = st.rows_e[j * ne + a] * w;
+                    if ca == 0.0 {
+                        continue;
+                    }
+                    ric.hex[lo + a] += cx * ca;
+                    ric.heu[lo + a] += cu * ca;
+                    for b in 0..ne {
+                        hee[b * ne + a] += ca * st.rows_e[j * ne + b];
+                    }
+                }
+            }
+            ric.q[k] = q;
+            ric.s[k] = s;
+            ric.r[k] = r;
+        }
+        ric.factorize(&self.a[..n], &self.b[..n], self.settings.regularization)
+    }
+
+    /// The Newton step for the current `rc`, `rm` of every side.
+    fn direction(&mut self, qp: &OcpQp<NX, NU>) {
+        let n = self.dims.len() - 1;
+        for k in 0..=n {
+            let st = &qp.stages[k];
+            let mut gx = self.rzx[k];
+            let mut gu = self.rzu[k];
+            let lo = self.ric.loc_off[k];
+            let ne = self.dims[k].locals;
+            let ge = &mut self.ric.ge[lo..lo + ne];
+            ge.copy_from_slice(&self.rze[lo..lo + ne]);
+            let ro = self.row_off[k];
+            let rows = self.dims[k].rows;
+            self.row_g[ro..ro + rows].fill(0.0);
+            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                let c = sd.sigma * sd.omega * nu(sd);
+                match sd.target {
+                    Target::X(i) => gx[i] -= c,
+                    Target::U(i) => gu[i] -= c,
+                    Target::Local(i) => ge[i] -= c,
+                    Target::Row(j) => self.row_g[ro + j] += c,
+                }
+            }
+            for j in 0..rows {
+                let c = self.row_g[ro + j];
+                if c == 0.0 {
+                    continue;
+                }
+                gx -= st.rows_x[j] * c;
+                if k < n {
+                    gu -= st.rows_u[j] * c;
+                }
+                for a in 0..ne {
+                    ge[a] -= st.rows_e[j * ne + a] * c;
+                }
+            }
+            self.ric.gx[k] = gx;
+            self.ric.gu[k] = gu;
+        }
+        self.ric.solve(&self.a[..n], &self.b[..n]);
+        self.side_values(qp, true);
+        for sd in &mut self.sides {
+            sd.dlam = sd.omega * (nu(sd) - sd.sigma * sd.az);
+            sd.dt = -(sd.rc + sd.t * sd.dlam) / sd.lam;
+            if sd.soft() {
+                sd.ds = sd.s / sd.mu * (sd.dlam - sd.rs) - sd.rm / sd.mu;
+                sd.dmu = sd.rs - sd.dlam;
+            }
+        }
+    }
+
+    /// The longest step that keeps every slack and multiplier non-negative
+    /// (infinite when none limits it).
+    fn max_step(&self) -> f64 {
+        let mut alpha = f64::INFINITY;
+        let mut limit = |v: f64, dv: f64| {
+            if dv < 0.0 {
+                alpha = alpha.min(-v / dv);
+            }
+        };
+        for sd in &self.sides {
+            limit(sd.t, sd.dt);
+            limit(sd.lam, sd.dlam);
+            if sd.soft() {
+                limit(sd.s, sd.ds);
+                limit(sd.mu, sd.dmu);
+            }
+        }
+        alpha
+    }
+
+    fn update(&mut self, alpha: f64) {
+        let n = self.dims.len() - 1;
+        for k in 1..=n {
+            self.x[k] += self.ric.dx[k] * alpha;
+        }
+        for k in 0..n {
+            self.u[k] += self.ric.du[k] * alpha;
+            let step = self.ric.pi[k] - self.pi[k];
+            self.pi[k] += step * alpha;
+        }
+        for (e, de) in self.e.iter_mut().zip(&self.ric.de) {
+            *e += alpha * de;
+        }
+        for sd in &mut self.sides {
+            sd.t += alpha * sd.dt;
+            sd.lam += alpha * sd.dlam;
+            if sd.soft() {
+                sd.s += alpha * sd.ds;
+                sd.mu += alpha * sd.dmu;
+            }
+        }
+    }
+
+    /// Whether the hard sides' multipliers and the dynamics' multipliers
+    /// prove the hard constraints infeasible (Farkas): `G'lam + E'pi = 0`
+    /// and `h'lam + c'pi > 0` for the hard rows `G z >= h` and the dynamics
+    /// `E z = c` over the variables (with `x_0` fixed). Accepted when the
+    /// residual is small enough that every point meeting the constraints
+    /// would need components beyond `1e6` times the data's scale.
+    fn infeasibility_certificate(&self, qp: &OcpQp<NX, NU>, _scale_d: f64, scale_p: f64) -> bool {
+        let n = self.dims.len() - 1;
+        let lam_max = self
+            .sides
+            .iter()
+            .filter(|s| !s.soft())
+            .fold(0.0f64, |m, s| m.max(s.lam));
+        if lam_max < 1e3 {
+            return false;
+        }
+        let x0 = &qp.initial_state;
+        let mut value = 0.0;
+        let mut residual = 0.0;
+        for k in 0..=n {
+            let st = &qp.stages[k];
+            let mut vx = SVector::<f64, NX>::zeros();
+            let mut vu = SVector::<f64, NU>::zeros();
+            let ne = self.dims[k].locals;
+            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                if sd.soft() {
+                    continue;
+                }
+                let c = sd.sigma * sd.lam;
+                let mut beta = sd.beta;
+                match sd.target {
+                    Target::X(i) => {
+                        vx[i] += c;
+                        if k == 0 {
+                            beta -= sd.sigma * x0[i];
+                        }
+                    }
+                    Target::U(i) => vu[i] += c,
+                    Target::Local(_) => {}
+                    Target::Row(r) => {
+                        vx += st.rows_x[r] * c;
+                        if k < n {
+                            vu += st.rows_u[r] * c;
+                        }
+                        if k == 0 {
+                            beta -= sd.sigma * st.rows_x[r].dot(x0);
+                        }
+                    }
+                }
+                value += sd.lam * beta;
+            }
+            // Locals: one pass per local over this stage's hard sides.
+            for j in 0..ne {
+                let mut v = 0.0;
+                for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                    if sd.soft() {
+                        continue;
+                    }
+                    match sd.target {
+                        Target::Local(i) if i == j => v += sd.sigma * sd.lam,
+                        Target::Row(r) => v += sd.sigma * sd.lam * st.rows_e[r * ne + j],
+                        _ => {}
+                    }
+                }
+                residual += v.abs();
+            }
+            if k > 0 {
+                vx += self.pi[k - 1];
+            }
+            if k < n {
+                vx -= st.a.tr_mul(&self.pi[k]);
+                vu -= st.b.tr_mul(&self.pi[k]);
+                let mut c = st.b_offset;
+                if k == 0 {
+                    c += st.a * x0;
+                }
+                value += self.pi[k].dot(&c);
+            }
+            if k > 0 {
+                residual += vx.lp_norm(1);
+            }
+            if k < n {
+                residual += vu.lp_norm(1);
+            }
+        }
+        let zmax = self.x.iter().fold(0.0f64, |m, v| m.max(v.amax()));
+        if value > 0.0 && residual * 1e6 * scale_p < value { eprintln!("CERT lam {lam_max:e} res {residual:e} value {value:e} zmax {zmax:e}"); }
+        value > 0.0 && residual * 1e6 * scale_p < value
+    }
+
+    fn write_solution(&mut self, qp: &OcpQp<NX, NU>, status: OcpQpStatus, iterations: usize) {
+        let n = self.dims.len() - 1;
+        let sol = &mut self.solution;
+        sol.status = status;
+        sol.iterations = iterations;
+        for k in 0..=n {
+            let so = &mut sol.stages[k];
+            so.x = self.x[k];
+            so.u = self.u[k];
+            so.dynamics_multiplier = self.pi[k];
+            let lo = self.ric.loc_off[k];
+            so.locals.copy_from_slice(&self.e[lo..lo + self.dims[k].locals]);
+            so.x_multipliers.lower.fill(0.0);
+            so.x_multipliers.upper.fill(0.0);
+            so.u_multipliers.lower.fill(0.0);
+            so.u_multipliers.upper.fill(0.0);
+            so.x_slacks.lower.fill(0.0);
+            so.x_slacks.upper.fill(0.0);
+            so.u_slacks.lower.fill(0.0);
+            so.u_slacks.upper.fill(0.0);
+            for v in [
+                &mut so.row_multipliers.lower,
+                &mut so.row_multipliers.upper,
+                &mut so.local_multipliers.lower,
+                &mut so.local_multipliers.upper,
+                &mut so.row_slacks.lower,
+                &mut so.row_slacks.upper,
+                &mut so.local_slacks.lower,
+                &mut so.local_slacks.upper,
+            ] {
+                v.fill(0.0);
+            }
+            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                let (lam, s) = (sd.lam, if sd.soft() { sd.s } else { 0.0 });
+                match (sd.target, sd.upper) {
+                    (Target::X(i), false) => (so.x_multipliers.lower[i], so.x_slacks.lower[i]) = (lam, s),
+                    (Target::X(i), true) => (so.x_multipliers.upper[i], so.x_slacks.upper[i]) = (lam, s),
+                    (Target::U(i), false) => (so.u_multipliers.lower[i], so.u_slacks.lower[i]) = (lam, s),
+                    (Target::U(i), true) => (so.u_multipliers.upper[i], so.u_slacks.upper[i]) = (lam, s),
+                    (Target::Local(i), false) => (so.local_multipliers.lower[i], so.local_slacks.lower[i]) = (lam, s),
+                    (Target::Local(i), true) => (so.local_multipliers.upper[i], so.local_slacks.upper[i]) = (lam, s),
+                    (Target::Row(i), false) => (so.row_multipliers.lower[i], so.row_slacks.lower[i]) = (lam, s),
+                    (Target::Row(i), true) => (so.row_multipliers.upper[i], so.row_slacks.upper[i]) = (lam, s),
+                }
+            }
+        }
+        self.solution.objective = qp.objective(&self.solution);
+    }
+}
+
+/// The right-hand side `nu` of a side's multiplier step `dlam = omega (nu - sigma a'dz)`.
+#[inline]
+fn nu(sd: &Side) -> f64 {
+    let mut v = -sd.rp - sd.rc / sd.lam;
+    if sd.soft() {
+        v += sd.s / sd.mu * sd.rs + sd.rm / sd.mu;
+    }
+    v
+}
+
+/// The largest linear cost and the largest constant of the constraints
+/// (each at least 1): the scales of the stationarity and feasibility
+/// tolerances.
+fn scales<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> (f64, f64) {
+    let n = qp.horizon();
+    let mut d: f64 = 1.0;
+    let mut p: f64 = qp.initial_state.amax().max(1.0);
+    let finite_max = |v: &[f64]| v.iter().filter(|v| v.is_finite()).fold(0.0f64, |m, v| m.max(v.abs()));
+    for (k, st) in qp.stages.iter().enumerate() {
+        d = d.max(st.q_x.amax()).max(finite_max(&st.local_cost));
+        p = p
+            .max(finite_max(st.x_bounds.lower.as_slice()))
+            .max(finite_max(st.x_bounds.upper.as_slice()))
+            .max(finite_max(&st.row_bounds.lower))
+            .max(finite_max(&st.row_bounds.upper))
+            .max(finite_max(&st.local_bounds.lower))
+            .max(finite_max(&st.local_bounds.upper));
+        if k < n {
+            d = d.max(st.r_u.amax());
+            p = p
+                .max(st.b_offset.amax())
+                .max(finite_max(st.u_bounds.lower.as_slice()))
+                .max(finite_max(st.u_bounds.upper.as_slice()));
+        }
+    }
+    (d, p)
+}
+
+/// Bounds must be ordered, not NaN, and admit a finite value; penalties
+/// positive or infinite.
+fn check_bounds(
+    stage: usize,
+    what: &'static str,
+    lower: &[f64],
+    upper: &[f64],
+    lower_penalty: &[f64],
+    upper_penalty: &[f64],
+) -> Result<(), OcpQpError> {
+    for i in 0..lower.len() {
+        let (l, u) = (lower[i], upper[i]);
+        if l.is_nan() || u.is_nan() || l > u || l == f64::INFINITY || u == f64::NEG_INFINITY {
+            return Err(OcpQpError::Bounds {
+                stage,
+                what,
+                index: i,
+                lower: l,
+                upper: u,
+            });
+        }
+        for penalty in [lower_penalty[i], upper_penalty[i]] {
+            if !(penalty > 0.0) {
+                return Err(OcpQpError::Penalty {
+                    stage,
+                    what,
+                    index: i,
+                    penalty,
+                });
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,287 @@
+//! The Newton system of one interior-point iteration, an equality-constrained
+//! QP over the stages with the barrier terms folded into the stage Hessians:
+//!
+//! ```text
+//! min sum_k 1/2 dz_k' H_k dz_k + g_k' dz_k   s.t.  dx_{k+1} = A_k dx_k + B_k du_k + f_k,  dx_0 = 0,
+//! ```
+//!
+//! solved by eliminating each stage's local variables (a Schur complement
+//! per stage), then the backward Riccati recursion (a Cholesky factor of
+//! each stage's input block) and the forward substitution. The matrix work
+//! ([`Riccati::factorize`]) is done once per iteration; each right-hand side
+//! ([`Riccati::solve`]) costs matrix-vector products only.
+
+// The recursion runs over several parallel per-stage arrays.
+#![expect(clippy::needless_range_loop)]
+
+use nalgebra::{SMatrix, SVector};
+
+/// The factorisation's data and its solution, per stage `0..=N`.
+pub(super) struct Riccati<const NX: usize, const NU: usize> {
+    n: usize,
+    /// Offsets of each stage's local variables in the flat arrays.
+    pub loc_off: Vec<usize>,
+    /// Offsets of each stage's `ne x ne` block in `hee`.
+    pub hee_off: Vec<usize>,
+
+    /// Hessian blocks in `(x, u)`, barrier terms included; the locals'
+    /// Schur complement is subtracted by `factorize`.
+    pub q: Vec<SMatrix<f64, NX, NX>>,
+    pub s: Vec<SMatrix<f64, NU, NX>>,
+    pub r: Vec<SMatrix<f64, NU, NU>>,
+    /// Locals' Hessian (column-major per stage; replaced by its Cholesky
+    /// factor) and, per local, its coupling rows with `x` and `u` (replaced
+    /// by `L^-1` times them).
+    pub hee: Vec<f64>,
+    pub hex: Vec<SVector<f64, NX>>,
+    pub heu: Vec<SVector<f64, NU>>,
+
+    /// Gradients of the right-hand side.
+    pub gx: Vec<SVector<f64, NX>>,
+    pub gu: Vec<SVector<f64, NU>>,
+    pub ge: Vec<f64>,
+    /// Dynamics offsets `f_k`, `k < N`.
+    pub f: Vec<SVector<f64, NX>>,
+
+    /// Riccati matrices, feedback gains and input-block factors.
+    p: Vec<SMatrix<f64, NX, NX>>,
+    k: Vec<SMatrix<f64, NU, NX>>,
+    l: Vec<SMatrix<f64, NU, NU>>,
+    /// Vector parts of the recursion.
+    pv: Vec<SVector<f64, NX>>,
+    kff: Vec<SVector<f64, NU>>,
+    we: Vec<f64>,
+
+    /// The solution: steps and the dynamics' multipliers.
+    pub dx: Vec<SVector<f64, NX>>,
+    pub du: Vec<SVector<f64, NU>>,
+    pub de: Vec<f64>,
+    pub pi: Vec<SVector<f64, NX>>,
+}
+
+impl<const NX: usize, const NU: usize> Riccati<NX, NU> {
+    /// Storage for `locals[k]` local variables at stage `k = 0..=N`.
+    pub fn new(locals: &[usize]) -> Self {
+        let stages = locals.len();
+        let mut loc_off = Vec::with_capacity(stages + 1);
+        let mut hee_off = Vec::with_capacity(stages + 1);
+        let (mut a, mut b) = (0, 0);
+        for &ne in locals {
+            loc_off.push(a);
+            hee_off.push(b);
+            a += ne;
+            b += ne * ne;
+        }
+        loc_off.push(a);
+        hee_off.push(b);
+        Self {
+            n: stages - 1,
+            loc_off,
+            hee_off,
+            q: vec![SMatrix::zeros(); stages],
+            s: vec![SMatrix::zeros(); stages],
+            r: vec![SMatrix::zeros(); stages],
+            hee: vec![0.0; b],
+            hex: vec![SVector::zeros(); a],
+            heu: vec![SVector::zeros(); a],
+            gx: vec![SVector::zeros(); stages],
+            gu: vec![SVector::zeros(); stages],
+            ge: vec![0.0; a],
+            f: vec![SVector::zeros(); stages],
+            p: vec![SMatrix::zeros(); stages],
+            k: vec![SMatrix::zeros(); stages],
+            l: vec![SMatrix::zeros(); stages],
+            pv: vec![SVector::zeros(); stages],
+            kff: vec![SVector::zeros(); stages],
+            we: vec![0.0; a],
+            dx: vec![SVector::zeros(); stages],
+            du: vec![SVector::zeros(); stages],
+            de: vec![0.0; a],
+            pi: vec![SVector::zeros(); stages],
+        }
+    }
+
+    fn locals(&self, k: usize) -> (usize, usize) {
+        (self.loc_off[k], self.loc_off[k + 1] - self.loc_off[k])
+    }
+
+    /// Eliminates the locals and runs the backward recursion's matrix part.
+    /// Returns false when a block is not positive definite.
+    pub fn factorize(
+        &mut self,
+        a: &[SMatrix<f64, NX, NX>],
+        b: &[SMatrix<f64, NX, NU>],
+        reg: f64,
+    ) -> bool {
+        let n = self.n;
+        for k in 0..=n {
+            if !self.eliminate_locals(k, reg) {
+                return false;
+            }
+        }
+        self.p[n] = self.q[n];
+        for k in (0..n).rev() {
+            let p = &self.p[k + 1];
+            let pa = p * a[k];
+            let pb = p * b[k];
+            let mut r_bar = self.r[k] + b[k].tr_mul(&pb);
+            for i in 0..NU {
+                r_bar[(i, i)] += reg;
+            }
+            let s_bar = self.s[k] + b[k].tr_mul(&pa);
+            let q_bar = self.q[k] + a[k].tr_mul(&pa);
+            let Some(chol) = r_bar.cholesky() else {
+                return false;
+            };
+            let gain = -chol.solve(&s_bar);
+            let pk = q_bar + s_bar.tr_mul(&gain);
+            self.p[k] = (pk + pk.transpose()) * 0.5;
+            self.k[k] = gain;
+            self.l[k] = chol.unpack();
+            if !self.p[k].iter().all(|v| v.is_finite()) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Factorises the locals' block `Hee = L L'` in place, replaces the
+    /// coupling rows by `L^-1 [Hex Heu]` and subtracts their Schur complement
+    /// from the stage's `(x, u)` blocks.
+    fn eliminate_locals(&mut self, k: usize, reg: f64) -> bool {
+        let (o, ne) = self.locals(k);
+        if ne == 0 {
+            return true;
+        }
+        let h = &mut self.hee[self.hee_off[k]..self.hee_off[k + 1]];
+        for j in 0..ne {
+            h[j * ne + j] += reg;
+        }
+        if !cholesky_in_place(h, ne) {
+            return false;
+        }
+        for j in 0..ne {
+            let mut yx = self.hex[o + j];
+            let mut yu = self.heu[o + j];
+            for i in 0..j {
+                let lji = h[i * ne + j];
+                yx -= self.hex[o + i] * lji;
+                yu -= self.heu[o + i] * lji;
+            }
+            let d = h[j * ne + j];
+            yx /= d;
+            yu /= d;
+            self.hex[o + j] = yx;
+            self.heu[o + j] = yu;
+            self.q[k] -= yx * yx.transpose();
+            self.s[k] -= yu * yx.transpose();
+            self.r[k] -= yu * yu.transpose();
+        }
+        true
+    }
+
+    /// Solves for one right-hand side (`gx`, `gu`, `ge`, `f`) with the
+    /// factorisation: writes `dx`, `du`, `de` and `pi`.
+    pub fn solve(&mut self, a: &[SMatrix<f64, NX, NX>], b: &[SMatrix<f64, NX, NU>]) {
+        let n = self.n;
+        // Fold the locals' gradient into the stage's: g_w - Y' L^-1 g_e.
+        for k in 0..=n {
+            let (o, ne) = self.locals(k);
+            if ne == 0 {
+                continue;
+            }
+            let h = &self.hee[self.hee_off[k]..self.hee_off[k + 1]];
+            for j in 0..ne {
+                let mut w = self.ge[o + j];
+                for i in 0..j {
+                    w -= h[i * ne + j] * self.we[o + i];
+                }
+                self.we[o + j] = w / h[j * ne + j];
+            }
+        }
+        let reduced_gx = |me: &Self, k: usize| -> SVector<f64, NX> {
+            let (o, ne) = me.locals(k);
+            let mut g = me.gx[k];
+            for j in 0..ne {
+                g -= me.hex[o + j] * me.we[o + j];
+            }
+            g
+        };
+        let reduced_gu = |me: &Self, k: usize| -> SVector<f64, NU> {
+            let (o, ne) = me.locals(k);
+            let mut g = me.gu[k];
+            for j in 0..ne {
+                g -= me.heu[o + j] * me.we[o + j];
+            }
+            g
+        };
+        self.pv[n] = reduced_gx(self, n);
+        for k in (0..n).rev() {
+            let v = self.p[k + 1] * self.f[k] + self.pv[k + 1];
+            let h = reduced_gu(self, k) + b[k].tr_mul(&v);
+            let mut kff = -h;
+            let l = &self.l[k];
+            l.solve_lower_triangular_mut(&mut kff);
+            l.tr_solve_lower_triangular_mut(&mut kff);
+            self.kff[k] = kff;
+            self.pv[k] = reduced_gx(self, k) + a[k].tr_mul(&v) + self.k[k].tr_mul(&h);
+        }
+        self.dx[0] = SVector::zeros();
+        for k in 0..n {
+            let du = self.k[k] * self.dx[k] + self.kff[k];
+            let dx1 = a[k] * self.dx[k] + b[k] * du + self.f[k];
+            self.du[k] = du;
+            self.dx[k + 1] = dx1;
+            self.pi[k] = self.p[k + 1] * dx1 + self.pv[k + 1];
+        }
+        self.du[n] = SVector::zeros();
+        self.pi[n] = SVector::zeros();
+        // Locals: de = -L^-T (L^-1 g_e + Y [dx; du]).
+        for k in 0..=n {
+            let (o, ne) = self.locals(k);
+            if ne == 0 {
+                continue;
+            }
+            let h = &self.hee[self.hee_off[k]..self.hee_off[k + 1]];
+            for j in 0..ne {
+                self.de[o + j] =
+                    self.we[o + j] + self.hex[o + j].dot(&self.dx[k]) + self.heu[o + j].dot(&self.du[k]);
+            }
+            for j in (0..ne).rev() {
+                let mut v = self.de[o + j];
+                for i in (j + 1)..ne {
+                    v -= h[j * ne + i] * self.de[o + i];
+                }
+                self.de[o + j] = v / h[j * ne + j];
+            }
+            for j in 0..ne {
+                self.de[o + j] = -self.de[o + j];
+            }
+        }
+    }
+}
+
+/// Lower Cholesky factor of a symmetric positive definite column-major
+/// `n x n` matrix, in place (the strict upper triangle is left as it was).
+/// Returns false when a pivot is not positive.
+fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[k * n + j] * a[k * n + j];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in (j + 1)..n {
+            let mut s = a[j * n + i];
+            for k in 0..j {
+                s -= a[k * n + i] * a[k * n + j];
+            }
+            a[j * n + i] = s / d;
+        }
+    }
+    true
+}
