@@ -78,6 +78,16 @@ pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     row_w: Vec<f64>,
     row_g: Vec<f64>,
     ric: Riccati<NX, NU>,
+    /// Iterative refinement: the Newton system's right-hand side and the
+    /// step, kept while a correction is solved for.
+    keep_gx: Vec<SVector<f64, NX>>,
+    keep_gu: Vec<SVector<f64, NU>>,
+    keep_ge: Vec<f64>,
+    keep_f: Vec<SVector<f64, NX>>,
+    keep_dx: Vec<SVector<f64, NX>>,
+    keep_du: Vec<SVector<f64, NU>>,
+    keep_de: Vec<f64>,
+    keep_pi: Vec<SVector<f64, NX>>,
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
     solution: OcpQpSolution<NX, NU>,
@@ -138,6 +148,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             row_w: vec![0.0; rows],
             row_g: vec![0.0; rows],
             ric: Riccati::new(&locals),
+            keep_gx: vec![SVector::zeros(); stages],
+            keep_gu: vec![SVector::zeros(); stages],
+            keep_ge: vec![0.0; nloc],
+            keep_f: vec![SVector::zeros(); stages],
+            keep_dx: vec![SVector::zeros(); stages],
+            keep_du: vec![SVector::zeros(); stages],
+            keep_de: vec![0.0; nloc],
+            keep_pi: vec![SVector::zeros(); stages],
             a: vec![SMatrix::zeros(); stages],
             b: vec![SMatrix::zeros(); stages],
             solution: OcpQpSolution::new(qp),
@@ -167,7 +185,6 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         let mut iterations = 0;
         loop {
             let (stat, feas, mu) = self.residuals(qp);
-            if std::env::var("OCPDBG").is_ok() { eprintln!("it {iterations} stat {stat:e} feas {feas:e} mu {mu:e}"); }
             if !(stat.is_finite() && feas.is_finite() && mu.is_finite()) {
                 status = OcpQpStatus::NumericalError;
                 break;
@@ -187,8 +204,12 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 break;
             }
             iterations += 1;
-            if !self.factorize(qp) {
-                eprintln!("FACT fail at {iterations} mu {mu:e} stat {stat:e} feas {feas:e}");
+            // Near the solution the barrier weights span many orders of
+            // magnitude: a factorisation that fails is retried with a
+            // stronger regularisation, which the refinement then corrects.
+            if !self.factorize(qp, tol.regularization)
+                && !self.factorize(qp, tol.regularization.max(1e-8) * 1e2)
+            {
                 status = OcpQpStatus::NumericalError;
                 break;
             }
@@ -487,7 +508,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
 
     /// Barrier weights and the stage Hessians of the Newton system, then the
     /// Riccati factorisation.
-    fn factorize(&mut self, qp: &OcpQp<NX, NU>) -> bool {
+    fn factorize(&mut self, qp: &OcpQp<NX, NU>, regularization: f64) -> bool {
         let n = self.dims.len() - 1;
         let ric = &mut self.ric;
         for k in 0..=n {
@@ -553,7 +574,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             ric.s[k] = s;
             ric.r[k] = r;
         }
-        ric.factorize(&self.a[..n], &self.b[..n], self.settings.regularization)
+        ric.factorize(&self.a[..n], &self.b[..n], regularization)
     }
 
     /// The Newton step for the current `rc`, `rm` of every side.
@@ -596,6 +617,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             self.ric.gu[k] = gu;
         }
         self.ric.solve(&self.a[..n], &self.b[..n]);
+        for _ in 0..self.settings.refinement_steps {
+            if !self.refine(qp) {
+                break;
+            }
+        }
         self.side_values(qp, true);
         for sd in &mut self.sides {
             sd.dlam = sd.omega * (nu(sd) - sd.sigma * sd.az);
@@ -605,6 +631,101 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 sd.dmu = sd.rs - sd.dlam;
             }
         }
+    }
+
+    /// One step of iterative refinement of the Newton system (the barrier
+    /// weights make it ill-conditioned near the solution, and the recursion
+    /// is regularised): the residual of the computed step in the exact
+    /// system, solved for a correction. Returns false when the residual was
+    /// already at rounding level.
+    fn refine(&mut self, qp: &OcpQp<NX, NU>) -> bool {
+        let n = self.dims.len() - 1;
+        self.side_values(qp, true);
+        let ric = &mut self.ric;
+        let mut worst: f64 = 0.0;
+        let mut scale: f64 = f64::MIN_POSITIVE;
+        for k in 0..=n {
+            let st = &qp.stages[k];
+            let (dx, du) = (ric.dx[k], ric.du[k]);
+            let mut rx = st.q_xx * dx + ric.gx[k];
+            let mut ru = SVector::<f64, NU>::zeros();
+            scale = scale.max(ric.gx[k].amax());
+            if k < n {
+                rx += st.s_ux.tr_mul(&du) + st.a.tr_mul(&ric.pi[k]);
+                ru = st.s_ux * dx + st.r_uu * du + ric.gu[k] + st.b.tr_mul(&ric.pi[k]);
+                scale = scale.max(ric.gu[k].amax());
+                let rf = st.a * dx + st.b * du + ric.f[k] - ric.dx[k + 1];
+                worst = worst.max(rf.amax());
+                scale = scale.max(ric.f[k].amax());
+                self.keep_f[k] = ric.f[k];
+                ric.f[k] = rf;
+            }
+            if k > 0 {
+                rx -= ric.pi[k - 1];
+            }
+            let lo = ric.loc_off[k];
+            let ne = self.dims[k].locals;
+            let re = &mut self.keep_ge[lo..lo + ne];
+            re.copy_from_slice(&ric.ge[lo..lo + ne]);
+            for v in re.iter() {
+                scale = scale.max(v.abs());
+            }
+            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                let c = sd.omega * sd.az;
+                match sd.target {
+                    Target::X(i) => rx[i] += c,
+                    Target::U(i) => ru[i] += c,
+                    Target::Local(i) => ric.ge[lo + i] += c,
+                    Target::Row(_) => {}
+                }
+            }
+            let ro = self.row_off[k];
+            for j in 0..self.dims[k].rows {
+                let c = self.row_w[ro + j] * self.row_val[ro + j];
+                if c == 0.0 {
+                    continue;
+                }
+                rx += st.rows_x[j] * c;
+                if k < n {
+                    ru += st.rows_u[j] * c;
+                }
+                for a in 0..ne {
+                    ric.ge[lo + a] += st.rows_e[j * ne + a] * c;
+                }
+            }
+            for a in 0..ne {
+                worst = worst.max(ric.ge[lo + a].abs());
+            }
+            if k > 0 {
+                worst = worst.max(rx.amax());
+            }
+            worst = worst.max(ru.amax());
+            self.keep_gx[k] = ric.gx[k];
+            self.keep_gu[k] = ric.gu[k];
+            ric.gx[k] = rx;
+            ric.gu[k] = ru;
+        }
+        let needed = worst > 1e-15 * scale;
+        if needed {
+            self.keep_dx.copy_from_slice(&ric.dx);
+            self.keep_du.copy_from_slice(&ric.du);
+            self.keep_de.copy_from_slice(&ric.de);
+            self.keep_pi.copy_from_slice(&ric.pi);
+            ric.solve(&self.a[..n], &self.b[..n]);
+            for k in 0..=n {
+                ric.dx[k] += self.keep_dx[k];
+                ric.du[k] += self.keep_du[k];
+                ric.pi[k] += self.keep_pi[k];
+            }
+            for (d, k) in ric.de.iter_mut().zip(&self.keep_de) {
+                *d += k;
+            }
+        }
+        ric.gx.copy_from_slice(&self.keep_gx);
+        ric.gu.copy_from_slice(&self.keep_gu);
+        ric.ge.copy_from_slice(&self.keep_ge);
+        ric.f[..n].copy_from_slice(&self.keep_f[..n]);
+        needed
     }
 
     /// The longest step that keeps every slack and multiplier non-negative
@@ -735,8 +856,6 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 residual += vu.lp_norm(1);
             }
         }
-        let zmax = self.x.iter().fold(0.0f64, |m, v| m.max(v.amax()));
-        if value > 0.0 && residual * 1e6 * scale_p < value { eprintln!("CERT lam {lam_max:e} res {residual:e} value {value:e} zmax {zmax:e}"); }
         value > 0.0 && residual * 1e6 * scale_p < value
     }
 
@@ -809,7 +928,15 @@ fn scales<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> (f64, f64) {
     let mut p: f64 = qp.initial_state.amax().max(1.0);
     let finite_max = |v: &[f64]| v.iter().filter(|v| v.is_finite()).fold(0.0f64, |m, v| m.max(v.abs()));
     for (k, st) in qp.stages.iter().enumerate() {
-        d = d.max(st.q_x.amax()).max(finite_max(&st.local_cost));
+        d = d
+            .max(st.q_x.amax())
+            .max(finite_max(&st.local_cost))
+            .max(finite_max(st.x_bounds.lower_penalty.as_slice()))
+            .max(finite_max(st.x_bounds.upper_penalty.as_slice()))
+            .max(finite_max(&st.row_bounds.lower_penalty))
+            .max(finite_max(&st.row_bounds.upper_penalty))
+            .max(finite_max(&st.local_bounds.lower_penalty))
+            .max(finite_max(&st.local_bounds.upper_penalty));
         p = p
             .max(finite_max(st.x_bounds.lower.as_slice()))
             .max(finite_max(st.x_bounds.upper.as_slice()))
@@ -822,7 +949,9 @@ fn scales<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> (f64, f64) {
             p = p
                 .max(st.b_offset.amax())
                 .max(finite_max(st.u_bounds.lower.as_slice()))
-                .max(finite_max(st.u_bounds.upper.as_slice()));
+                .max(finite_max(st.u_bounds.upper.as_slice()))
+                .max(finite_max(st.u_bounds.lower_penalty.as_slice()))
+                .max(finite_max(st.u_bounds.upper_penalty.as_slice()));
         }
     }
     (d, p)

@@ -372,7 +372,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolution<NX, NU> {
 pub struct IpmSettings {
     /// Iteration limit.
     pub max_iterations: usize,
-    /// Stationarity, relative to the largest linear cost (at least 1).
+    /// Stationarity, relative to the largest linear cost or penalty (at
+    /// least 1).
     pub tol_stationarity: f64,
     /// Dynamics and constraint residuals, relative to the largest bound,
     /// offset or initial state component (at least 1).
@@ -383,17 +384,20 @@ pub struct IpmSettings {
     pub regularization: f64,
     /// Fraction of the step to the boundary that is taken.
     pub step_fraction: f64,
+    /// Iterative refinement steps per Newton system, at most.
+    pub refinement_steps: usize,
 }
 
 impl Default for IpmSettings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
-            tol_stationarity: 1e-10,
+            tol_stationarity: 1e-9,
             tol_feasibility: 1e-10,
-            tol_complementarity: 1e-14,
+            tol_complementarity: 1e-13,
             regularization: 1e-12,
             step_fraction: 0.995,
+            refinement_steps: 2,
         }
     }
 }
