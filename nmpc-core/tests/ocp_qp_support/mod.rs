@@ -190,13 +190,29 @@ pub fn random_qp<const NX: usize, const NU: usize>(
     qp
 }
 
-/// Clarabel's answer on `qp`, written into a copy of `template` (a solution
-/// of the same shape), with its status; the objective is Clarabel's, plus
-/// the constant that eliminating `x_0` removed.
-pub fn clarabel_solve<const NX: usize, const NU: usize>(
-    qp: &OcpQp<NX, NU>,
-    template: &OcpQpSolution<NX, NU>,
-) -> (SolverStatus, OcpQpSolution<NX, NU>) {
+#[derive(Clone, Copy)]
+enum Kind {
+    X,
+    U,
+    E,
+    Row,
+}
+
+/// A Clarabel solver set up for `qp` (x_0 eliminated), with what maps its
+/// answer back to stages.
+pub struct ClarabelQp {
+    pub solver: DefaultSolver<f64>,
+    constant: f64,
+    sides: Vec<(usize, Kind, usize, bool, f64, f64)>,
+    side_soft_col: Vec<Option<usize>>,
+    neq: usize,
+    loc_off: Vec<usize>,
+}
+
+/// Sets Clarabel up on `qp` written as one sparse problem; the objective
+/// it reports misses the constant that eliminating `x_0` removed (kept in
+/// the result).
+pub fn clarabel_setup<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> ClarabelQp {
     let n = qp.horizon();
     let mut loc_off = vec![0];
     for st in &qp.stages {
@@ -209,13 +225,6 @@ pub fn clarabel_solve<const NX: usize, const NU: usize>(
     let x0 = qp.initial_state;
 
     // Sides: (stage, kind, index, upper, bound, penalty).
-    #[derive(Clone, Copy)]
-    enum Kind {
-        X,
-        U,
-        E,
-        Row,
-    }
     let mut sides = Vec::new();
     for (k, st) in qp.stages.iter().enumerate() {
         let mut add = |kind, i, l: f64, u: f64, pl: f64, pu: f64| {
@@ -408,9 +417,34 @@ pub fn clarabel_solve<const NX: usize, const NU: usize>(
         tol_ktratio: 1e-10,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).expect("clarabel setup");
-    solver.solve();
-    let s = &solver.solution;
+    let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).expect("clarabel setup");
+    ClarabelQp {
+        solver,
+        constant,
+        sides,
+        side_soft_col,
+        neq,
+        loc_off,
+    }
+}
+
+/// Clarabel's answer on `qp`, written into a copy of `template` (a solution
+/// of the same shape), with its status; the objective includes the constant
+/// that eliminating `x_0` removed.
+pub fn clarabel_solve<const NX: usize, const NU: usize>(
+    qp: &OcpQp<NX, NU>,
+    template: &OcpQpSolution<NX, NU>,
+) -> (SolverStatus, OcpQpSolution<NX, NU>) {
+    let mut c = clarabel_setup(qp);
+    c.solver.solve();
+    let n = qp.horizon();
+    let x0 = qp.initial_state;
+    let loc_off = &c.loc_off;
+    let col_x = |k: usize| (k - 1) * NX;
+    let col_u = |k: usize| n * NX + k * NU;
+    let col_e = |k: usize, j: usize| n * NX + n * NU + loc_off[k] + j;
+    let (constant, sides, side_soft_col, neq) = (c.constant, &c.sides, &c.side_soft_col, c.neq);
+    let s = &c.solver.solution;
     let mut out = template.clone();
     out.objective = s.obj_val + constant;
     for (k, so) in out.stages.iter_mut().enumerate() {
