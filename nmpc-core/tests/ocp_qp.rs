@@ -21,24 +21,44 @@ fn compare<const NX: usize, const NU: usize>(
     let ours = solver.solution();
     let (ref_status, reference) = clarabel_solve(qp, ours);
     if matches!(ref_status, SolverStatus::PrimalInfeasible) {
-        assert_eq!(status, OcpQpStatus::Infeasible, "{what}: Clarabel finds it infeasible");
+        assert_eq!(
+            status,
+            OcpQpStatus::Infeasible,
+            "{what}: Clarabel finds it infeasible"
+        );
         eprintln!("{what}: infeasible, {} iterations", ours.iterations);
         return ours.iterations;
     }
-    assert_eq!(status, OcpQpStatus::Solved, "{what}: after {} iterations (Clarabel: {ref_status:?})", ours.iterations);
+    assert_eq!(
+        status,
+        OcpQpStatus::Solved,
+        "{what}: after {} iterations (Clarabel: {ref_status:?})",
+        ours.iterations
+    );
     assert!(
-        matches!(ref_status, SolverStatus::Solved | SolverStatus::AlmostSolved),
+        matches!(
+            ref_status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ),
         "{what}: Clarabel {ref_status:?}"
     );
     let ep = primal_error(ours, &reference);
     let eo = (ours.objective - reference.objective).abs() / reference.objective.abs().max(1.0);
     assert!(ep <= tol, "{what}: primal differs by {ep:e}");
-    assert!(eo <= tol, "{what}: objective {} vs {} ({eo:e})", ours.objective, reference.objective);
+    assert!(
+        eo <= tol,
+        "{what}: objective {} vs {} ({eo:e})",
+        ours.objective,
+        reference.objective
+    );
     if let Some(dt) = dual_tol {
         let ed = dual_error(ours, &reference);
         assert!(ed <= dt, "{what}: duals differ by {ed:e}");
     }
-    eprintln!("{what}: {} iterations, primal {ep:.1e}, objective {eo:.1e}", ours.iterations);
+    eprintln!(
+        "{what}: {} iterations, primal {ep:.1e}, objective {eo:.1e}",
+        ours.iterations
+    );
     ours.iterations
 }
 
@@ -48,22 +68,46 @@ fn cases<const NX: usize, const NU: usize>(seed: u64, n: usize, o: Options, coun
     let tol = if o.unstable && n >= 20 { 3e-8 } else { 1e-8 };
     for c in 0..count {
         let qp = random_qp::<NX, NU>(&mut rng, n, o);
-        compare(&qp, tol, Some(1e-6), &format!("NX {NX} NU {NU} N {n} case {c} {o:?}"));
+        compare(
+            &qp,
+            tol,
+            Some(1e-6),
+            &format!("NX {NX} NU {NU} N {n} case {c} {o:?}"),
+        );
     }
 }
 
 #[test]
 fn unconstrained_stable_and_unstable() {
     cases::<3, 1>(1, 5, Options::default(), 3);
-    cases::<4, 2>(2, 20, Options { unstable: true, ..Options::default() }, 3);
+    cases::<4, 2>(
+        2,
+        20,
+        Options {
+            unstable: true,
+            ..Options::default()
+        },
+        3,
+    );
 }
 
 #[test]
 fn input_boxes() {
-    let o = Options { input_boxes: true, ..Options::default() };
+    let o = Options {
+        input_boxes: true,
+        ..Options::default()
+    };
     cases::<2, 1>(3, 1, o, 3);
     cases::<4, 2>(4, 15, o, 4);
-    cases::<6, 3>(5, 30, Options { unstable: true, ..o }, 3);
+    cases::<6, 3>(
+        5,
+        30,
+        Options {
+            unstable: true,
+            ..o
+        },
+        3,
+    );
 }
 
 #[test]
@@ -76,7 +120,15 @@ fn state_boxes_rows_and_one_sided() {
         ..Options::default()
     };
     cases::<3, 2>(6, 8, o, 4);
-    cases::<5, 2>(7, 25, Options { unstable: true, ..o }, 3);
+    cases::<5, 2>(
+        7,
+        25,
+        Options {
+            unstable: true,
+            ..o
+        },
+        3,
+    );
     cases::<8, 4>(8, 40, o, 2);
 }
 
@@ -104,7 +156,15 @@ fn soft_sides() {
         ..Options::default()
     };
     cases::<4, 2>(11, 10, o, 4);
-    cases::<8, 4>(12, 30, Options { unstable: true, ..o }, 2);
+    cases::<8, 4>(
+        12,
+        30,
+        Options {
+            unstable: true,
+            ..o
+        },
+        2,
+    );
 }
 
 /// The unconstrained LQ problem against its KKT system solved densely by LU.
@@ -114,7 +174,14 @@ fn unconstrained_lq_matches_dense_kkt() {
     const NU: usize = 2;
     let n = 12;
     let mut rng = Rng::new(42);
-    let qp = random_qp::<NX, NU>(&mut rng, n, Options { unstable: true, ..Options::default() });
+    let qp = random_qp::<NX, NU>(
+        &mut rng,
+        n,
+        Options {
+            unstable: true,
+            ..Options::default()
+        },
+    );
     let mut solver = OcpQpSolver::new(&qp, IpmSettings::default());
     assert_eq!(solver.solve(&qp), Ok(OcpQpStatus::Solved));
     let ours = solver.solution();
@@ -137,7 +204,11 @@ fn unconstrained_lq_matches_dense_kkt() {
             }
         }
         if k < n {
-            let lin = if k == 0 { st.s_ux * x0 } else { SVector::zeros() };
+            let lin = if k == 0 {
+                st.s_ux * x0
+            } else {
+                SVector::zeros()
+            };
             for r in 0..NU {
                 rhs[cu(k) + r] = -st.r_u[r] - lin[r];
                 for c in 0..NU {
@@ -188,7 +259,11 @@ fn unconstrained_lq_matches_dense_kkt() {
         }
     }
     assert!(diff <= 1e-10 * size, "differs by {diff:e} (scale {size})");
-    assert!(ours.iterations <= 2, "an equality-constrained QP takes one Newton step, took {}", ours.iterations);
+    assert!(
+        ours.iterations <= 2,
+        "an equality-constrained QP takes one Newton step, took {}",
+        ours.iterations
+    );
 }
 
 /// Hard bounds that the dynamics cannot meet; then the same bounds soft.
@@ -198,7 +273,14 @@ fn infeasible_hard_and_its_softened_version() {
     const NU: usize = 1;
     let n = 6;
     let mut rng = Rng::new(13);
-    let mut qp = random_qp::<NX, NU>(&mut rng, n, Options { input_boxes: true, ..Options::default() });
+    let mut qp = random_qp::<NX, NU>(
+        &mut rng,
+        n,
+        Options {
+            input_boxes: true,
+            ..Options::default()
+        },
+    );
     // With |u| <= 1 and stable dynamics the state cannot reach 50 at stage 3.
     for st in &mut qp.stages {
         st.u_bounds.lower[0] = -1.0;
@@ -222,14 +304,22 @@ fn degenerate_duplicate_rows_and_equal_bounds() {
     const NX: usize = 3;
     const NU: usize = 2;
     let mut rng = Rng::new(21);
-    let o = Options { input_boxes: true, rows: 2, ..Options::default() };
+    let o = Options {
+        input_boxes: true,
+        rows: 2,
+        ..Options::default()
+    };
     let mut qp = random_qp::<NX, NU>(&mut rng, 8, o);
     // Duplicate every general row of stage 2 into stage 2's local copy: a
     // stage whose two rows are identical and tight.
     let base = qp.stages[2].clone();
     let mut dup = OcpQp::<NX, NU>::new(8, |k| {
         let d = qp.stages[k].dims();
-        if k == 2 { nmpc_core::ocp_qp::StageDims { rows: 2, locals: 0 } } else { d }
+        if k == 2 {
+            nmpc_core::ocp_qp::StageDims { rows: 2, locals: 0 }
+        } else {
+            d
+        }
     });
     dup.initial_state = qp.initial_state;
     for (k, st) in qp.stages.iter().enumerate() {
@@ -277,8 +367,14 @@ fn weakly_active_bound() {
     // complementarity, so the tolerance is looser than for the other cases.
     let e = primal_error(ours, &free);
     assert!(e <= 1e-7, "moved by {e:e}");
-    let (m1, m2) = (ours.stages[3].u_multipliers.upper[0], ours.stages[5].x_multipliers.lower[1]);
-    assert!(m1.abs() < 1e-6 && m2.abs() < 1e-6, "multipliers {m1:e}, {m2:e}");
+    let (m1, m2) = (
+        ours.stages[3].u_multipliers.upper[0],
+        ours.stages[5].x_multipliers.lower[1],
+    );
+    assert!(
+        m1.abs() < 1e-6 && m2.abs() < 1e-6,
+        "multipliers {m1:e}, {m2:e}"
+    );
 }
 
 /// No quadratic cost at all (an LP): bounded by the boxes.
@@ -287,7 +383,14 @@ fn singular_hessian_bounded_by_boxes() {
     const NX: usize = 3;
     const NU: usize = 2;
     let mut rng = Rng::new(41);
-    let mut qp = random_qp::<NX, NU>(&mut rng, 10, Options { input_boxes: true, ..Options::default() });
+    let mut qp = random_qp::<NX, NU>(
+        &mut rng,
+        10,
+        Options {
+            input_boxes: true,
+            ..Options::default()
+        },
+    );
     for st in &mut qp.stages {
         st.q_xx.fill(0.0);
         st.s_ux.fill(0.0);
@@ -304,14 +407,29 @@ fn bad_data_is_refused() {
     let mut qp = random_qp::<2, 1>(&mut rng, 4, Options::default());
     let mut solver = OcpQpSolver::new(&qp, IpmSettings::default());
     qp.stages[1].a[(0, 1)] = f64::NAN;
-    assert!(matches!(solver.solve(&qp), Err(nmpc_core::ocp_qp::OcpQpError::NonFinite { stage: 1, what: "a" })));
+    assert!(matches!(
+        solver.solve(&qp),
+        Err(nmpc_core::ocp_qp::OcpQpError::NonFinite {
+            stage: 1,
+            what: "a"
+        })
+    ));
     qp.stages[1].a[(0, 1)] = 0.0;
     qp.stages[2].u_bounds.lower[0] = 1.0;
     qp.stages[2].u_bounds.upper[0] = 0.0;
-    assert!(matches!(solver.solve(&qp), Err(nmpc_core::ocp_qp::OcpQpError::Bounds { stage: 2, .. })));
+    assert!(matches!(
+        solver.solve(&qp),
+        Err(nmpc_core::ocp_qp::OcpQpError::Bounds { stage: 2, .. })
+    ));
     qp.stages[2].u_bounds.upper[0] = 2.0;
     qp.stages[2].u_bounds.lower_penalty[0] = -1.0;
-    assert!(matches!(solver.solve(&qp), Err(nmpc_core::ocp_qp::OcpQpError::Penalty { stage: 2, .. })));
+    assert!(matches!(
+        solver.solve(&qp),
+        Err(nmpc_core::ocp_qp::OcpQpError::Penalty { stage: 2, .. })
+    ));
     let longer = random_qp::<2, 1>(&mut rng, 5, Options::default());
-    assert!(matches!(solver.solve(&longer), Err(nmpc_core::ocp_qp::OcpQpError::Shape { .. })));
+    assert!(matches!(
+        solver.solve(&longer),
+        Err(nmpc_core::ocp_qp::OcpQpError::Shape { .. })
+    ));
 }

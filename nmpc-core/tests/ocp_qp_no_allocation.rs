@@ -58,7 +58,10 @@ fn solves_allocate_nothing() {
     };
     let qps: Vec<_> = (0..3).map(|_| random_qp::<8, 4>(&mut rng, 20, o)).collect();
     // Solvers are built for one shape: each QP gets its own.
-    let mut solvers: Vec<_> = qps.iter().map(|qp| OcpQpSolver::new(qp, IpmSettings::default())).collect();
+    let mut solvers: Vec<_> = qps
+        .iter()
+        .map(|qp| OcpQpSolver::new(qp, IpmSettings::default()))
+        .collect();
     let mut statuses = Vec::with_capacity(2 * qps.len());
     COUNTING.with(|c| c.set(true));
     for (qp, solver) in qps.iter().zip(&mut solvers) {
@@ -69,6 +72,11 @@ fn solves_allocate_nothing() {
     COUNTING.with(|c| c.set(false));
     let count = ALLOCATIONS.load(Ordering::Relaxed);
     assert_eq!(count, 0, "the solves allocated {count} times");
-    assert!(statuses.iter().all(|s| matches!(s, Ok(OcpQpStatus::Solved | OcpQpStatus::Infeasible))), "{statuses:?}");
-    assert!(statuses.iter().any(|s| *s == Ok(OcpQpStatus::Solved)));
+    assert!(
+        statuses
+            .iter()
+            .all(|s| matches!(s, Ok(OcpQpStatus::Solved | OcpQpStatus::Infeasible))),
+        "{statuses:?}"
+    );
+    assert!(statuses.contains(&Ok(OcpQpStatus::Solved)));
 }

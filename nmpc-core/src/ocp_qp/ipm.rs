@@ -10,9 +10,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::riccati::Riccati;
-use super::{
-    IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDims, VecBounds,
-};
+use super::{IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDims, VecBounds};
 
 /// What a side bounds.
 #[derive(Clone, Copy, Debug)]
@@ -229,7 +227,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 }
             }
             let mu_aff = mu_aff / count.max(1) as f64;
-            let centring = if mu > 0.0 { (mu_aff / mu).powi(3).min(1.0) } else { 0.0 };
+            let centring = if mu > 0.0 {
+                (mu_aff / mu).powi(3).min(1.0)
+            } else {
+                0.0
+            };
             // Corrector: centred, with the second-order term of the predictor.
             for sd in &mut self.sides {
                 sd.rc = sd.t * sd.lam + sd.dt * sd.dlam - centring * mu;
@@ -271,7 +273,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             shape(k, "rows_u", d.rows, st.rows_u.len())?;
             shape(k, "rows_e", d.rows * d.locals, st.rows_e.len())?;
             shape(k, "local_cost", d.locals, st.local_cost.len())?;
-            for (what, b, len) in [("row_bounds", &st.row_bounds, d.rows), ("local_bounds", &st.local_bounds, d.locals)] {
+            for (what, b, len) in [
+                ("row_bounds", &st.row_bounds, d.rows),
+                ("local_bounds", &st.local_bounds, d.locals),
+            ] {
                 shape(k, what, len, b.len())?;
                 shape(k, what, len, b.upper.len())?;
                 shape(k, what, len, b.lower_penalty.len())?;
@@ -300,12 +305,35 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 finite("rows_u", st.rows_u.iter().all(|r| all(r.as_slice())))?;
             }
             let bx = &st.x_bounds;
-            check_bounds(k, "state", bx.lower.as_slice(), bx.upper.as_slice(), bx.lower_penalty.as_slice(), bx.upper_penalty.as_slice())?;
+            check_bounds(
+                k,
+                "state",
+                bx.lower.as_slice(),
+                bx.upper.as_slice(),
+                bx.lower_penalty.as_slice(),
+                bx.upper_penalty.as_slice(),
+            )?;
             if k < n {
                 let bu = &st.u_bounds;
-                check_bounds(k, "input", bu.lower.as_slice(), bu.upper.as_slice(), bu.lower_penalty.as_slice(), bu.upper_penalty.as_slice())?;
+                check_bounds(
+                    k,
+                    "input",
+                    bu.lower.as_slice(),
+                    bu.upper.as_slice(),
+                    bu.lower_penalty.as_slice(),
+                    bu.upper_penalty.as_slice(),
+                )?;
             }
-            let check_vec = |what, b: &VecBounds| check_bounds(k, what, &b.lower, &b.upper, &b.lower_penalty, &b.upper_penalty);
+            let check_vec = |what, b: &VecBounds| {
+                check_bounds(
+                    k,
+                    what,
+                    &b.lower,
+                    &b.upper,
+                    &b.lower_penalty,
+                    &b.upper_penalty,
+                )
+            };
             check_vec("row", &st.row_bounds)?;
             check_vec("local", &st.local_bounds)?;
         }
@@ -347,21 +375,49 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             self.side_off[k] = self.sides.len();
             let bx = &st.x_bounds;
             for i in 0..NX {
-                push(&mut self.sides, Target::X(i), bx.lower[i], bx.upper[i], bx.lower_penalty[i], bx.upper_penalty[i]);
+                push(
+                    &mut self.sides,
+                    Target::X(i),
+                    bx.lower[i],
+                    bx.upper[i],
+                    bx.lower_penalty[i],
+                    bx.upper_penalty[i],
+                );
             }
             if k < n {
                 let bu = &st.u_bounds;
                 for i in 0..NU {
-                    push(&mut self.sides, Target::U(i), bu.lower[i], bu.upper[i], bu.lower_penalty[i], bu.upper_penalty[i]);
+                    push(
+                        &mut self.sides,
+                        Target::U(i),
+                        bu.lower[i],
+                        bu.upper[i],
+                        bu.lower_penalty[i],
+                        bu.upper_penalty[i],
+                    );
                 }
             }
             let bl = &st.local_bounds;
             for i in 0..bl.len() {
-                push(&mut self.sides, Target::Local(i), bl.lower[i], bl.upper[i], bl.lower_penalty[i], bl.upper_penalty[i]);
+                push(
+                    &mut self.sides,
+                    Target::Local(i),
+                    bl.lower[i],
+                    bl.upper[i],
+                    bl.lower_penalty[i],
+                    bl.upper_penalty[i],
+                );
             }
             let br = &st.row_bounds;
             for i in 0..br.len() {
-                push(&mut self.sides, Target::Row(i), br.lower[i], br.upper[i], br.lower_penalty[i], br.upper_penalty[i]);
+                push(
+                    &mut self.sides,
+                    Target::Row(i),
+                    br.lower[i],
+                    br.upper[i],
+                    br.lower_penalty[i],
+                    br.upper_penalty[i],
+                );
             }
         }
         self.side_off[n + 1] = self.sides.len();
@@ -552,7 +608,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 let cx = st.rows_x[j];
                 let wcx = cx * w;
                 q += wcx * cx.transpose();
-                let cu = if k < n { st.rows_u[j] } else { SVector::zeros() };
+                let cu = if k < n {
+                    st.rows_u[j]
+                } else {
+                    SVector::zeros()
+                };
                 if k < n {
                     let wcu = cu * w;
                     s += wcu * cx.transpose();
@@ -870,7 +930,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             so.u = self.u[k];
             so.dynamics_multiplier = self.pi[k];
             let lo = self.ric.loc_off[k];
-            so.locals.copy_from_slice(&self.e[lo..lo + self.dims[k].locals]);
+            so.locals
+                .copy_from_slice(&self.e[lo..lo + self.dims[k].locals]);
             so.x_multipliers.lower.fill(0.0);
             so.x_multipliers.upper.fill(0.0);
             so.u_multipliers.lower.fill(0.0);
@@ -894,14 +955,30 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
                 let (lam, s) = (sd.lam, if sd.soft() { sd.s } else { 0.0 });
                 match (sd.target, sd.upper) {
-                    (Target::X(i), false) => (so.x_multipliers.lower[i], so.x_slacks.lower[i]) = (lam, s),
-                    (Target::X(i), true) => (so.x_multipliers.upper[i], so.x_slacks.upper[i]) = (lam, s),
-                    (Target::U(i), false) => (so.u_multipliers.lower[i], so.u_slacks.lower[i]) = (lam, s),
-                    (Target::U(i), true) => (so.u_multipliers.upper[i], so.u_slacks.upper[i]) = (lam, s),
-                    (Target::Local(i), false) => (so.local_multipliers.lower[i], so.local_slacks.lower[i]) = (lam, s),
-                    (Target::Local(i), true) => (so.local_multipliers.upper[i], so.local_slacks.upper[i]) = (lam, s),
-                    (Target::Row(i), false) => (so.row_multipliers.lower[i], so.row_slacks.lower[i]) = (lam, s),
-                    (Target::Row(i), true) => (so.row_multipliers.upper[i], so.row_slacks.upper[i]) = (lam, s),
+                    (Target::X(i), false) => {
+                        (so.x_multipliers.lower[i], so.x_slacks.lower[i]) = (lam, s)
+                    }
+                    (Target::X(i), true) => {
+                        (so.x_multipliers.upper[i], so.x_slacks.upper[i]) = (lam, s)
+                    }
+                    (Target::U(i), false) => {
+                        (so.u_multipliers.lower[i], so.u_slacks.lower[i]) = (lam, s)
+                    }
+                    (Target::U(i), true) => {
+                        (so.u_multipliers.upper[i], so.u_slacks.upper[i]) = (lam, s)
+                    }
+                    (Target::Local(i), false) => {
+                        (so.local_multipliers.lower[i], so.local_slacks.lower[i]) = (lam, s)
+                    }
+                    (Target::Local(i), true) => {
+                        (so.local_multipliers.upper[i], so.local_slacks.upper[i]) = (lam, s)
+                    }
+                    (Target::Row(i), false) => {
+                        (so.row_multipliers.lower[i], so.row_slacks.lower[i]) = (lam, s)
+                    }
+                    (Target::Row(i), true) => {
+                        (so.row_multipliers.upper[i], so.row_slacks.upper[i]) = (lam, s)
+                    }
                 }
             }
         }
@@ -926,7 +1003,11 @@ fn scales<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> (f64, f64) {
     let n = qp.horizon();
     let mut d: f64 = 1.0;
     let mut p: f64 = qp.initial_state.amax().max(1.0);
-    let finite_max = |v: &[f64]| v.iter().filter(|v| v.is_finite()).fold(0.0f64, |m, v| m.max(v.abs()));
+    let finite_max = |v: &[f64]| {
+        v.iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    };
     for (k, st) in qp.stages.iter().enumerate() {
         d = d
             .max(st.q_x.amax())
@@ -979,7 +1060,7 @@ fn check_bounds(
             });
         }
         for penalty in [lower_penalty[i], upper_penalty[i]] {
-            if !(penalty > 0.0) {
+            if penalty.is_nan() || penalty <= 0.0 {
                 return Err(OcpQpError::Penalty {
                     stage,
                     what,

@@ -221,7 +221,12 @@ impl<const NX: usize, const NU: usize> OcpQp<NX, NU> {
                 let u = &so.u;
                 total += 0.5 * u.dot(&(st.r_uu * u)) + u.dot(&(st.s_ux * x)) + st.r_u.dot(u);
             }
-            total += st.local_cost.iter().zip(&so.locals).map(|(c, e)| c * e).sum::<f64>();
+            total += st
+                .local_cost
+                .iter()
+                .zip(&so.locals)
+                .map(|(c, e)| c * e)
+                .sum::<f64>();
         }
         total + solution.penalty_cost(self)
     }
@@ -339,7 +344,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolution<NX, NU> {
             status: OcpQpStatus::MaxIterations,
             iterations: 0,
             objective: f64::NAN,
-            stages: qp.stages.iter().map(|s| StageSolution::new(s.dims())).collect(),
+            stages: qp
+                .stages
+                .iter()
+                .map(|s| StageSolution::new(s.dims()))
+                .collect(),
         }
     }
 
@@ -354,11 +363,19 @@ impl<const NX: usize, const NU: usize> OcpQpSolution<NX, NU> {
         }
         let mut total = 0.0;
         for (st, so) in qp.stages.iter().zip(&self.stages) {
-            total += side(so.x_slacks.lower.as_slice(), st.x_bounds.lower_penalty.as_slice())
-                + side(so.x_slacks.upper.as_slice(), st.x_bounds.upper_penalty.as_slice())
-                + side(so.u_slacks.lower.as_slice(), st.u_bounds.lower_penalty.as_slice())
-                + side(so.u_slacks.upper.as_slice(), st.u_bounds.upper_penalty.as_slice())
-                + side(&so.row_slacks.lower, &st.row_bounds.lower_penalty)
+            total += side(
+                so.x_slacks.lower.as_slice(),
+                st.x_bounds.lower_penalty.as_slice(),
+            ) + side(
+                so.x_slacks.upper.as_slice(),
+                st.x_bounds.upper_penalty.as_slice(),
+            ) + side(
+                so.u_slacks.lower.as_slice(),
+                st.u_bounds.lower_penalty.as_slice(),
+            ) + side(
+                so.u_slacks.upper.as_slice(),
+                st.u_bounds.upper_penalty.as_slice(),
+            ) + side(&so.row_slacks.lower, &st.row_bounds.lower_penalty)
                 + side(&so.row_slacks.upper, &st.row_bounds.upper_penalty)
                 + side(&so.local_slacks.lower, &st.local_bounds.lower_penalty)
                 + side(&so.local_slacks.upper, &st.local_bounds.upper_penalty);
@@ -443,7 +460,9 @@ pub enum OcpQpError {
         upper: f64,
     },
     /// A penalty is NaN, zero or negative.
-    #[error("stage {stage}: {what} {index} has penalty {penalty}; penalties are positive (+inf: hard)")]
+    #[error(
+        "stage {stage}: {what} {index} has penalty {penalty}; penalties are positive (+inf: hard)"
+    )]
     Penalty {
         /// The stage.
         stage: usize,

@@ -11,9 +11,6 @@
 //! ([`Riccati::factorize`]) is done once per iteration; each right-hand side
 //! ([`Riccati::solve`]) costs matrix-vector products only.
 
-// The recursion runs over several parallel per-stage arrays.
-#![expect(clippy::needless_range_loop)]
-
 use nalgebra::{SMatrix, SVector};
 
 /// The factorisation's data and its solution, per stage `0..=N`.
@@ -244,8 +241,9 @@ impl<const NX: usize, const NU: usize> Riccati<NX, NU> {
             }
             let h = &self.hee[self.hee_off[k]..self.hee_off[k + 1]];
             for j in 0..ne {
-                self.de[o + j] =
-                    self.we[o + j] + self.hex[o + j].dot(&self.dx[k]) + self.heu[o + j].dot(&self.du[k]);
+                self.de[o + j] = self.we[o + j]
+                    + self.hex[o + j].dot(&self.dx[k])
+                    + self.heu[o + j].dot(&self.du[k]);
             }
             for j in (0..ne).rev() {
                 let mut v = self.de[o + j];

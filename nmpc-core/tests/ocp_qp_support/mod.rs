@@ -3,11 +3,10 @@
 //! OCP QP tests and bench.
 
 #![allow(dead_code)]
+#![expect(clippy::needless_range_loop)]
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nmpc_core::nalgebra::{DMatrix, SVector};
 use nmpc_core::ocp_qp::{OcpQp, OcpQpSolution, StageDims};
 
@@ -237,21 +236,49 @@ pub fn clarabel_setup<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> C
         };
         let b = &st.x_bounds;
         for i in 0..NX {
-            add(Kind::X, i, b.lower[i], b.upper[i], b.lower_penalty[i], b.upper_penalty[i]);
+            add(
+                Kind::X,
+                i,
+                b.lower[i],
+                b.upper[i],
+                b.lower_penalty[i],
+                b.upper_penalty[i],
+            );
         }
         if k < n {
             let b = &st.u_bounds;
             for i in 0..NU {
-                add(Kind::U, i, b.lower[i], b.upper[i], b.lower_penalty[i], b.upper_penalty[i]);
+                add(
+                    Kind::U,
+                    i,
+                    b.lower[i],
+                    b.upper[i],
+                    b.lower_penalty[i],
+                    b.upper_penalty[i],
+                );
             }
         }
         let b = &st.local_bounds;
         for i in 0..b.lower.len() {
-            add(Kind::E, i, b.lower[i], b.upper[i], b.lower_penalty[i], b.upper_penalty[i]);
+            add(
+                Kind::E,
+                i,
+                b.lower[i],
+                b.upper[i],
+                b.lower_penalty[i],
+                b.upper_penalty[i],
+            );
         }
         let b = &st.row_bounds;
         for i in 0..b.lower.len() {
-            add(Kind::Row, i, b.lower[i], b.upper[i], b.lower_penalty[i], b.upper_penalty[i]);
+            add(
+                Kind::Row,
+                i,
+                b.lower[i],
+                b.upper[i],
+                b.lower_penalty[i],
+                b.upper_penalty[i],
+            );
         }
     }
     let nsoft = sides.iter().filter(|s| s.5.is_finite()).count();
@@ -484,9 +511,15 @@ pub fn clarabel_solve<const NX: usize, const NU: usize>(
             (Kind::X, true) => (so.x_multipliers.upper[i], so.x_slacks.upper[i]) = (z, slack),
             (Kind::U, false) => (so.u_multipliers.lower[i], so.u_slacks.lower[i]) = (z, slack),
             (Kind::U, true) => (so.u_multipliers.upper[i], so.u_slacks.upper[i]) = (z, slack),
-            (Kind::E, false) => (so.local_multipliers.lower[i], so.local_slacks.lower[i]) = (z, slack),
-            (Kind::E, true) => (so.local_multipliers.upper[i], so.local_slacks.upper[i]) = (z, slack),
-            (Kind::Row, false) => (so.row_multipliers.lower[i], so.row_slacks.lower[i]) = (z, slack),
+            (Kind::E, false) => {
+                (so.local_multipliers.lower[i], so.local_slacks.lower[i]) = (z, slack)
+            }
+            (Kind::E, true) => {
+                (so.local_multipliers.upper[i], so.local_slacks.upper[i]) = (z, slack)
+            }
+            (Kind::Row, false) => {
+                (so.row_multipliers.lower[i], so.row_slacks.lower[i]) = (z, slack)
+            }
             (Kind::Row, true) => (so.row_multipliers.upper[i], so.row_slacks.upper[i]) = (z, slack),
         }
     }
@@ -527,11 +560,26 @@ pub fn dual_error<const NX: usize, const NU: usize>(
         }
     };
     for (s, r) in a.stages.iter().zip(&reference.stages) {
-        cmp(s.dynamics_multiplier.as_slice(), r.dynamics_multiplier.as_slice());
-        cmp(s.x_multipliers.lower.as_slice(), r.x_multipliers.lower.as_slice());
-        cmp(s.x_multipliers.upper.as_slice(), r.x_multipliers.upper.as_slice());
-        cmp(s.u_multipliers.lower.as_slice(), r.u_multipliers.lower.as_slice());
-        cmp(s.u_multipliers.upper.as_slice(), r.u_multipliers.upper.as_slice());
+        cmp(
+            s.dynamics_multiplier.as_slice(),
+            r.dynamics_multiplier.as_slice(),
+        );
+        cmp(
+            s.x_multipliers.lower.as_slice(),
+            r.x_multipliers.lower.as_slice(),
+        );
+        cmp(
+            s.x_multipliers.upper.as_slice(),
+            r.x_multipliers.upper.as_slice(),
+        );
+        cmp(
+            s.u_multipliers.lower.as_slice(),
+            r.u_multipliers.lower.as_slice(),
+        );
+        cmp(
+            s.u_multipliers.upper.as_slice(),
+            r.u_multipliers.upper.as_slice(),
+        );
         cmp(&s.row_multipliers.lower, &r.row_multipliers.lower);
         cmp(&s.row_multipliers.upper, &r.row_multipliers.upper);
         cmp(&s.local_multipliers.lower, &r.local_multipliers.lower);
