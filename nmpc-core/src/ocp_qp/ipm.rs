@@ -765,7 +765,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             ric.gx[k] = rx;
             ric.gu[k] = ru;
         }
-        let needed = worst > 1e-15 * scale;
+        let needed = worst > 1e-13 * scale.max(1.0);
         if needed {
             self.keep_dx.copy_from_slice(&ric.dx);
             self.keep_du.copy_from_slice(&ric.du);
