@@ -116,10 +116,11 @@ fn arm_linearisation_matches_clarabel() {
             "arm N = {n}: {} iterations, primal {ep:.1e}, objective {eo:.1e}, duals {ed:.1e}",
             ours.iterations
         );
-        // The objective agrees to rounding, but at N = 40 the steps are ill
-        // determined (the stationarity both solvers reach, about 1e-10, moves
-        // them by about 1e-6 along the Hessian's weak directions on the
-        // dynamics' null space), so the primal and dual tolerances are looser there.
+        // The objective agrees to rounding, but the steps are ill determined
+        // along the Hessian's weak directions on the dynamics' null space
+        // (loosening Clarabel's tolerances from 1e-12 to 1e-9 moves its
+        // solution by about 3e-7 at N = 10), so the primal and dual
+        // tolerances are looser at N = 40.
         let (tp, td) = if n <= 10 { (1e-8, 1e-6) } else { (1e-5, 1e-5) };
         assert!(eo <= 1e-10, "N = {n}: objective {eo:e}");
         assert!(ep <= tp, "N = {n}: primal {ep:e}");
