@@ -216,7 +216,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 sd.rc = sd.t * sd.lam;
                 sd.rm = sd.s * sd.mu;
             }
-            self.direction(qp);
+            // Far from the solution a step's rounding does not matter: refine
+            // only once the complementarity is small.
+            let refine = mu <= 1e-6 * scale_d;
+            self.direction(qp, refine);
             let alpha = self.max_step().min(1.0);
             let count = self.sides.len() + self.sides.iter().filter(|s| s.soft()).count();
             let mut mu_aff = 0.0;
@@ -239,7 +242,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     sd.rm = sd.s * sd.mu + sd.ds * sd.dmu - centring * mu;
                 }
             }
-            self.direction(qp);
+            self.direction(qp, refine);
             let alpha = (tol.step_fraction * self.max_step()).min(1.0);
             self.update(alpha);
         }
@@ -638,7 +641,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
     }
 
     /// The Newton step for the current `rc`, `rm` of every side.
-    fn direction(&mut self, qp: &OcpQp<NX, NU>) {
+    fn direction(&mut self, qp: &OcpQp<NX, NU>, refine: bool) {
         let n = self.dims.len() - 1;
         for k in 0..=n {
             let st = &qp.stages[k];
@@ -677,7 +680,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             self.ric.gu[k] = gu;
         }
         self.ric.solve(&self.a[..n], &self.b[..n]);
-        for _ in 0..self.settings.refinement_steps {
+        for _ in 0..if refine {
+            self.settings.refinement_steps
+        } else {
+            0
+        } {
             if !self.refine(qp) {
                 break;
             }

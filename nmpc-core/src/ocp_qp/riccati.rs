@@ -40,11 +40,13 @@ pub(super) struct Riccati<const NX: usize, const NU: usize> {
     /// Dynamics offsets `f_k`, `k < N`.
     pub f: Vec<SVector<f64, NX>>,
 
-    /// Riccati matrices, feedback gains and input-block factors.
+    /// Riccati matrices, `Y = L^-1 S_bar` (the feedback gain is `-L^-T Y`)
+    /// and the input blocks' Cholesky factors `L`.
     p: Vec<SMatrix<f64, NX, NX>>,
     k: Vec<SMatrix<f64, NU, NX>>,
     l: Vec<SMatrix<f64, NU, NU>>,
-    /// Vector parts of the recursion.
+    /// Vector parts of the recursion (`kff` holds `L^-1 h`; the
+    /// feedforward is `-L^-T` times it).
     pv: Vec<SVector<f64, NX>>,
     kff: Vec<SVector<f64, NU>>,
     we: Vec<f64>,
@@ -130,11 +132,16 @@ impl<const NX: usize, const NU: usize> Riccati<NX, NU> {
             let Some(chol) = r_bar.cholesky() else {
                 return false;
             };
-            let gain = -chol.solve(&s_bar);
-            let pk = q_bar + s_bar.tr_mul(&gain);
+            let l = chol.unpack();
+            // Y = L^-1 S_bar: then P = Q_bar - Y'Y and the gain is -L^-T Y.
+            let mut y = s_bar;
+            if !l.solve_lower_triangular_mut(&mut y) {
+                return false;
+            }
+            let pk = q_bar - y.tr_mul(&y);
             self.p[k] = (pk + pk.transpose()) * 0.5;
-            self.k[k] = gain;
-            self.l[k] = chol.unpack();
+            self.k[k] = y;
+            self.l[k] = l;
             if !self.p[k].iter().all(|v| v.is_finite()) {
                 return false;
             }
@@ -216,16 +223,16 @@ impl<const NX: usize, const NU: usize> Riccati<NX, NU> {
         for k in (0..n).rev() {
             let v = self.p[k + 1] * self.f[k] + self.pv[k + 1];
             let h = reduced_gu(self, k) + b[k].tr_mul(&v);
-            let mut kff = -h;
-            let l = &self.l[k];
-            l.solve_lower_triangular_mut(&mut kff);
-            l.tr_solve_lower_triangular_mut(&mut kff);
-            self.kff[k] = kff;
-            self.pv[k] = reduced_gx(self, k) + a[k].tr_mul(&v) + self.k[k].tr_mul(&h);
+            // w = L^-1 h; the feedforward is -L^-T w, and K'h = -Y'w.
+            let mut w = h;
+            self.l[k].solve_lower_triangular_mut(&mut w);
+            self.kff[k] = w;
+            self.pv[k] = reduced_gx(self, k) + a[k].tr_mul(&v) - self.k[k].tr_mul(&w);
         }
         self.dx[0] = SVector::zeros();
         for k in 0..n {
-            let du = self.k[k] * self.dx[k] + self.kff[k];
+            let mut du = -(self.k[k] * self.dx[k] + self.kff[k]);
+            self.l[k].tr_solve_lower_triangular_mut(&mut du);
             let dx1 = a[k] * self.dx[k] + b[k] * du + self.f[k];
             self.du[k] = du;
             self.dx[k + 1] = dx1;
