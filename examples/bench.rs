@@ -16,6 +16,7 @@ use std::time::Instant;
 use clap::Parser;
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
+use nmpc_core::stats::median;
 use nmpc_core::{
     Bounds, Controller, Fixed, Formulation, HessianApproximation, IterationMode, Report, Settings,
 };
@@ -72,6 +73,15 @@ impl Row {
             "sqp_iterations_mean": s.sqp_iterations_mean,
             "objective_mean": self.objective_mean,
         });
+        let mut feedback: Vec<f64> = self
+            .reports
+            .iter()
+            .map(|r| r.feedback_time.as_secs_f64() * 1e6)
+            .collect();
+        feedback.sort_by(f64::total_cmp);
+        if let Some(median) = median(&feedback).filter(|m| *m > 0.0) {
+            v["median_feedback_us"] = json!(median);
+        }
         if let Some((rms, clearance)) = self.tracking {
             v["rms_tracking_error_m"] = json!(rms);
             v["min_clearance_m"] = json!(clearance);
@@ -138,6 +148,7 @@ fn empty_report() -> Report {
         constraint_violation: 0.0,
         solve_time: std::time::Duration::ZERO,
         fallback: false,
+        feedback_time: std::time::Duration::ZERO,
     }
 }
 
@@ -148,12 +159,14 @@ fn arm_long(
     horizon: usize,
     steps: usize,
     formulation: Formulation,
+    mode: IterationMode,
 ) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     scenario.controller.prediction_horizon = horizon;
     scenario.controller.control_horizon = horizon;
     scenario.controller.solver.max_iterations = 10;
     scenario.controller.solver.formulation = formulation;
+    scenario.controller.solver.mode = mode;
     let mut controller = build_controller(&scenario, &SchedulerKind::Fixed)?;
     let mut plant = IntegratedPlant::new(
         scenario.plant_dynamics(),
@@ -167,8 +180,12 @@ fn arm_long(
         steps,
         |_| {},
     )?;
+    let suffix = match mode {
+        IterationMode::RealTimeIteration => "_rti",
+        _ => "",
+    };
     Ok(Row {
-        case: format!("arm_np{horizon}"),
+        case: format!("arm_np{horizon}{suffix}"),
         formulation,
         prediction_horizon: horizon,
         control_horizon: horizon,
@@ -218,6 +235,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let started = Instant::now();
     let ss = Formulation::SingleShooting;
     let ms = Formulation::MultipleShooting;
+    let sqp = IterationMode::Sqp;
+    let rti = IterationMode::RealTimeIteration;
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",
@@ -231,14 +250,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "arm_paper_rti",
             Box::new(|| arm_paper(IterationMode::RealTimeIteration, false, "arm_paper_rti")),
         ),
-        ("arm_np10_ss", Box::new(move || arm_long(10, 20, ss))),
-        ("arm_np10_ms", Box::new(move || arm_long(10, 20, ms))),
-        ("arm_np20_ss", Box::new(move || arm_long(20, 10, ss))),
-        ("arm_np20_ms", Box::new(move || arm_long(20, 10, ms))),
-        ("arm_np40_ss", Box::new(move || arm_long(40, 4, ss))),
-        ("arm_np40_ms", Box::new(move || arm_long(40, 10, ms))),
-        ("arm_np80_ss", Box::new(move || arm_long(80, 1, ss))),
-        ("arm_np80_ms", Box::new(move || arm_long(80, 10, ms))),
+        ("arm_np10_ss", Box::new(move || arm_long(10, 20, ss, sqp))),
+        ("arm_np10_ms", Box::new(move || arm_long(10, 20, ms, sqp))),
+        ("arm_np20_ss", Box::new(move || arm_long(20, 10, ss, sqp))),
+        ("arm_np20_ms", Box::new(move || arm_long(20, 10, ms, sqp))),
+        ("arm_np40_ss", Box::new(move || arm_long(40, 4, ss, sqp))),
+        ("arm_np40_ms", Box::new(move || arm_long(40, 10, ms, sqp))),
+        ("arm_np80_ss", Box::new(move || arm_long(80, 1, ss, sqp))),
+        ("arm_np80_ms", Box::new(move || arm_long(80, 10, ms, sqp))),
+        ("arm_np10_rti", Box::new(move || arm_long(10, 20, ms, rti))),
+        ("arm_np40_rti", Box::new(move || arm_long(40, 10, ms, rti))),
+        ("arm_np80_rti", Box::new(move || arm_long(80, 10, ms, rti))),
         ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
     ];

@@ -1,6 +1,6 @@
 //! The receding-horizon controller: builder, step, warm start, fallback.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 
@@ -10,8 +10,8 @@ use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::Problem;
 use crate::{
-    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, Model, NoConstraints,
-    ProblemSize, Settings, WeightScheduler,
+    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, IterationMode, Model,
+    NoConstraints, ProblemSize, Settings, WeightScheduler,
 };
 
 /// The formulation chosen in the settings.
@@ -213,6 +213,7 @@ where
             step_count: 0,
             last_input: None,
             sample_time: dt,
+            prepared_at: None,
         })
     }
 }
@@ -239,6 +240,8 @@ where
     step_count: usize,
     last_input: Option<SVector<f64, NU>>,
     sample_time: f64,
+    /// The time of the step whose preparation phase has run.
+    prepared_at: Option<f64>,
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -316,12 +319,100 @@ where
                 value: x[i],
             });
         }
+        let prepared = self.prepared_at.take() == Some(t);
+        let scheduled = if prepared { self.weights.take() } else { None };
+        let weights = match scheduled {
+            Some(weights) => weights,
+            None => {
+                let context = SchedulerContext {
+                    step: self.step_count,
+                    time: t,
+                    state: x,
+                    last_input: self.last_input.as_ref(),
+                    last_prediction: self.shooting.prediction().last(),
+                };
+                self.scheduler.weights(&context).map_err(Error::Scheduler)?
+            }
+        };
+        let weights = self.weights.insert(weights);
+        let problem = Problem {
+            model: &self.model,
+            cost: &self.cost,
+            constraints: &self.constraints,
+            w: weights,
+            settings: &self.settings,
+            input_bounds: &self.input_bounds,
+            state_bounds: &self.state_bounds,
+            t0: t,
+            dt: self.sample_time,
+        };
+        let split = self.settings.mode == IterationMode::RealTimeIteration;
+        let mut preparation = Duration::ZERO;
+        let mut report = match &mut self.shooting {
+            Shooting::Multiple(ms) if split => {
+                if !(prepared && ms.is_prepared()) {
+                    let begin = Instant::now();
+                    ms.discard_preparation();
+                    ms.prepare(&problem, x);
+                    preparation = begin.elapsed();
+                }
+                ms.feedback(&problem, x)
+            }
+            shooting => shooting.solve(&problem, x, start),
+        };
+        let input = self.input_bounds.clamp(&self.shooting.first_input());
+        self.step_count += 1;
+        self.last_input = Some(input);
+        report.solve_time = start.elapsed();
+        report.feedback_time = report.solve_time.saturating_sub(preparation);
+        Ok(Step {
+            input,
+            predicted_states: &self.shooting.prediction().states,
+            predicted_inputs: &self.shooting.prediction().inputs,
+            weights,
+            report,
+        })
+    }
+
+    /// The preparation phase of the step at time `t` (seconds), for
+    /// real-time iteration with multiple shooting: call it once the last
+    /// step's input is applied, and [`Controller::step`] at `t` then does
+    /// only the feedback phase (the QP from the measured state and what
+    /// follows it). The preparation shifts the plan, linearises around it
+    /// from the state the last plan predicts for `t`, and builds the QP; the
+    /// scheduler is asked for the step's weights at that predicted state.
+    /// Without a call, or when the step comes at another time, the step
+    /// prepares itself from the measurement. A no-op for full SQP, for
+    /// single shooting (the measurement enters its whole condensed QP) and
+    /// before the first step.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] when `t` is NaN or infinite; [`Error::Scheduler`]
+    /// when the scheduler fails.
+    pub fn prepare(&mut self, t: f64) -> Result<(), Error> {
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time",
+                index: 0,
+                value: t,
+            });
+        }
+        self.prepared_at = None;
+        if self.settings.mode != IterationMode::RealTimeIteration {
+            return Ok(());
+        }
+        let Shooting::Multiple(ms) = &mut self.shooting else {
+            return Ok(());
+        };
+        let Some(predicted) = ms.predicted_next_state() else {
+            return Ok(());
+        };
         let context = SchedulerContext {
             step: self.step_count,
             time: t,
-            state: x,
+            state: &predicted,
             last_input: self.last_input.as_ref(),
-            last_prediction: self.shooting.prediction().last(),
+            last_prediction: ms.prediction().last(),
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
@@ -336,18 +427,9 @@ where
             t0: t,
             dt: self.sample_time,
         };
-        let mut report = self.shooting.solve(&problem, x, start);
-        let input = self.input_bounds.clamp(&self.shooting.first_input());
-        self.step_count += 1;
-        self.last_input = Some(input);
-        report.solve_time = start.elapsed();
-        Ok(Step {
-            input,
-            predicted_states: &self.shooting.prediction().states,
-            predicted_inputs: &self.shooting.prediction().inputs,
-            weights,
-            report,
-        })
+        ms.prepare(&problem, &predicted);
+        self.prepared_at = Some(t);
+        Ok(())
     }
 
     /// [`Controller::step`] with the state as a slice, for callers whose
@@ -373,6 +455,7 @@ where
         self.shooting.reset(self.input_bounds.clamp(&input));
         self.last_input = None;
         self.step_count = 0;
+        self.prepared_at = None;
     }
 
     /// The settings.

@@ -83,6 +83,15 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     eq_pen: f64,
     lag: Vec<f64>,
     act: Vec<f64>,
+    /// A real-time iteration's preparation phase, waiting for its feedback.
+    prepared: Option<Result<Prepared, Status>>,
+}
+
+/// What a real-time iteration's preparation phase leaves for its feedback
+/// phase: the merit at the prepared point.
+#[derive(Clone, Copy, Debug)]
+struct Prepared {
+    merit: Merit,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -194,6 +203,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             eq_pen: 0.0,
             lag: vec![0.0; nuf + np * NX],
             act: vec![0.0; m],
+            prepared: None,
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
@@ -223,6 +233,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.pred.valid = false;
         self.has_states = false;
         self.shift_pending = false;
+        self.prepared = None;
     }
 
     #[inline]
@@ -693,28 +704,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             state_bounds,
             ..
         } = *p;
-        let lay = self.lay;
-        // Warm start: inputs and states shifted by one sample; the new last
-        // state is the model's prediction from the old last one.
-        if self.shift_pending {
-            if lay.nc > 1 {
-                self.u.copy_within(NU.., 0);
-            }
-            if self.has_states {
-                self.xs.copy_within(2.., 1);
-                let last = Self::stage_input(&self.u, self.block(lay.np - 1) * NU);
-                self.xs[lay.np] = model.predict(&self.xs[lay.np - 1], &last);
-            }
-        }
-        self.shift_pending = true;
-        for k in 0..lay.nuf {
-            self.u[k] = self.u[k].clamp(input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
-        }
-        if !self.has_states || !self.xs.iter().all(|x| x.iter().all(|v| v.is_finite())) {
-            self.rollout_into_states(model, x0);
-        }
-        self.xs[0] = *x0;
-        self.has_states = true;
+        self.shift_warm_start(model, input_bounds, x0);
 
         let Penalties {
             g: g_pen,
@@ -751,41 +741,18 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
-            // Exact penalties: above the multipliers of each group.
-            let z = &self.solver.z;
-            let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
-            if g_hard && lay.ng > 0 {
-                g_merit = g_merit.max(1.1 * stage_sums(&z[self.row_g..self.row_x], lay.np) + 1e-6);
-            }
-            if x_hard && !self.state_rows.is_empty() {
-                x_merit = x_merit.max(1.1 * stage_sums(&z[self.row_x..self.row_h], lay.np) + 1e-6);
-            }
-            self.row_activities();
-            let slope = self.slope(&merit, g_merit, x_merit);
-            let phi0 = merit_value(&merit, self.eq_pen, g_merit, x_merit);
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            while alpha >= settings.min_step {
-                let d = &self.solver.x;
-                for k in 0..lay.nuf {
-                    let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
-                    self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
-                }
-                self.xs_trial[0] = *x0;
-                for j in 1..=lay.np {
-                    let xc = lay.x_col::<NX>(j);
-                    self.xs_trial[j] =
-                        self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
-                }
-                let m = self.merit(p, true);
-                let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
-                if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                    accepted = Some(phi);
-                    break;
-                }
-                alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
-            }
+            let LineSearch {
+                alpha,
+                phi0,
+                slope,
+                accepted,
+            } = self.line_search(
+                p,
+                x0,
+                &merit,
+                (g_hard, x_hard),
+                (&mut g_merit, &mut x_merit),
+            );
             let Some(phi) = accepted else {
                 // A step that promises next to nothing may fail the line search
                 // on rounding alone.
@@ -871,6 +838,86 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 }
 
+/// What a line search along the QP's step found.
+struct LineSearch {
+    /// The last step length tried (the accepted one, if any).
+    alpha: f64,
+    /// The merit at the current point.
+    phi0: f64,
+    /// The merit's directional derivative along the step.
+    slope: f64,
+    /// The merit at the accepted trial point; the trial is in `u_trial`,
+    /// `xs_trial`.
+    accepted: Option<f64>,
+}
+
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Raises the exact penalties above the QP's multipliers of each hard
+    /// group, then backtracks along the QP's step from the current point
+    /// (`merit` there) until the merit decreases enough.
+    fn line_search<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        merit: &Merit,
+        (g_hard, x_hard): (bool, bool),
+        (g_merit, x_merit): (&mut f64, &mut f64),
+    ) -> LineSearch
+    where
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        let Problem {
+            settings,
+            input_bounds,
+            ..
+        } = *p;
+        let lay = self.lay;
+        let z = &self.solver.z;
+        let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
+        if g_hard && lay.ng > 0 {
+            *g_merit = g_merit.max(1.1 * stage_sums(&z[self.row_g..self.row_x], lay.np) + 1e-6);
+        }
+        if x_hard && !self.state_rows.is_empty() {
+            *x_merit = x_merit.max(1.1 * stage_sums(&z[self.row_x..self.row_h], lay.np) + 1e-6);
+        }
+        let (g_merit, x_merit) = (*g_merit, *x_merit);
+        self.row_activities();
+        let slope = self.slope(merit, g_merit, x_merit);
+        let phi0 = merit_value(merit, self.eq_pen, g_merit, x_merit);
+        let mut alpha = 1.0;
+        let mut accepted = None;
+        while alpha >= settings.min_step {
+            let d = &self.solver.x;
+            for k in 0..lay.nuf {
+                let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+                self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
+            }
+            self.xs_trial[0] = *x0;
+            for j in 1..=lay.np {
+                let xc = lay.x_col::<NX>(j);
+                self.xs_trial[j] =
+                    self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
+            }
+            let m = self.merit(p, true);
+            let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
+            if sqp::accepts(settings, phi, phi0, alpha, slope) {
+                accepted = Some(phi);
+                break;
+            }
+            alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
+        }
+        LineSearch {
+            alpha,
+            phi0,
+            slope,
+            accepted,
+        }
+    }
+}
+
 /// The input box's rows over all free input blocks: `(column, is_upper)`.
 pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec<(usize, bool)> {
     let sides = bounds.finite_sides();
@@ -920,5 +967,158 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.pred.states.copy_from_slice(&self.xs_trial[1..]);
         self.pred.valid = finite;
         report
+    }
+}
+
+/// Real-time iteration split in two: a preparation phase before the
+/// measurement and a feedback phase after it. The measured state enters the
+/// QP only through the first stage's dynamics rows, so the preparation
+/// linearises around the shifted plan from a predicted initial state and
+/// builds the whole QP; the feedback recomputes the first stage's defect from
+/// the measurement (one model prediction), solves the QP and runs the line
+/// search on the merit.
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Warm start: inputs and states shifted by one sample, the new last
+    /// state the model's prediction from the old last one; the states
+    /// simulated from `x0` when there are none (first step, after a reset or
+    /// a non-finite plan).
+    fn shift_warm_start<M: Model<NX, NU>>(
+        &mut self,
+        model: &M,
+        input_bounds: &Bounds<NU>,
+        x0: &SVector<f64, NX>,
+    ) {
+        let lay = self.lay;
+        if self.shift_pending {
+            if lay.nc > 1 {
+                self.u.copy_within(NU.., 0);
+            }
+            if self.has_states {
+                self.xs.copy_within(2.., 1);
+                let last = Self::stage_input(&self.u, self.block(lay.np - 1) * NU);
+                self.xs[lay.np] = model.predict(&self.xs[lay.np - 1], &last);
+            }
+        }
+        self.shift_pending = true;
+        for k in 0..lay.nuf {
+            self.u[k] = self.u[k].clamp(input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+        }
+        if !self.has_states || !self.xs.iter().all(|x| x.iter().all(|v| v.is_finite())) {
+            self.rollout_into_states(model, x0);
+        }
+        self.xs[0] = *x0;
+        self.has_states = true;
+    }
+
+    /// The state the returned plan predicts at the next sample (`x_1` of the
+    /// prediction simulated from the last measurement), if there is a plan.
+    pub fn predicted_next_state(&self) -> Option<SVector<f64, NX>> {
+        self.pred.valid.then(|| self.pred.states[0])
+    }
+
+    /// Whether a preparation waits for its feedback.
+    pub fn is_prepared(&self) -> bool {
+        self.prepared.is_some()
+    }
+
+    /// Forgets a preparation made for another time; its shift stays, so the
+    /// next preparation does not shift again.
+    pub fn discard_preparation(&mut self) {
+        if self.prepared.take().is_some() {
+            self.shift_pending = false;
+        }
+    }
+
+    /// The preparation phase of a real-time iteration, from the predicted
+    /// initial state `x0`: the warm start's shift, the defects, the
+    /// linearisation of the dynamics, cost and constraint rows, and the QP's
+    /// matrices and right-hand sides.
+    pub fn prepare<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, x0: &SVector<f64, NX>)
+    where
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        self.shift_warm_start(p.model, p.input_bounds, x0);
+        let merit = self.merit(p, false);
+        if !(merit.objective.is_finite() && merit.defect.is_finite()) {
+            self.has_states = false;
+            self.prepared = Some(Err(Status::NonFiniteModel));
+            return;
+        }
+        if !self.linearize(p) {
+            self.prepared = Some(Err(Status::NonFiniteModel));
+            return;
+        }
+        let pen = Penalties::new(p.settings);
+        self.assemble_p(p.settings.regularization);
+        self.assemble_a(pen.g.max(1e-300), pen.x.max(1e-300));
+        self.fill_qp_vectors(p.input_bounds, p.state_bounds);
+        self.prepared = Some(Ok(Prepared { merit }));
+    }
+
+    /// The feedback phase from the measured state `x0`: the first stage's
+    /// dynamics rows moved to `x0`, one QP, the line search along its step,
+    /// and the prediction and report of the new plan. Prepares from `x0` itself when no
+    /// preparation waits.
+    pub fn feedback<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Cost<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        if self.prepared.is_none() {
+            self.prepare(p, x0);
+        }
+        let mut report = sqp::initial_report();
+        let prepared = match self.prepared.take() {
+            Some(Ok(prepared)) => prepared,
+            Some(Err(status)) => {
+                report.status = status;
+                return self.finish(p, x0, report);
+            }
+            None => {
+                report.status = Status::NonFiniteModel;
+                return self.finish(p, x0, report);
+            }
+        };
+        let settings = p.settings;
+        report.sqp_iterations = 1;
+        // The measured state enters only the first stage's defect.
+        let mut merit = prepared.merit;
+        let first = p.model.predict(x0, &self.us[0]) - self.xs[1];
+        merit.defect += first.iter().map(|v| v.abs()).sum::<f64>()
+            - self.defect[1].iter().map(|v| v.abs()).sum::<f64>();
+        self.defect[1] = first;
+        self.solver.b[..NX].copy_from_slice(first.as_slice());
+        self.xs[0] = *x0;
+        if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
+            report.status = Status::QpFailed(why);
+            return self.finish(p, x0, report);
+        }
+        report.qp_iterations += self.solver.iterations as usize;
+        let pen = Penalties::new(settings);
+        report.kkt_residual = self.kkt_residual(pen.g_hard, pen.x_hard, &merit);
+        let (mut g_merit, mut x_merit) = (pen.g, pen.x);
+        let search = self.line_search(
+            p,
+            x0,
+            &merit,
+            (pen.g_hard, pen.x_hard),
+            (&mut g_merit, &mut x_merit),
+        );
+        if search.accepted.is_some() {
+            std::mem::swap(&mut self.u, &mut self.u_trial);
+            std::mem::swap(&mut self.xs, &mut self.xs_trial);
+            sqp::after_step(&mut report, settings, false);
+        } else {
+            let negligible = sqp::decrease_negligible(settings, search.phi0, -search.slope);
+            sqp::end_without_step(&mut report, settings, negligible);
+        }
+        self.finish(p, x0, report)
     }
 }

@@ -94,4 +94,9 @@ pub struct Report {
     /// True when no iteration succeeded and the input is the shifted last
     /// plan clamped to the bounds.
     pub fallback: bool,
+    /// The part of [`Report::solve_time`] after the measurement that a
+    /// preparation phase could not take ([`crate::Controller::prepare`]):
+    /// the whole step's time, less the preparation it did itself. Equal to
+    /// `solve_time` when the step has no preparation phase.
+    pub feedback_time: Duration,
 }

@@ -74,6 +74,7 @@ pub(crate) fn initial_report() -> Report {
         constraint_violation: 0.0,
         solve_time: Default::default(),
         fallback: true,
+        feedback_time: Default::default(),
     }
 }
 

@@ -1,0 +1,167 @@
+//! Real-time iteration with multiple shooting on the shipped scenarios:
+//! closed loops on the simulated plant, one QP per step, measured against
+//! the converged multiple-shooting SQP on the same loop.
+
+use std::path::{Path, PathBuf};
+
+use nmpc_core::nalgebra::SVector;
+use nmpc_core::simulate::{IntegratedPlant, Plant};
+use nmpc_core::{Formulation, IterationMode, Model};
+use robot_arm::{
+    RunSummary, Scenario, SchedulerKind, build_controller, end_effector, min_clearance,
+    run_scenario,
+};
+
+const SHIPPED: [&str; 4] = [
+    "obstacles-near-path.toml",
+    "obstacle-on-path.toml",
+    "circle.toml",
+    "moving-obstacle.toml",
+];
+
+fn scenario(name: &str, mode: IterationMode) -> Scenario {
+    let file: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name);
+    let mut s = Scenario::load(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    s.controller.solver.formulation = Formulation::MultipleShooting;
+    s.controller.solver.mode = mode;
+    s
+}
+
+fn summary(name: &str, mode: IterationMode, kind: &SchedulerKind) -> RunSummary {
+    let trace = run_scenario(&scenario(name, mode), kind, |_, _| {})
+        .unwrap_or_else(|e| panic!("{name} / {kind} / {mode:?}: {e}"));
+    RunSummary::from_trace(&trace)
+}
+
+/// No contact, no fallback, and a tracking error bounded by the converged
+/// SQP's on the same loop: one SQP iteration per sample from the shifted
+/// plan lags the converged solution where the plan changes fast (corners,
+/// detours around an obstacle), which may cost up to as much error again as
+/// SQP's own (twice its RMS, plus a millimetre for the nearly exact paths);
+/// a loop that lost the path or oscillated would be off by the path's size,
+/// tenths of a metre.
+#[test]
+fn multiple_shooting_rti_keeps_clear_and_tracks_like_sqp() {
+    for name in SHIPPED {
+        for kind in [SchedulerKind::Fixed, SchedulerKind::FUZZY] {
+            let sqp = summary(name, IterationMode::Sqp, &kind);
+            let rti = summary(name, IterationMode::RealTimeIteration, &kind);
+            println!(
+                "{name} / {kind}: RMS {:.2} mm (SQP {:.2} mm), max {:.1} mm, clearance {:.1} mm (SQP {:.1} mm), fallbacks {}",
+                rti.rms_tracking_error_m * 1e3,
+                sqp.rms_tracking_error_m * 1e3,
+                rti.max_tracking_error_m * 1e3,
+                rti.min_clearance_m * 1e3,
+                sqp.min_clearance_m * 1e3,
+                rti.fallbacks,
+            );
+            assert!(
+                !rti.contact && rti.min_clearance_m > 0.0,
+                "{name} / {kind}: minimum clearance {} m",
+                rti.min_clearance_m
+            );
+            assert_eq!(rti.fallbacks, 0, "{name} / {kind}");
+            assert!(
+                rti.rms_tracking_error_m <= 2.0 * sqp.rms_tracking_error_m + 1e-3,
+                "{name} / {kind}: RMS {} m, SQP {} m",
+                rti.rms_tracking_error_m,
+                sqp.rms_tracking_error_m
+            );
+        }
+    }
+}
+
+/// The plant the controller predicts with: the measurement then equals the
+/// state the preparation assumed, so a prepared step must return exactly
+/// what a step preparing from the measurement returns.
+struct ModelPlant<M>(M);
+
+impl<M: Model<8, 4>> Plant<8, 4> for ModelPlant<M> {
+    fn advance(
+        &mut self,
+        _t: f64,
+        x: &SVector<f64, 8>,
+        u: &SVector<f64, 4>,
+        _dt: f64,
+    ) -> SVector<f64, 8> {
+        self.0.predict(x, u)
+    }
+}
+
+#[test]
+fn a_prepared_step_equals_a_self_prepared_one_when_the_prediction_is_exact() {
+    let s = scenario("obstacles-near-path.toml", IterationMode::RealTimeIteration);
+    let dt = s.controller.sample_time;
+    let mut inputs = [Vec::new(), Vec::new()];
+    for (prepare, inputs) in [false, true].into_iter().zip(&mut inputs) {
+        let mut controller = build_controller(&s, &SchedulerKind::FUZZY).unwrap();
+        let mut plant = ModelPlant(s.model().unwrap());
+        let mut x = s.initial_state();
+        for k in 0..40 {
+            let t = k as f64 * dt;
+            let step = controller.step(t, &x).unwrap();
+            assert!(!step.report.fallback, "step {k}: {}", step.report.status);
+            inputs.push(step.input);
+            x = plant.advance(t, &x, &step.input, dt);
+            if prepare {
+                controller.prepare(t + dt).unwrap();
+            }
+        }
+    }
+    for (k, (a, b)) in inputs[0].iter().zip(&inputs[1]).enumerate() {
+        assert!((a - b).amax() <= 1e-9, "step {k}: {a} against {b}");
+    }
+}
+
+/// Prepared from the predicted state, on the scenario's own plant (other
+/// masses than the model's, finer integration): the loop stays clear of the
+/// obstacles and tracks as closely as the loop that prepares from each
+/// measurement (a quarter more RMS error plus a millimetre: the prediction
+/// error of one sample enters the QP through the first stage only).
+#[test]
+fn prepared_steps_on_the_plant_keep_clear_and_track() {
+    let s = scenario("obstacles-near-path.toml", IterationMode::RealTimeIteration);
+    let reference = summary(
+        "obstacles-near-path.toml",
+        IterationMode::RealTimeIteration,
+        &SchedulerKind::Fixed,
+    );
+    let dt = s.controller.sample_time;
+    let mut controller = build_controller(&s, &SchedulerKind::Fixed).unwrap();
+    let mut plant = IntegratedPlant::new(s.plant_dynamics(), s.simulation.plant_substeps).unwrap();
+    let mut x = s.initial_state();
+    let mut squared = 0.0;
+    let mut clearance = f64::INFINITY;
+    let mut feedback_shorter = 0;
+    let steps = s.steps();
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let q = x.fixed_rows::<4>(0).into_owned();
+        squared += (end_effector(&s.plant, &q) - s.path.reference(t)).norm_squared();
+        if let Some(c) = min_clearance(&s.plant, &q, &s.obstacles, t) {
+            clearance = clearance.min(c.distance);
+        }
+        let step = controller.step(t, &x).unwrap();
+        assert!(!step.report.fallback, "step {k}: {}", step.report.status);
+        feedback_shorter += usize::from(step.report.feedback_time <= step.report.solve_time);
+        let u = step.input;
+        x = plant.advance(t, &x, &u, dt);
+        controller.prepare(t + dt).unwrap();
+    }
+    let rms = (squared / steps as f64).sqrt();
+    println!(
+        "prepared: RMS {:.2} mm, clearance {:.1} mm; self-prepared: RMS {:.2} mm",
+        rms * 1e3,
+        clearance * 1e3,
+        reference.rms_tracking_error_m * 1e3
+    );
+    assert_eq!(feedback_shorter, steps);
+    assert!(clearance > 0.0, "minimum clearance {clearance} m");
+    assert!(
+        rms <= 1.25 * reference.rms_tracking_error_m + 1e-3,
+        "RMS {rms} m against {} m",
+        reference.rms_tracking_error_m
+    );
+}
