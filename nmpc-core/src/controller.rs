@@ -10,8 +10,8 @@ use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::Problem;
 use crate::{
-    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, IterationMode, Model,
-    NoConstraints, ProblemSize, Settings, WeightScheduler,
+    Bounds, Constraint, Cost, Error, Formulation, HessianApproximation, IterationMode,
+    IterationRecord, Model, NoConstraints, ProblemSize, Settings, WeightScheduler,
 };
 
 /// The formulation chosen in the settings.
@@ -491,6 +491,17 @@ where
     /// The state bounds.
     pub fn state_bounds(&self) -> &Bounds<NX> {
         &self.state_bounds
+    }
+
+    /// What each SQP iteration of the last step did, for studying how the
+    /// problem converges. Recorded by multiple shooting's SQP (empty for
+    /// single shooting and for real-time iteration's feedback phase); at
+    /// most `min(max_iterations, 1000)` iterations.
+    pub fn iteration_log(&self) -> &[IterationRecord] {
+        match &self.shooting {
+            Shooting::Multiple(ms) => ms.iteration_log(),
+            Shooting::Single(_) => &[],
+        }
     }
 
     /// The number of structural non-zeros of the QP's Hessian and constraint

@@ -17,7 +17,13 @@ use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::shooting::{Prediction, stage_input_terms, stage_second_order_x, terminal_second_order};
 use crate::sqp::{self, Penalties, Problem};
-use crate::{Bounds, Constraint, Cost, Model, Settings, Softening};
+use crate::{Bounds, Constraint, Cost, IterationRecord, Model, Settings, Softening};
+
+/// The largest diagonal damping the SQP's adaptive regularisation adds.
+const MAX_REGULARIZATION: f64 = 1.0;
+
+/// The most iterations a step's log keeps (steps allocate nothing).
+const LOG_CAPACITY: usize = 1000;
 
 /// The QP's variable layout.
 #[derive(Clone, Copy, Debug)]
@@ -85,6 +91,12 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     act: Vec<f64>,
     /// A real-time iteration's preparation phase, waiting for its feedback.
     prepared: Option<Result<Prepared, Status>>,
+    /// The last step's iterations, within the capacity set at build.
+    log: Vec<IterationRecord>,
+    /// Per stage: the largest max-term at the last linearisation.
+    top_terms: Vec<usize>,
+    /// Per inequality row: whether the last QP's multiplier was positive.
+    active_rows: Vec<bool>,
 }
 
 /// What a real-time iteration's preparation phase leaves for its feedback
@@ -204,6 +216,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             lag: vec![0.0; nuf + np * NX],
             act: vec![0.0; m],
             prepared: None,
+            log: Vec::with_capacity(settings.max_iterations.clamp(1, LOG_CAPACITY)),
+            top_terms: vec![0; np],
+            active_rows: vec![false; m - rows_eq],
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
@@ -721,7 +736,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.has_states = false;
             return self.finish(p, x0, report);
         }
-        let reg = settings.regularization;
+        let mut reg = settings.regularization;
+        self.log.clear();
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
@@ -741,17 +757,29 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
-            let LineSearch {
-                alpha,
-                phi0,
-                slope,
-                accepted,
-            } = self.line_search(
+            let search = self.line_search(
                 p,
                 x0,
                 &merit,
                 (g_hard, x_hard),
                 (&mut g_merit, &mut x_merit),
+            );
+            self.record_iteration(iter, &merit, &search, report.kkt_residual);
+            let LineSearch {
+                alpha,
+                phi0,
+                slope,
+                accepted,
+                ..
+            } = search;
+            // A shortened step says the model overshoots (the arm's flat
+            // self-motion, the dynamics' curvature the stage Hessians omit):
+            // damp the next step, and undamp after full ones.
+            reg = adapted_regularization(
+                reg,
+                settings.regularization,
+                MAX_REGULARIZATION,
+                accepted.is_some() && alpha == 1.0,
             );
             let Some(phi) = accepted else {
                 // A step that promises next to nothing may fail the line search
@@ -849,6 +877,10 @@ struct LineSearch {
     /// The merit at the accepted trial point; the trial is in `u_trial`,
     /// `xs_trial`.
     accepted: Option<f64>,
+    /// Merit evaluations.
+    trials: usize,
+    /// Whether a merit penalty was raised.
+    raised: bool,
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
@@ -874,6 +906,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             ..
         } = *p;
         let lay = self.lay;
+        let before = (self.eq_pen, *g_merit, *x_merit);
         let z = &self.solver.z;
         let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
         self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
@@ -884,12 +917,15 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             *x_merit = x_merit.max(1.1 * stage_sums(&z[self.row_x..self.row_h], lay.np) + 1e-6);
         }
         let (g_merit, x_merit) = (*g_merit, *x_merit);
+        let raised = before != (self.eq_pen, g_merit, x_merit);
         self.row_activities();
         let slope = self.slope(merit, g_merit, x_merit);
         let phi0 = merit_value(merit, self.eq_pen, g_merit, x_merit);
         let mut alpha = 1.0;
         let mut accepted = None;
+        let mut trials = 0;
         while alpha >= settings.min_step {
+            trials += 1;
             let d = &self.solver.x;
             for k in 0..lay.nuf {
                 let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
@@ -914,7 +950,61 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             phi0,
             slope,
             accepted,
+            trials,
+            raised,
         }
+    }
+
+    /// Appends the iteration `iter` (its linearisation point's `merit` and
+    /// KKT residual, its line search) to the step's log, and remembers its
+    /// largest max-terms and active rows for the next one's comparison.
+    fn record_iteration(&mut self, iter: usize, merit: &Merit, search: &LineSearch, kkt: f64) {
+        let lay = self.lay;
+        let mut max_term_switches = 0;
+        if lay.nh > 0 {
+            for j in 0..lay.np {
+                let vals = &self.h_val[j * lay.nh..(j + 1) * lay.nh];
+                let mut top = 0;
+                for (r, v) in vals.iter().enumerate() {
+                    if *v > vals[top] {
+                        top = r;
+                    }
+                }
+                max_term_switches += usize::from(iter > 0 && top != self.top_terms[j]);
+                self.top_terms[j] = top;
+            }
+        }
+        let mut active_set_changes = 0;
+        for (k, z) in self.solver.z[self.rows_eq..].iter().enumerate() {
+            let active = *z > 1e-8;
+            active_set_changes += usize::from(iter > 0 && active != self.active_rows[k]);
+            self.active_rows[k] = active;
+        }
+        if self.log.len() < self.log.capacity() {
+            self.log.push(IterationRecord {
+                kkt_residual: kkt,
+                objective: merit.objective,
+                defect: merit.defect,
+                merit: search.phi0,
+                slope: search.slope,
+                step_length: if search.accepted.is_some() {
+                    search.alpha
+                } else {
+                    0.0
+                },
+                trials: search.trials,
+                defect_penalty: self.eq_pen,
+                penalty_raised: search.raised,
+                qp_iterations: self.solver.iterations,
+                max_term_switches,
+                active_set_changes,
+            });
+        }
+    }
+
+    /// The iterations of the last step that ran the SQP loop.
+    pub fn iteration_log(&self) -> &[IterationRecord] {
+        &self.log
     }
 }
 
@@ -924,6 +1014,17 @@ pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec
     (0..nc)
         .flat_map(|blk| sides.iter().map(move |&(i, upper)| (blk * NU + i, upper)))
         .collect()
+}
+
+/// The regularisation for the next iteration: a tenth of it after a full
+/// step (down to the settings' floor), ten times it after a shortened or
+/// refused one (up to `cap`).
+fn adapted_regularization(reg: f64, floor: f64, cap: f64, full_step: bool) -> f64 {
+    if full_step {
+        (0.1 * reg).max(floor)
+    } else {
+        (10.0 * reg).min(cap.max(floor))
+    }
 }
 
 fn stage_sums(z: &[f64], np: usize) -> f64 {
