@@ -92,9 +92,12 @@ fn mean(v: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { f64::NAN } else { s / n as f64 }
 }
 
-fn hessian_name(h: HessianApproximation) -> &'static str {
+fn hessian_name(f: Formulation, h: HessianApproximation) -> &'static str {
     match h {
-        HessianApproximation::Exact => "exact (per-stage PSD)",
+        HessianApproximation::Exact if f == Formulation::MultipleShooting => {
+            "exact (per-stage PSD)"
+        }
+        HessianApproximation::Exact => "exact (condensed)",
         HessianApproximation::GaussNewton => "Gauss-Newton",
         HessianApproximation::DampedBfgs => "damped BFGS",
         _ => "other",
@@ -117,7 +120,7 @@ fn print_row(c: &Config, o: &Outcome) {
     let mut line = format!(
         "| {form} | {:>3} | {:<21} | {:>7.0e} | {:>5.1} | {:>4} | {:>2}/{:<2} | {:>2}/{:<2} | {:>8.3} |",
         c.horizon,
-        hessian_name(c.hessian),
+        hessian_name(c.formulation, c.hessian),
         c.regularization,
         mean(its.iter().map(|&i| i as f64)),
         its.iter().max().copied().unwrap_or(0),
@@ -128,7 +131,7 @@ fn print_row(c: &Config, o: &Outcome) {
         objective,
     );
     if o.logs.is_empty() {
-        line.push_str("      |      |      |      |      |      |");
+        line.push_str("      |      |      |      |      |      |       |          |");
     } else {
         let accepted: Vec<&IterationRecord> =
             o.logs.iter().filter(|r| r.step_length > 0.0).collect();
@@ -140,6 +143,22 @@ fn print_row(c: &Config, o: &Outcome) {
             o.logs.iter().filter(|r| r.penalty_raised).count() as f64 / o.logs.len() as f64,
             mean(o.logs.iter().map(|r| r.max_term_switches as f64)),
             mean(o.logs.iter().map(|r| r.active_set_changes as f64)),
+        ));
+        let total = |f: fn(&IterationRecord) -> std::time::Duration| -> f64 {
+            o.logs.iter().map(|r| f(r).as_secs_f64()).sum()
+        };
+        let (lin, qp, ls) = (
+            total(|r| r.linearization_time),
+            total(|r| r.qp_time),
+            total(|r| r.line_search_time),
+        );
+        let all = lin + qp + ls;
+        line.push_str(&format!(
+            " {:>5.2} | {:.0}/{:.0}/{:.0} |",
+            all / o.logs.len() as f64 * 1e3,
+            100.0 * lin / all,
+            100.0 * qp / all,
+            100.0 * ls / all
         ));
     }
     println!("{line}");
@@ -206,9 +225,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         args.cap
     );
     println!(
-        "| form | Np | Hessian | reg | it/step | max | conv | <=10 | objective | step | full | trials | raises | switches | active changes |"
+        "| form | Np | Hessian | reg | it/step | max | conv | <=10 | objective | step | full | trials | raises | switches | active changes | ms/it | lin/QP/LS % |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for (horizon, formulation, hessian, regularization, steps) in configs {
         let c = Config {
             horizon,

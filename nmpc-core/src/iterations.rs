@@ -1,6 +1,8 @@
 //! What each SQP iteration of the last control step did, for studying how a
 //! problem converges (recorded by multiple shooting).
 
+use std::time::Duration;
+
 /// One SQP iteration of a control step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
@@ -34,4 +36,11 @@ pub struct IterationRecord {
     /// Inequality rows of the QP whose activity (a multiplier above 1e-8)
     /// differs from the last iteration's (0 in the first iteration).
     pub active_set_changes: usize,
+    /// Wall time of the linearisation and the QP's assembly.
+    pub linearization_time: Duration,
+    /// Wall time of the QP solve.
+    pub qp_time: Duration,
+    /// Wall time of the line search (with the merit's refresh at the
+    /// accepted point).
+    pub line_search_time: Duration,
 }

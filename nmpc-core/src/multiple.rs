@@ -6,7 +6,7 @@
 // Dense blocks over several parallel arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
@@ -744,6 +744,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
             report.sqp_iterations += 1;
+            let begin = Instant::now();
             if !self.linearize(p) {
                 report.status = Status::NonFiniteModel;
                 break;
@@ -751,12 +752,14 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.assemble_p(reg);
             self.assemble_a(g_pen.max(1e-300), x_pen.max(1e-300));
             self.fill_qp_vectors(input_bounds, state_bounds);
+            let linearized = Instant::now();
             if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
                 report.status = Status::QpFailed(why);
                 break;
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
+            let solved = Instant::now();
             let search = self.line_search(
                 p,
                 x0,
@@ -764,7 +767,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 (g_hard, x_hard),
                 (&mut g_merit, &mut x_merit),
             );
-            self.record_iteration(iter, &merit, &search, report.kkt_residual);
+            let times = [linearized - begin, solved - linearized, solved.elapsed()];
+            self.record_iteration(iter, &merit, &search, report.kkt_residual, times);
             let LineSearch {
                 alpha,
                 phi0,
@@ -791,7 +795,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
             // Refresh the stored defects and stage inputs at the new point.
+            let refresh = Instant::now();
             merit = self.merit(p, false);
+            if let Some(last) = self.log.last_mut() {
+                last.line_search_time += refresh.elapsed();
+            }
             // With the dynamics met: a flat merit with defects left is not a solution.
             let negligible = merit.defect <= settings.kkt_tolerance
                 && sqp::full_step_negligible(settings, alpha, phi0, phi);
@@ -957,8 +965,16 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 
     /// Appends the iteration `iter` (its linearisation point's `merit` and
     /// KKT residual, its line search) to the step's log, and remembers its
-    /// largest max-terms and active rows for the next one's comparison.
-    fn record_iteration(&mut self, iter: usize, merit: &Merit, search: &LineSearch, kkt: f64) {
+    /// largest max-terms and active rows for the next one's comparison;
+    /// `times`: linearisation (with the QP's assembly), QP, line search.
+    fn record_iteration(
+        &mut self,
+        iter: usize,
+        merit: &Merit,
+        search: &LineSearch,
+        kkt: f64,
+        [linearization_time, qp_time, line_search_time]: [Duration; 3],
+    ) {
         let lay = self.lay;
         let mut max_term_switches = 0;
         if lay.nh > 0 {
@@ -998,6 +1014,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 qp_iterations: self.solver.iterations,
                 max_term_switches,
                 active_set_changes,
+                linearization_time,
+                qp_time,
+                line_search_time,
             });
         }
     }
