@@ -77,6 +77,12 @@ fn arm_steps_allocate_nothing() {
     scenario.controller.prediction_horizon = 20;
     scenario.controller.control_horizon = 20;
     check(&scenario, &x0, "multiple shooting, Np = Nc = 20");
+    scenario.controller.solver.mode = nmpc_core::IterationMode::RealTimeIteration;
+    check(
+        &scenario,
+        &x0,
+        "multiple shooting, real-time iteration with prepare",
+    );
 }
 
 fn check(scenario: &Scenario, x0: &nmpc_core::nalgebra::SVector<f64, 8>, what: &str) {
@@ -88,6 +94,8 @@ fn check(scenario: &Scenario, x0: &nmpc_core::nalgebra::SVector<f64, 8>, what: &
         for k in 1..=5 {
             let step = controller.step(0.5 * k as f64, x0).expect("step");
             qp_iterations += step.report.qp_iterations;
+            // A no-op outside multiple shooting's real-time iteration.
+            controller.prepare(0.5 * (k + 1) as f64).expect("prepare");
         }
         COUNTING.with(|c| c.set(false));
         let ours = OURS.swap(0, Ordering::Relaxed);

@@ -165,3 +165,40 @@ fn prepared_steps_on_the_plant_keep_clear_and_track() {
         reference.rms_tracking_error_m
     );
 }
+
+/// The iteration log of multiple shooting's SQP agrees with the step's
+/// report: one record per iteration, the last one's KKT residual the
+/// report's, step lengths halvings of the full step (SQP's backtracking
+/// halves), phase times within the step's time.
+#[test]
+fn the_iteration_log_agrees_with_the_report() {
+    let mut s = scenario("obstacles-near-path.toml", IterationMode::Sqp);
+    s.controller.prediction_horizon = 10;
+    s.controller.control_horizon = 10;
+    let mut controller = build_controller(&s, &SchedulerKind::Fixed).unwrap();
+    let mut plant = IntegratedPlant::new(s.plant_dynamics(), s.simulation.plant_substeps).unwrap();
+    let dt = s.controller.sample_time;
+    let mut x = s.initial_state();
+    for k in 0..3 {
+        let t = k as f64 * dt;
+        let step = controller.step(t, &x).unwrap();
+        let (u, report) = (step.input, step.report);
+        let log = controller.iteration_log();
+        assert_eq!(log.len(), report.sqp_iterations, "step {k}");
+        let last = log.last().expect("at least one iteration");
+        assert_eq!(last.kkt_residual, report.kkt_residual, "step {k}");
+        let mut phases = std::time::Duration::ZERO;
+        for r in log {
+            let halvings = -r.step_length.log2();
+            assert!(
+                r.step_length == 0.0 || (halvings >= 0.0 && halvings.fract() == 0.0),
+                "step {k}: step length {}",
+                r.step_length
+            );
+            assert!(r.trials >= 1);
+            phases += r.linearization_time + r.qp_time + r.line_search_time;
+        }
+        assert!(phases <= report.solve_time, "step {k}");
+        x = plant.advance(t, &x, &u, dt);
+    }
+}
