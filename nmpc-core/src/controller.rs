@@ -427,6 +427,9 @@ where
             t0: t,
             dt: self.sample_time,
         };
+        // A second call replaces the first one's preparation without
+        // shifting the plan again.
+        ms.discard_preparation();
         ms.prepare(&problem, &predicted);
         self.prepared_at = Some(t);
         Ok(())
