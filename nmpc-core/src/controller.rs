@@ -1,6 +1,6 @@
 //! The receding-horizon controller: builder, step, warm start, fallback.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 
@@ -12,9 +12,9 @@ use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::{Problem, RowPrices};
 use crate::{
-    Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, LeastSquares,
-    MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings, Softening, WeightScheduler,
-    WithMaxTerms, WithResiduals, WithResidualsAndMaxTerms,
+    Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, IterationMode,
+    IterationRecord, LeastSquares, MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings,
+    Softening, WeightScheduler, WithMaxTerms, WithResiduals, WithResidualsAndMaxTerms,
 };
 
 /// The formulation chosen in the settings.
@@ -407,6 +407,7 @@ where
             previous_input: u0,
             sample_time: dt,
             parts: core::marker::PhantomData,
+            prepared_at: None,
         })
     }
 }
@@ -439,6 +440,8 @@ where
     previous_input: SVector<f64, NU>,
     sample_time: f64,
     parts: core::marker::PhantomData<P>,
+    /// The time of the step whose preparation phase has run.
+    prepared_at: Option<f64>,
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -519,12 +522,104 @@ where
                 value: x[i],
             });
         }
+        let prepared = self.prepared_at.take() == Some(t);
+        let scheduled = if prepared { self.weights.take() } else { None };
+        let weights = match scheduled {
+            Some(weights) => weights,
+            None => {
+                let context = SchedulerContext {
+                    step: self.step_count,
+                    time: t,
+                    state: x,
+                    last_input: self.last_input.as_ref(),
+                    last_prediction: self.shooting.prediction().last(),
+                };
+                self.scheduler.weights(&context).map_err(Error::Scheduler)?
+            }
+        };
+        let weights = self.weights.insert(weights);
+        let objective = Parted::<C, P>::new(&self.cost);
+        let constraints = (&self.constraints, &self.rate);
+        let problem = Problem {
+            model: &self.model,
+            cost: &objective,
+            constraints: &constraints,
+            w: weights,
+            settings: &self.settings,
+            input_bounds: &self.input_bounds,
+            state_bounds: &self.state_bounds,
+            t0: t,
+            dt: self.sample_time,
+            last_input: &self.previous_input,
+        };
+        let split = self.settings.mode == IterationMode::RealTimeIteration;
+        let mut preparation = Duration::ZERO;
+        let mut report = match &mut self.shooting {
+            Shooting::Multiple(ms) if split => {
+                if !(prepared && ms.is_prepared()) {
+                    let begin = Instant::now();
+                    ms.discard_preparation();
+                    ms.prepare(&problem, x);
+                    preparation = begin.elapsed();
+                }
+                ms.feedback(&problem, x)
+            }
+            shooting => shooting.solve(&problem, x, start),
+        };
+        let input = self.input_bounds.clamp(&self.shooting.first_input());
+        self.step_count += 1;
+        self.last_input = Some(input);
+        self.previous_input = input;
+        report.solve_time = start.elapsed();
+        report.feedback_time = report.solve_time.saturating_sub(preparation);
+        Ok(Step {
+            input,
+            predicted_states: &self.shooting.prediction().states,
+            predicted_inputs: &self.shooting.prediction().inputs,
+            weights,
+            report,
+        })
+    }
+
+    /// The preparation phase of the step at time `t` (seconds), for
+    /// real-time iteration with multiple shooting: call it once the last
+    /// step's input is applied, and [`Controller::step`] at `t` then does
+    /// only the feedback phase (the QP from the measured state and what
+    /// follows it). The preparation shifts the plan, linearises around it
+    /// from the state the last plan predicts for `t`, and builds the QP; the
+    /// scheduler is asked for the step's weights at that predicted state.
+    /// Without a call, or when the step comes at another time, the step
+    /// prepares itself from the measurement. A no-op for full SQP, for
+    /// single shooting (the measurement enters its whole condensed QP) and
+    /// before the first step.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] when `t` is NaN or infinite; [`Error::Scheduler`]
+    /// when the scheduler fails.
+    pub fn prepare(&mut self, t: f64) -> Result<(), Error> {
+        if !t.is_finite() {
+            return Err(Error::NonFinite {
+                what: "time",
+                index: 0,
+                value: t,
+            });
+        }
+        self.prepared_at = None;
+        if self.settings.mode != IterationMode::RealTimeIteration {
+            return Ok(());
+        }
+        let Shooting::Multiple(ms) = &mut self.shooting else {
+            return Ok(());
+        };
+        let Some(predicted) = ms.predicted_next_state() else {
+            return Ok(());
+        };
         let context = SchedulerContext {
             step: self.step_count,
             time: t,
-            state: x,
+            state: &predicted,
             last_input: self.last_input.as_ref(),
-            last_prediction: self.shooting.prediction().last(),
+            last_prediction: ms.prediction().last(),
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
@@ -542,19 +637,12 @@ where
             dt: self.sample_time,
             last_input: &self.previous_input,
         };
-        let mut report = self.shooting.solve(&problem, x, start);
-        let input = self.input_bounds.clamp(&self.shooting.first_input());
-        self.step_count += 1;
-        self.last_input = Some(input);
-        self.previous_input = input;
-        report.solve_time = start.elapsed();
-        Ok(Step {
-            input,
-            predicted_states: &self.shooting.prediction().states,
-            predicted_inputs: &self.shooting.prediction().inputs,
-            weights,
-            report,
-        })
+        // A second call replaces the first one's preparation without
+        // shifting the plan again.
+        ms.discard_preparation();
+        ms.prepare(&problem, &predicted);
+        self.prepared_at = Some(t);
+        Ok(())
     }
 
     /// [`Controller::step`] with the state as a slice, for callers whose
@@ -582,6 +670,7 @@ where
         self.previous_input = input;
         self.last_input = None;
         self.step_count = 0;
+        self.prepared_at = None;
     }
 
     /// The settings.
@@ -617,6 +706,17 @@ where
     /// The state bounds.
     pub fn state_bounds(&self) -> &Bounds<NX> {
         &self.state_bounds
+    }
+
+    /// What each SQP iteration of the last step did, for studying how the
+    /// problem converges. Recorded by multiple shooting's SQP (empty for
+    /// single shooting and for real-time iteration's feedback phase); at
+    /// most `min(max_iterations, 1000)` iterations.
+    pub fn iteration_log(&self) -> &[IterationRecord] {
+        match &self.shooting {
+            Shooting::Multiple(ms) => ms.iteration_log(),
+            Shooting::Single(_) => &[],
+        }
     }
 
     /// The number of structural non-zeros of the QP's Hessian and constraint

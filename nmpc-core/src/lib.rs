@@ -94,6 +94,7 @@ mod dense;
 mod error;
 mod fwd;
 mod integrator;
+mod iterations;
 mod model;
 mod multiple;
 mod number;
@@ -116,6 +117,7 @@ pub use cost::{
 };
 pub use error::Error;
 pub use integrator::{Discretized, Integrator, euler, rk4};
+pub use iterations::IterationRecord;
 pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at};
 pub use number::Number;
 pub use report::{QpFailure, Report, Status};

@@ -6,7 +6,7 @@
 // Dense blocks over several parallel arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
@@ -21,7 +21,13 @@ use crate::shooting::{
     terminal_second_order,
 };
 use crate::sqp::{self, Pricing, Problem, RowPrices};
-use crate::{Bounds, Constraint, Model, Settings, Stage};
+use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
+
+/// The largest diagonal damping the SQP's adaptive regularisation adds.
+const MAX_REGULARIZATION: f64 = 1.0;
+
+/// The most iterations a step's log keeps (steps allocate nothing).
+const LOG_CAPACITY: usize = 1000;
 
 /// The QP's variable layout.
 #[derive(Clone, Copy, Debug)]
@@ -102,6 +108,21 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     eq_pen: f64,
     lag: Vec<f64>,
     act: Vec<f64>,
+    /// A real-time iteration's preparation phase, waiting for its feedback.
+    prepared: Option<Result<Prepared, Status>>,
+    /// The last step's iterations, within the capacity set at build.
+    log: Vec<IterationRecord>,
+    /// Per stage: the largest max-term at the last linearisation.
+    top_terms: Vec<usize>,
+    /// Per inequality row: whether the last QP's multiplier was positive.
+    active_rows: Vec<bool>,
+}
+
+/// What a real-time iteration's preparation phase leaves for its feedback
+/// phase: the merit at the prepared point.
+#[derive(Clone, Copy, Debug)]
+struct Prepared {
+    merit: Merit,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -227,6 +248,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             eq_pen: 0.0,
             lag: vec![0.0; nuf + np * NX],
             act: vec![0.0; m],
+            prepared: None,
+            log: Vec::with_capacity(settings.max_iterations.clamp(1, LOG_CAPACITY)),
+            top_terms: vec![0; np],
+            active_rows: vec![false; m - rows_eq],
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
@@ -256,6 +281,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.pred.valid = false;
         self.has_states = false;
         self.shift_pending = false;
+        self.prepared = None;
     }
 
     #[inline]
@@ -851,32 +877,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             state_bounds,
             ..
         } = *p;
-        let lay = self.lay;
-        // Warm start: inputs and states shifted by one sample; the new last
-        // state is the model's prediction from the old last one.
-        if self.shift_pending {
-            if lay.nc > 1 {
-                self.u.copy_within(NU.., 0);
-            }
-            if self.has_states {
-                self.xs.copy_within(2.., 1);
-                let last = Self::stage_input(&self.u, self.block(lay.np - 1) * NU);
-                self.xs[lay.np] = model.predict(&self.xs[lay.np - 1], &last);
-            }
-        }
-        self.shift_pending = true;
-        for k in 0..lay.nuf {
-            self.u[k] = self.u[k].clamp(input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
-        }
-        if !self.has_states || !self.xs.iter().all(|x| x.iter().all(|v| v.is_finite())) {
-            self.rollout_into_states(model, x0);
-        }
-        self.xs[0] = *x0;
-        self.has_states = true;
+        self.shift_warm_start(model, input_bounds, x0);
 
         // The hard rows' merit penalties, grown with their multipliers.
         let (mut g_merit, mut x_merit) = (0.0f64, 0.0f64);
-        let g_hard = lay.ng > 0 && self.g_price.any_hard();
+        let g_hard = self.lay.ng > 0 && self.g_price.any_hard();
         let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
         let mut report = sqp::initial_report();
         let mut merit = self.merit(p, false);
@@ -885,13 +890,15 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.has_states = false;
             return self.finish(p, x0, report);
         }
-        let reg = settings.regularization;
+        let mut reg = settings.regularization;
+        self.log.clear();
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
                 break;
             }
             report.sqp_iterations += 1;
+            let begin = Instant::now();
             if !self.linearize(p) {
                 report.status = Status::NonFiniteModel;
                 break;
@@ -899,53 +906,39 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.assemble_p(reg);
             self.assemble_a();
             self.fill_qp_vectors(input_bounds, state_bounds);
+            let linearized = Instant::now();
             if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
                 report.status = Status::QpFailed(why);
                 break;
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(&merit);
-            // Exact penalties: above the multipliers of each group.
-            let z = &self.solver.z;
-            let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
-            if g_hard {
-                let sum = self
-                    .g_price
-                    .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
-                g_merit = g_merit.max(1.1 * sum + 1e-6);
-            }
-            if x_hard {
-                let sum = self
-                    .x_price
-                    .hard_multiplier_sum(&z[self.row_x..self.row_h], lay.np);
-                x_merit = x_merit.max(1.1 * sum + 1e-6);
-            }
-            self.row_activities();
-            let slope = self.slope(&merit, g_merit, x_merit);
-            let phi0 = merit_value(&merit, self.eq_pen, g_merit, x_merit);
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            while alpha >= settings.min_step {
-                let d = &self.solver.x;
-                for k in 0..lay.nuf {
-                    let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
-                    self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
-                }
-                self.xs_trial[0] = *x0;
-                for j in 1..=lay.np {
-                    let xc = lay.x_col::<NX>(j);
-                    self.xs_trial[j] =
-                        self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
-                }
-                let m = self.merit(p, true);
-                let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
-                if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                    accepted = Some(phi);
-                    break;
-                }
-                alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
-            }
+            let solved = Instant::now();
+            let search = self.line_search(
+                p,
+                x0,
+                &merit,
+                (g_hard, x_hard),
+                (&mut g_merit, &mut x_merit),
+            );
+            let times = [linearized - begin, solved - linearized, solved.elapsed()];
+            self.record_iteration(iter, &merit, &search, report.kkt_residual, times);
+            let LineSearch {
+                alpha,
+                phi0,
+                slope,
+                accepted,
+                ..
+            } = search;
+            // A shortened step says the model overshoots (the arm's flat
+            // self-motion, the dynamics' curvature the stage Hessians omit):
+            // damp the next step, and undamp after full ones.
+            reg = adapted_regularization(
+                reg,
+                settings.regularization,
+                MAX_REGULARIZATION,
+                accepted.is_some() && alpha == 1.0,
+            );
             let Some(phi) = accepted else {
                 // A step that promises next to nothing may fail the line search
                 // on rounding alone.
@@ -956,7 +949,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
             // Refresh the stored defects and stage inputs at the new point.
+            let refresh = Instant::now();
             merit = self.merit(p, false);
+            if let Some(last) = self.log.last_mut() {
+                last.line_search_time += refresh.elapsed();
+            }
             // With the dynamics met: a flat merit with defects left is not a solution.
             let negligible = merit.defect <= settings.kkt_tolerance
                 && sqp::full_step_negligible(settings, alpha, phi0, phi);
@@ -1037,12 +1034,182 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 }
 
+/// What a line search along the QP's step found.
+struct LineSearch {
+    /// The last step length tried (the accepted one, if any).
+    alpha: f64,
+    /// The merit at the current point.
+    phi0: f64,
+    /// The merit's directional derivative along the step.
+    slope: f64,
+    /// The merit at the accepted trial point; the trial is in `u_trial`,
+    /// `xs_trial`.
+    accepted: Option<f64>,
+    /// Merit evaluations.
+    trials: usize,
+    /// Whether a merit penalty was raised.
+    raised: bool,
+}
+
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Raises the exact penalties above the QP's multipliers of each hard
+    /// group, then backtracks along the QP's step from the current point
+    /// (`merit` there) until the merit decreases enough.
+    fn line_search<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        merit: &Merit,
+        (g_hard, x_hard): (bool, bool),
+        (g_merit, x_merit): (&mut f64, &mut f64),
+    ) -> LineSearch
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        let Problem {
+            settings,
+            input_bounds,
+            ..
+        } = *p;
+        let lay = self.lay;
+        let before = (self.eq_pen, *g_merit, *x_merit);
+        let z = &self.solver.z;
+        let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
+        if g_hard {
+            let sum = self
+                .g_price
+                .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
+            *g_merit = g_merit.max(1.1 * sum + 1e-6);
+        }
+        if x_hard {
+            let sum = self
+                .x_price
+                .hard_multiplier_sum(&z[self.row_x..self.row_h], lay.np);
+            *x_merit = x_merit.max(1.1 * sum + 1e-6);
+        }
+        let (g_merit, x_merit) = (*g_merit, *x_merit);
+        let raised = before != (self.eq_pen, g_merit, x_merit);
+        self.row_activities();
+        let slope = self.slope(merit, g_merit, x_merit);
+        let phi0 = merit_value(merit, self.eq_pen, g_merit, x_merit);
+        let mut alpha = 1.0;
+        let mut accepted = None;
+        let mut trials = 0;
+        while alpha >= settings.min_step {
+            trials += 1;
+            let d = &self.solver.x;
+            for k in 0..lay.nuf {
+                let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+                self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
+            }
+            self.xs_trial[0] = *x0;
+            for j in 1..=lay.np {
+                let xc = lay.x_col::<NX>(j);
+                self.xs_trial[j] =
+                    self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
+            }
+            let m = self.merit(p, true);
+            let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
+            if sqp::accepts(settings, phi, phi0, alpha, slope) {
+                accepted = Some(phi);
+                break;
+            }
+            alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
+        }
+        LineSearch {
+            alpha,
+            phi0,
+            slope,
+            accepted,
+            trials,
+            raised,
+        }
+    }
+
+    /// Appends the iteration `iter` (its linearisation point's `merit` and
+    /// KKT residual, its line search) to the step's log, and remembers its
+    /// largest max-terms and active rows for the next one's comparison;
+    /// `times`: linearisation (with the QP's assembly), QP, line search.
+    fn record_iteration(
+        &mut self,
+        iter: usize,
+        merit: &Merit,
+        search: &LineSearch,
+        kkt: f64,
+        [linearization_time, qp_time, line_search_time]: [Duration; 3],
+    ) {
+        let lay = self.lay;
+        let mut max_term_switches = 0;
+        if lay.nh > 0 {
+            for j in 0..lay.np {
+                let vals = &self.h_val[j * lay.nh..(j + 1) * lay.nh];
+                let mut top = 0;
+                for (r, v) in vals.iter().enumerate() {
+                    if *v > vals[top] {
+                        top = r;
+                    }
+                }
+                max_term_switches += usize::from(iter > 0 && top != self.top_terms[j]);
+                self.top_terms[j] = top;
+            }
+        }
+        let mut active_set_changes = 0;
+        for (k, z) in self.solver.z[self.rows_eq..].iter().enumerate() {
+            let active = *z > 1e-8;
+            active_set_changes += usize::from(iter > 0 && active != self.active_rows[k]);
+            self.active_rows[k] = active;
+        }
+        if self.log.len() < self.log.capacity() {
+            self.log.push(IterationRecord {
+                kkt_residual: kkt,
+                objective: merit.objective,
+                defect: merit.defect,
+                merit: search.phi0,
+                slope: search.slope,
+                step_length: if search.accepted.is_some() {
+                    search.alpha
+                } else {
+                    0.0
+                },
+                trials: search.trials,
+                defect_penalty: self.eq_pen,
+                penalty_raised: search.raised,
+                qp_iterations: self.solver.iterations,
+                max_term_switches,
+                active_set_changes,
+                linearization_time,
+                qp_time,
+                line_search_time,
+            });
+        }
+    }
+
+    /// The iterations of the last step that ran the SQP loop.
+    pub fn iteration_log(&self) -> &[IterationRecord] {
+        &self.log
+    }
+}
+
 /// The input box's rows over all free input blocks: `(column, is_upper)`.
 pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec<(usize, bool)> {
     let sides = bounds.finite_sides();
     (0..nc)
         .flat_map(|blk| sides.iter().map(move |&(i, upper)| (blk * NU + i, upper)))
         .collect()
+}
+
+/// The regularisation for the next iteration: a tenth of it after a full
+/// step (down to the settings' floor), ten times it after a shortened or
+/// refused one (up to `cap`).
+fn adapted_regularization(reg: f64, floor: f64, cap: f64, full_step: bool) -> f64 {
+    if full_step {
+        (0.1 * reg).max(floor)
+    } else {
+        (10.0 * reg).min(cap.max(floor))
+    }
 }
 
 fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
@@ -1076,5 +1243,158 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.pred.states.copy_from_slice(&self.xs_trial[1..]);
         self.pred.valid = finite;
         report
+    }
+}
+
+/// Real-time iteration split in two: a preparation phase before the
+/// measurement and a feedback phase after it. The measured state enters the
+/// QP only through the first stage's dynamics rows, so the preparation
+/// linearises around the shifted plan from a predicted initial state and
+/// builds the whole QP; the feedback recomputes the first stage's defect from
+/// the measurement (one model prediction), solves the QP and runs the line
+/// search on the merit.
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Warm start: inputs and states shifted by one sample, the new last
+    /// state the model's prediction from the old last one; the states
+    /// simulated from `x0` when there are none (first step, after a reset or
+    /// a non-finite plan).
+    fn shift_warm_start<M: Model<NX, NU>>(
+        &mut self,
+        model: &M,
+        input_bounds: &Bounds<NU>,
+        x0: &SVector<f64, NX>,
+    ) {
+        let lay = self.lay;
+        if self.shift_pending {
+            if lay.nc > 1 {
+                self.u.copy_within(NU.., 0);
+            }
+            if self.has_states {
+                self.xs.copy_within(2.., 1);
+                let last = Self::stage_input(&self.u, self.block(lay.np - 1) * NU);
+                self.xs[lay.np] = model.predict(&self.xs[lay.np - 1], &last);
+            }
+        }
+        self.shift_pending = true;
+        for k in 0..lay.nuf {
+            self.u[k] = self.u[k].clamp(input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+        }
+        if !self.has_states || !self.xs.iter().all(|x| x.iter().all(|v| v.is_finite())) {
+            self.rollout_into_states(model, x0);
+        }
+        self.xs[0] = *x0;
+        self.has_states = true;
+    }
+
+    /// The state the returned plan predicts at the next sample (`x_1` of the
+    /// prediction simulated from the last measurement), if there is a plan.
+    pub fn predicted_next_state(&self) -> Option<SVector<f64, NX>> {
+        self.pred.valid.then(|| self.pred.states[0])
+    }
+
+    /// Whether a preparation waits for its feedback.
+    pub fn is_prepared(&self) -> bool {
+        self.prepared.is_some()
+    }
+
+    /// Forgets a preparation made for another time; its shift stays, so the
+    /// next preparation does not shift again.
+    pub fn discard_preparation(&mut self) {
+        if self.prepared.take().is_some() {
+            self.shift_pending = false;
+        }
+    }
+
+    /// The preparation phase of a real-time iteration, from the predicted
+    /// initial state `x0`: the warm start's shift, the defects, the
+    /// linearisation of the dynamics, cost and constraint rows, and the QP's
+    /// matrices and right-hand sides.
+    pub fn prepare<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, x0: &SVector<f64, NX>)
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        self.shift_warm_start(p.model, p.input_bounds, x0);
+        let merit = self.merit(p, false);
+        if !(merit.objective.is_finite() && merit.defect.is_finite()) {
+            self.has_states = false;
+            self.prepared = Some(Err(Status::NonFiniteModel));
+            return;
+        }
+        if !self.linearize(p) {
+            self.prepared = Some(Err(Status::NonFiniteModel));
+            return;
+        }
+        self.assemble_p(p.settings.regularization);
+        self.assemble_a();
+        self.fill_qp_vectors(p.input_bounds, p.state_bounds);
+        self.prepared = Some(Ok(Prepared { merit }));
+    }
+
+    /// The feedback phase from the measured state `x0`: the first stage's
+    /// dynamics rows moved to `x0`, one QP, the line search along its step,
+    /// and the prediction and report of the new plan. Prepares from `x0` itself when no
+    /// preparation waits.
+    pub fn feedback<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        if self.prepared.is_none() {
+            self.prepare(p, x0);
+        }
+        let mut report = sqp::initial_report();
+        let prepared = match self.prepared.take() {
+            Some(Ok(prepared)) => prepared,
+            Some(Err(status)) => {
+                report.status = status;
+                return self.finish(p, x0, report);
+            }
+            None => {
+                report.status = Status::NonFiniteModel;
+                return self.finish(p, x0, report);
+            }
+        };
+        let settings = p.settings;
+        report.sqp_iterations = 1;
+        // The measured state enters only the first stage's defect.
+        let mut merit = prepared.merit;
+        let first = p.model.predict(x0, &self.us[0]) - self.xs[1];
+        merit.defect += first.iter().map(|v| v.abs()).sum::<f64>()
+            - self.defect[1].iter().map(|v| v.abs()).sum::<f64>();
+        self.defect[1] = first;
+        self.solver.b[..NX].copy_from_slice(first.as_slice());
+        self.xs[0] = *x0;
+        if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
+            report.status = Status::QpFailed(why);
+            return self.finish(p, x0, report);
+        }
+        report.qp_iterations += self.solver.iterations as usize;
+        report.kkt_residual = self.kkt_residual(&merit);
+        let g_hard = self.lay.ng > 0 && self.g_price.any_hard();
+        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
+        let (mut g_merit, mut x_merit) = (0.0f64, 0.0f64);
+        let search = self.line_search(
+            p,
+            x0,
+            &merit,
+            (g_hard, x_hard),
+            (&mut g_merit, &mut x_merit),
+        );
+        if search.accepted.is_some() {
+            std::mem::swap(&mut self.u, &mut self.u_trial);
+            std::mem::swap(&mut self.xs, &mut self.xs_trial);
+            sqp::after_step(&mut report, settings, false);
+        } else {
+            let negligible = sqp::decrease_negligible(settings, search.phi0, -search.slope);
+            sqp::end_without_step(&mut report, settings, negligible);
+        }
+        self.finish(p, x0, report)
     }
 }
