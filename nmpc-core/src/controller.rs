@@ -6,6 +6,7 @@ use nalgebra::SVector;
 
 use crate::multiple::MultipleShooting;
 use crate::report::Report;
+use crate::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::Problem;
@@ -45,13 +46,24 @@ impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
     }
     fn solve<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
+        p: &SolverProblem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
     ) -> Report {
         each!(self, solve(p, x0, start))
     }
 }
+
+/// The problem the solver sees: the user's pieces behind the scaling
+/// adapters.
+type SolverProblem<'a, const NX: usize, const NU: usize, M, C, G> = Problem<
+    'a,
+    NX,
+    NU,
+    ScaledModel<'a, M, NX, NU>,
+    ScaledCost<'a, C, NX, NU>,
+    ScaledConstraints<'a, G, NX, NU>,
+>;
 
 /// Assembles a [`Controller`]: the model, the cost and the weight scheduler
 /// are required; settings, bounds and constraints are optional.
@@ -65,6 +77,7 @@ pub struct ControllerBuilder<const NX: usize, const NU: usize, M, C, S, G = NoCo
     input_bounds: Bounds<NU>,
     state_bounds: Bounds<NX>,
     initial_input: SVector<f64, NU>,
+    scaling: Option<(SVector<f64, NX>, SVector<f64, NU>)>,
 }
 
 impl<const NX: usize, const NU: usize, M, C, S, G> ControllerBuilder<NX, NU, M, C, S, G>
@@ -107,7 +120,31 @@ where
             input_bounds: self.input_bounds,
             state_bounds: self.state_bounds,
             initial_input: self.initial_input,
+            scaling: self.scaling,
         }
+    }
+
+    /// Per-variable scaling: the solver works in `x / x_scale` and
+    /// `u / u_scale` (component-wise), so that variables of very different
+    /// magnitudes (a heat flow in thousands next to concentrations in
+    /// tenths) reach it near one. Everything the user sees stays in user
+    /// units: the measurement, the returned input and predictions, the
+    /// bounds, the arguments of the model, the cost and the constraints,
+    /// and the objective. [`Report::kkt_residual`] is the scaled problem's
+    /// (its gradient is taken with respect to the scaled variables, which is
+    /// what the tolerance then means), and so is the state-bound part of
+    /// [`Report::constraint_violation`]. Choose each factor near the
+    /// variable's typical magnitude or range.
+    ///
+    /// A soft state bound's penalty prices a violation in user units: the
+    /// solver's penalty is the setting times the bounded states' scale,
+    /// which is exact when all states with a finite bound share one factor
+    /// (the build refuses softened state bounds over differing factors).
+    ///
+    /// Validated by [`Self::build`]: every factor positive and finite.
+    pub fn scaling(mut self, x_scale: SVector<f64, NX>, u_scale: SVector<f64, NU>) -> Self {
+        self.scaling = Some((x_scale, u_scale));
+        self
     }
 
     /// The input the first step's plan starts from (default zero, clamped to
@@ -144,7 +181,10 @@ where
     /// that has no residuals), [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
-    /// initial input.
+    /// initial input, [`Error::InvalidSetting`] named `x_scale` or `u_scale`
+    /// for a scale factor that is not positive and finite
+    /// ([`Self::scaling`]), named `scaling` for softened state bounds over
+    /// differing factors.
     pub fn build(self) -> Result<Controller<NX, NU, M, C, S, G>, Error> {
         self.settings.validate()?;
         let estimate = self.workspace_estimate();
@@ -180,21 +220,46 @@ where
                 value: self.initial_input[i],
             });
         }
+        let scaling = match self.scaling {
+            Some((x, u)) => Some(Scaling::new(x, u)?),
+            None => None,
+        };
+        let mut solver_settings = self.settings.clone();
+        let (solver_input_bounds, solver_state_bounds) = match &scaling {
+            Some(s) => {
+                let refuse = |e: Error| Error::InvalidSetting {
+                    name: "scaling",
+                    value: e.to_string(),
+                    reason: "the scaled bounds are not valid bounds",
+                };
+                solver_settings.state_bound_softening =
+                    soft_bound_penalty(&self.settings, &self.state_bounds, s)?;
+                (
+                    scale_bounds(&self.input_bounds, s.u()).map_err(refuse)?,
+                    scale_bounds(&self.state_bounds, s.x()).map_err(refuse)?,
+                )
+            }
+            None => (self.input_bounds, self.state_bounds),
+        };
         let u0 = self.input_bounds.clamp(&self.initial_input);
+        let u0 = scaling.as_ref().map_or(u0, |s| s.u_to_solver(&u0));
+        let np = self.settings.prediction_horizon;
+        // The predictions in user units, filled from the solver's when scaled.
+        let user_len = if scaling.is_some() { np } else { 0 };
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
-                &self.settings,
-                &self.input_bounds,
-                &self.state_bounds,
+                &solver_settings,
+                &solver_input_bounds,
+                &solver_state_bounds,
                 self.constraints.count(),
                 self.cost.residual_count(),
                 self.cost.max_term_count(),
                 u0,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
-                &self.settings,
-                &self.input_bounds,
-                &self.state_bounds,
+                &solver_settings,
+                &solver_input_bounds,
+                &solver_state_bounds,
                 self.constraints.count(),
                 self.cost.max_term_count(),
                 u0,
@@ -213,8 +278,46 @@ where
             step_count: 0,
             last_input: None,
             sample_time: dt,
+            scaling,
+            solver_settings,
+            solver_input_bounds,
+            solver_state_bounds,
+            user_states: vec![SVector::repeat(f64::NAN); user_len],
+            user_inputs: vec![SVector::repeat(f64::NAN); user_len],
         })
     }
+}
+
+/// The state-bound softening the solver uses under `scaling`: a soft
+/// penalty times the bounded states' common factor, so that it keeps
+/// pricing a violation in user units.
+fn soft_bound_penalty<const NX: usize, const NU: usize>(
+    settings: &Settings,
+    bounds: &Bounds<NX>,
+    scaling: &Scaling<NX, NU>,
+) -> Result<crate::Softening, Error> {
+    let crate::Softening::Soft { penalty } = settings.state_bound_softening else {
+        return Ok(settings.state_bound_softening);
+    };
+    let mut factors = bounds
+        .finite_sides()
+        .into_iter()
+        .map(|(i, _)| scaling.x()[i]);
+    let Some(first) = factors.next() else {
+        return Ok(settings.state_bound_softening);
+    };
+    if factors.any(|f| f != first) {
+        return Err(Error::InvalidSetting {
+            name: "scaling",
+            value: format!("x_scale {:?}", scaling.x().as_slice()),
+            reason: "softened state bounds need one scale factor over all bounded states \
+                     (one penalty prices them all): make the bounds hard, or give the \
+                     bounded states one factor",
+        });
+    }
+    Ok(crate::Softening::Soft {
+        penalty: penalty * first,
+    })
 }
 
 /// A nonlinear model predictive controller.
@@ -239,6 +342,16 @@ where
     step_count: usize,
     last_input: Option<SVector<f64, NU>>,
     sample_time: f64,
+    /// The scale factors, when the solver works scaled.
+    scaling: Option<Scaling<NX, NU>>,
+    /// The settings and bounds in the solver's units (the user's own when
+    /// unscaled).
+    solver_settings: Settings,
+    solver_input_bounds: Bounds<NU>,
+    solver_state_bounds: Bounds<NX>,
+    /// The last predictions in user units when scaled (empty otherwise).
+    user_states: Vec<SVector<f64, NX>>,
+    user_inputs: Vec<SVector<f64, NU>>,
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -279,6 +392,7 @@ where
             input_bounds: Bounds::unbounded(),
             state_bounds: Bounds::unbounded(),
             initial_input: SVector::zeros(),
+            scaling: None,
         }
     }
 }
@@ -316,35 +430,67 @@ where
                 value: x[i],
             });
         }
+        let last_prediction = match self.scaling {
+            Some(_) if self.shooting.prediction().valid => &self.user_states[..],
+            Some(_) => &[],
+            None => self.shooting.prediction().last(),
+        };
         let context = SchedulerContext {
             step: self.step_count,
             time: t,
             state: x,
             last_input: self.last_input.as_ref(),
-            last_prediction: self.shooting.prediction().last(),
+            last_prediction,
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
+        let scale = self.scaling.as_ref();
         let problem = Problem {
-            model: &self.model,
-            cost: &self.cost,
-            constraints: &self.constraints,
+            model: &ScaledModel {
+                inner: &self.model,
+                scale,
+            },
+            cost: &ScaledCost {
+                inner: &self.cost,
+                scale,
+            },
+            constraints: &ScaledConstraints {
+                inner: &self.constraints,
+                scale,
+            },
             w: weights,
-            settings: &self.settings,
-            input_bounds: &self.input_bounds,
-            state_bounds: &self.state_bounds,
+            settings: &self.solver_settings,
+            input_bounds: &self.solver_input_bounds,
+            state_bounds: &self.solver_state_bounds,
             t0: t,
             dt: self.sample_time,
         };
-        let mut report = self.shooting.solve(&problem, x, start);
-        let input = self.input_bounds.clamp(&self.shooting.first_input());
+        let x_solver = scale.map_or(*x, |s| s.x_to_solver(x));
+        let mut report = self.shooting.solve(&problem, &x_solver, start);
+        let first = self.shooting.first_input();
+        let input = self
+            .input_bounds
+            .clamp(&scale.map_or(first, |s| s.u_to_user(&first)));
         self.step_count += 1;
         self.last_input = Some(input);
+        let prediction = self.shooting.prediction();
+        let (predicted_states, predicted_inputs) = match scale {
+            Some(s) => {
+                for (user, solver) in self.user_states.iter_mut().zip(&prediction.states) {
+                    *user = s.x_to_user(solver);
+                }
+                for (user, solver) in self.user_inputs.iter_mut().zip(&prediction.inputs) {
+                    *user = s.u_to_user(solver);
+                }
+                (&self.user_states[..], &self.user_inputs[..])
+            }
+            None => (&prediction.states[..], &prediction.inputs[..]),
+        };
         report.solve_time = start.elapsed();
         Ok(Step {
             input,
-            predicted_states: &self.shooting.prediction().states,
-            predicted_inputs: &self.shooting.prediction().inputs,
+            predicted_states,
+            predicted_inputs,
             weights,
             report,
         })
@@ -370,7 +516,12 @@ where
     /// Forgets the warm start: the next step starts from `input` held over
     /// the horizon (clamped to the bounds).
     pub fn reset(&mut self, input: SVector<f64, NU>) {
-        self.shooting.reset(self.input_bounds.clamp(&input));
+        let input = self.input_bounds.clamp(&input);
+        let input = self
+            .scaling
+            .as_ref()
+            .map_or(input, |s| s.u_to_solver(&input));
+        self.shooting.reset(input);
         self.last_input = None;
         self.step_count = 0;
     }

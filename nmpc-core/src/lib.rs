@@ -85,6 +85,7 @@ mod multiple;
 mod number;
 mod qp;
 mod report;
+mod scaling;
 mod scheduler;
 mod settings;
 mod shooting;
