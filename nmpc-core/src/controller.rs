@@ -360,9 +360,13 @@ where
 pub struct Step<'a, const NX: usize, const NU: usize, W> {
     /// The input to apply now, always within the input bounds.
     pub input: SVector<f64, NU>,
-    /// The predicted states `x_1..x_Np` under the returned plan.
+    /// The predicted states `x_1..x_Np` under the returned plan; all NaN
+    /// when that plan has no finite prediction (after
+    /// [`crate::Status::NonFiniteModel`]).
     pub predicted_states: &'a [SVector<f64, NX>],
-    /// The planned inputs `u_0..u_{Np-1}` (held after the control horizon).
+    /// The planned inputs `u_0..u_{Np-1}` (held after the control horizon),
+    /// finite even when the prediction is not: the plan is what the
+    /// controller applies.
     pub predicted_inputs: &'a [SVector<f64, NU>],
     /// The weights the scheduler chose for this step.
     pub weights: &'a W,

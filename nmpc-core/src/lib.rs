@@ -77,6 +77,7 @@ mod constraint;
 mod controller;
 mod cost;
 mod dense;
+mod diagnose;
 mod error;
 mod fwd;
 mod integrator;
@@ -100,7 +101,7 @@ pub use error::Error;
 pub use integrator::{Discretized, Integrator, euler, rk4};
 pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at};
 pub use number::Number;
-pub use report::{QpFailure, Report, Status};
+pub use report::{NonFinite, QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,

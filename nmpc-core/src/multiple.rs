@@ -727,11 +727,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let mut report = sqp::initial_report();
         let mut merit = self.merit(p, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
-            report.status = Status::NonFiniteModel;
+            report.status = self.non_finite(p, x0);
             self.has_states = false;
             return self.finish(p, x0, report);
         }
         let reg = settings.regularization;
+        let mut kkt = sqp::KktHistory::new();
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
@@ -739,7 +740,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             report.sqp_iterations += 1;
             if !self.linearize(p) {
-                report.status = Status::NonFiniteModel;
+                report.status = self.non_finite(p, x0);
                 break;
             }
             self.assemble_p(reg);
@@ -751,6 +752,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(g_hard, x_hard, &merit);
+            kkt.record(report.kkt_residual);
             // Exact penalties: above the multipliers of each group.
             let z = &self.solver.z;
             let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -804,6 +806,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
         }
+        sqp::mark_stall(&mut report, &kkt);
         self.finish(p, x0, report)
     }
 
@@ -894,6 +897,17 @@ fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// The status naming where the plan went non-finite, at the shooting
+    /// nodes.
+    fn non_finite<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Status {
+        let plan = |i: usize| Self::stage_input(&self.u, self.block(i) * NU);
+        Status::NonFiniteModel(crate::diagnose::locate(p, x0, plan, Some(&self.xs)))
+    }
+
     /// The prediction and report for the returned plan: the plan simulated
     /// from the measured state (at a solution it coincides with the states
     /// the QP carried).
@@ -917,7 +931,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let m = self.merit(p, true);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
-        self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        if finite {
+            self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        } else {
+            self.pred.states.fill(SVector::repeat(f64::NAN));
+        }
         self.pred.valid = finite;
         report
     }

@@ -12,8 +12,18 @@ pub enum Status {
     /// `Settings::objective_tolerance`) a full step changed the merit by a
     /// negligible amount.
     Converged,
-    /// The iteration cap was reached first.
+    /// The iteration cap was reached first, with the KKT residual still
+    /// decreasing.
     MaxIterations,
+    /// The iteration cap was reached with a KKT residual that stopped
+    /// decreasing: over the last 5 SQP iterations it never fell below half
+    /// of its value 5 iterations earlier (only judged on steps of more than
+    /// 5 iterations; a shorter cap reports [`Status::MaxIterations`]).
+    /// More iterations would not help; badly scaled variables are the
+    /// usual cause (see `ControllerBuilder::scaling`). Like
+    /// [`Status::MaxIterations`] it is neither converged nor a failure, and
+    /// not a fallback: the input is the last accepted iterate's.
+    Stalled,
     /// The time budget ran out first.
     MaxTime,
     /// Real-time iteration: the one SQP iteration of this step was taken.
@@ -25,8 +35,9 @@ pub enum Status {
     /// plan, clamped to the bounds, when no iteration succeeded).
     QpFailed(QpFailure),
     /// The model, cost or constraints returned NaN or infinite values along
-    /// the prediction; the shifted last plan, clamped, is returned.
-    NonFiniteModel,
+    /// the prediction; the shifted last plan, clamped, is returned. Says
+    /// where: the first stage and component found non-finite.
+    NonFiniteModel(NonFinite),
 }
 
 impl Status {
@@ -39,7 +50,7 @@ impl Status {
     pub fn is_failure(&self) -> bool {
         matches!(
             self,
-            Status::LineSearchFailed | Status::QpFailed(_) | Status::NonFiniteModel
+            Status::LineSearchFailed | Status::QpFailed(_) | Status::NonFiniteModel(_)
         )
     }
 
@@ -48,11 +59,12 @@ impl Status {
         match self {
             Status::Converged => "converged",
             Status::MaxIterations => "max_iterations",
+            Status::Stalled => "stalled",
             Status::MaxTime => "max_time",
             Status::RealTimeIteration => "rti",
             Status::LineSearchFailed => "line_search_failed",
             Status::QpFailed(_) => "qp_failed",
-            Status::NonFiniteModel => "non_finite_model",
+            Status::NonFiniteModel(_) => "non_finite_model",
         }
     }
 }
@@ -62,11 +74,79 @@ impl core::fmt::Display for Status {
         match self {
             Status::Converged => f.write_str("converged"),
             Status::MaxIterations => f.write_str("stopped at the iteration cap"),
+            Status::Stalled => {
+                f.write_str("stalled at the iteration cap (the KKT residual stopped decreasing)")
+            }
             Status::MaxTime => f.write_str("stopped at the time budget"),
             Status::RealTimeIteration => f.write_str("real-time iteration"),
             Status::LineSearchFailed => f.write_str("line search failed"),
             Status::QpFailed(why) => write!(f, "QP failed: {why}"),
-            Status::NonFiniteModel => f.write_str("the prediction is not finite"),
+            Status::NonFiniteModel(at) => write!(f, "the prediction is not finite: {at}"),
+        }
+    }
+}
+
+/// Where a prediction went NaN or infinite ([`Status::NonFiniteModel`]).
+///
+/// Stage `j` (from 1, as in [`crate::Cost::stage`]) is the model's step
+/// from `x_{j-1}` with `u_{j-1}` and the cost and constraints at `x_j`; the
+/// solver names the first stage at fault, checking in this order the next
+/// state, the model's Jacobians, the cost (with its max terms, residuals
+/// and, at the last stage, the terminal cost, and their first derivatives)
+/// and the constraint rows (with theirs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NonFinite {
+    /// Component `component` of the predicted state `x_stage`.
+    State {
+        /// The stage, from 1.
+        stage: usize,
+        /// The state component.
+        component: usize,
+    },
+    /// Row `component` of the model's Jacobians `dF/dx`, `dF/du` at the step
+    /// to `x_stage` (the state is finite, its derivatives are not).
+    Jacobian {
+        /// The stage, from 1.
+        stage: usize,
+        /// The state component (the Jacobians' row).
+        component: usize,
+    },
+    /// The cost of stage `stage` or its derivatives.
+    Cost {
+        /// The stage, from 1.
+        stage: usize,
+    },
+    /// Constraint row `row` of stage `stage` or its derivatives.
+    Constraint {
+        /// The stage, from 1.
+        stage: usize,
+        /// The constraint row.
+        row: usize,
+    },
+    /// Every value and first derivative checked is finite: a second
+    /// derivative (the cost's Hessian) is not.
+    Unlocated,
+}
+
+impl core::fmt::Display for NonFinite {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        // A model that is finite over one short step and not over a
+        // sampling period is usually unstable under its integrator.
+        const HINT: &str = "; an integrator unstable at this step size? try more substeps";
+        match *self {
+            NonFinite::State { stage, component } => {
+                write!(f, "state component {component} at stage {stage}{HINT}")
+            }
+            NonFinite::Jacobian { stage, component } => write!(
+                f,
+                "the model's Jacobian, row (state component) {component}, at stage {stage}{HINT}"
+            ),
+            NonFinite::Cost { stage } => write!(f, "the cost at stage {stage}"),
+            NonFinite::Constraint { stage, row } => {
+                write!(f, "constraint row {row} at stage {stage}")
+            }
+            NonFinite::Unlocated => f.write_str("a second derivative of the cost"),
         }
     }
 }

@@ -481,12 +481,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 merit = self.merit(p);
             }
             if !merit.objective.is_finite() {
-                report.status = Status::NonFiniteModel;
+                report.status = self.non_finite(p, x0);
                 return self.finish(p, x0, report);
             }
         }
 
         let cap = sqp::iteration_cap(settings);
+        let mut kkt = sqp::KktHistory::new();
         let mut linearized = false;
         let mut last_full = false;
         for iter in 0..cap {
@@ -498,7 +499,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             // A full step taken through the dual pass left its linearisation.
             let ok = std::mem::take(&mut linearized) || self.linearize_any(p);
             if !ok {
-                report.status = Status::NonFiniteModel;
+                report.status = self.non_finite(p, x0);
                 break;
             }
             if iter == 0 && direct {
@@ -506,7 +507,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 self.xs_current = true;
                 merit = self.merit(p);
                 if !merit.objective.is_finite() {
-                    report.status = Status::NonFiniteModel;
+                    report.status = self.non_finite(p, x0);
                     break;
                 }
             }
@@ -525,6 +526,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 report.qp_iterations += self.solver.iterations as usize;
             }
             report.kkt_residual = self.kkt_residual(g_hard, x_hard);
+            kkt.record(report.kkt_residual);
             if settings.hessian == HessianApproximation::DampedBfgs {
                 self.store_lagrangian_gradient();
             }
@@ -615,7 +617,21 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 break;
             }
         }
+        sqp::mark_stall(&mut report, &kkt);
         self.finish(p, x0, report)
+    }
+
+    /// The status naming where the plan's prediction went non-finite.
+    fn non_finite<M: Model<NX, NU>, C: Cost<NX, NU>, G: Constraint<NX, NU>>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Status {
+        let plan = |i: usize| {
+            let off = self.block(i) * NU;
+            SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU])
+        };
+        Status::NonFiniteModel(crate::diagnose::locate(p, x0, plan, None))
     }
 
     /// Rolls out the returned plan for the prediction and the report.
@@ -631,8 +647,18 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let m = self.merit(p);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
-        self.pred.states.copy_from_slice(&self.xs[1..]);
-        self.pred.inputs.copy_from_slice(&self.us);
+        if finite {
+            self.pred.states.copy_from_slice(&self.xs[1..]);
+        } else {
+            // No prediction: the rollout stopped where it went non-finite.
+            self.pred.states.fill(SVector::repeat(f64::NAN));
+        }
+        // From the plan itself: a rollout that stopped early left later
+        // stage inputs of an earlier trial.
+        for i in 0..self.np {
+            let off = self.block(i) * NU;
+            self.pred.inputs[i] = SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU]);
+        }
         self.pred.valid = finite;
         report
     }

@@ -77,6 +77,54 @@ pub(crate) fn initial_report() -> Report {
     }
 }
 
+/// The iterations over which [`mark_stall`] judges the KKT residual's
+/// progress.
+pub(crate) const STALL_WINDOW: usize = 5;
+
+/// The factor by which the KKT residual must fall over [`STALL_WINDOW`]
+/// iterations for a step at the iteration cap not to count as stalled.
+pub(crate) const STALL_FACTOR: f64 = 0.5;
+
+/// The KKT residuals of a step's last iterations, newest last, in a fixed
+/// array (a step allocates nothing).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KktHistory {
+    last: [f64; STALL_WINDOW + 1],
+    count: usize,
+}
+
+impl KktHistory {
+    pub fn new() -> Self {
+        Self {
+            last: [f64::NAN; STALL_WINDOW + 1],
+            count: 0,
+        }
+    }
+
+    /// Records one iteration's residual.
+    pub fn record(&mut self, kkt: f64) {
+        self.last.rotate_left(1);
+        self.last[STALL_WINDOW] = kkt;
+        self.count += 1;
+    }
+}
+
+/// Turns [`Status::MaxIterations`] into [`Status::Stalled`] when the KKT
+/// residual stopped decreasing: more than [`STALL_WINDOW`] iterations were
+/// recorded and none of the last [`STALL_WINDOW`] brought the residual
+/// below [`STALL_FACTOR`] times its value [`STALL_WINDOW`] iterations
+/// earlier (NaN residuals count as no progress).
+pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory) {
+    if report.status != Status::MaxIterations || history.count <= STALL_WINDOW {
+        return;
+    }
+    let before = history.last[0];
+    let progressed = history.last[1..].iter().any(|&r| r < STALL_FACTOR * before);
+    if !progressed {
+        report.status = Status::Stalled;
+    }
+}
+
 /// The iterations a step may take: the cap, or one in real-time iteration.
 pub(crate) fn iteration_cap(settings: &Settings) -> usize {
     match settings.mode {
@@ -169,4 +217,72 @@ pub(crate) fn after_step(report: &mut Report, settings: &Settings, negligible: b
         IterationMode::RealTimeIteration => Status::RealTimeIteration,
     };
     false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at_cap() -> Report {
+        Report {
+            status: Status::MaxIterations,
+            fallback: false,
+            ..initial_report()
+        }
+    }
+
+    fn judged(residuals: &[f64]) -> Status {
+        let mut history = KktHistory::new();
+        for &r in residuals {
+            history.record(r);
+        }
+        let mut report = at_cap();
+        mark_stall(&mut report, &history);
+        report.status
+    }
+
+    #[test]
+    fn a_residual_that_stopped_decreasing_is_a_stall() {
+        // Flat over the last five iterations.
+        assert_eq!(
+            judged(&[1.0, 0.1, 2e-5, 2e-5, 1.9e-5, 2.1e-5, 2e-5, 1.5e-5]),
+            Status::Stalled
+        );
+        // Decreasing by 0.9 an iteration: 0.9^5 = 0.59 is not a halving.
+        let slow: Vec<f64> = (0..12).map(|k| 0.9f64.powi(k)).collect();
+        assert_eq!(judged(&slow), Status::Stalled);
+        // NaN residuals make no progress.
+        assert_eq!(judged(&[f64::NAN; 8]), Status::Stalled);
+    }
+
+    #[test]
+    fn a_residual_still_decreasing_stays_at_the_cap() {
+        // 0.8 an iteration: 0.8^4 = 0.41 < 0.5 within the window.
+        let steady: Vec<f64> = (0..12).map(|k| 0.8f64.powi(k)).collect();
+        assert_eq!(judged(&steady), Status::MaxIterations);
+        // One big drop at the last iteration counts.
+        assert_eq!(
+            judged(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.4]),
+            Status::MaxIterations
+        );
+        // Too few iterations to judge.
+        assert_eq!(judged(&[1.0; 5]), Status::MaxIterations);
+    }
+
+    #[test]
+    fn only_the_iteration_cap_is_refined() {
+        let mut history = KktHistory::new();
+        for _ in 0..10 {
+            history.record(1.0);
+        }
+        for status in [
+            Status::MaxTime,
+            Status::RealTimeIteration,
+            Status::Converged,
+        ] {
+            let mut report = Report { status, ..at_cap() };
+            mark_stall(&mut report, &history);
+            assert_eq!(report.status, status);
+        }
+    }
 }

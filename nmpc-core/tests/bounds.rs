@@ -222,7 +222,7 @@ proptest! {
             prop_assert!(step.input[0].is_finite());
             if p > 1.0 {
                 // Already the first prediction is NaN.
-                prop_assert_eq!(step.report.status, Status::NonFiniteModel);
+                prop_assert!(matches!(step.report.status, Status::NonFiniteModel(_)), "{}", step.report.status);
                 prop_assert!(step.report.fallback);
                 prop_assert!(step.report.status.is_failure());
                 if k == 0 {
@@ -263,7 +263,7 @@ proptest! {
         if v > 2.3 {
             // The velocity of the first predicted state is above 2 whatever the
             // bounded input (|u| <= 2, 0.1 s): the initial plan's cost is NaN.
-            prop_assert_eq!(step.report.status, Status::NonFiniteModel);
+            prop_assert!(matches!(step.report.status, Status::NonFiniteModel(_)), "{}", step.report.status);
             prop_assert!(step.report.fallback);
         }
     }

@@ -183,7 +183,7 @@ fn consecutive_fallbacks_stop_the_loop_naming_the_first_step() {
         } => {
             assert_eq!((first_step, count), (0, 4));
             assert_eq!(first_time, 2.0);
-            assert_eq!(status, Status::NonFiniteModel);
+            assert!(matches!(status, Status::NonFiniteModel(_)), "{status}");
         }
         other => panic!("expected Fallbacks, got {other:?}"),
     }

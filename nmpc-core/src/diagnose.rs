@@ -1,0 +1,166 @@
+//! Where a prediction went non-finite: re-evaluates the model, the cost and
+//! the constraints stage by stage along a plan and names the first value
+//! that is NaN or infinite. Runs only after a solve found something
+//! non-finite, so it may repeat work the solver did.
+
+use nalgebra::SVector;
+
+use crate::fwd::{self, Fwd64};
+use crate::report::NonFinite;
+use crate::sqp::Problem;
+use crate::{Constraint, Cost, HessianApproximation, Model};
+
+/// The first non-finite value along the plan whose stage inputs are
+/// `input(0..Np)`: stage `j` (from 1) is the model's step from `x_{j-1}`
+/// with `u_{j-1}` (its next state, then its Jacobians), then the cost and
+/// the constraints at `x_j`. `nodes` are multiple shooting's states `x_0..x_Np`
+/// (the model is then evaluated at each node); without them the plan is
+/// rolled out from `x0`. [`NonFinite::Unlocated`] when every value and
+/// first derivative checked is finite (a second derivative, say).
+pub(crate) fn locate<const NX: usize, const NU: usize, M, C, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    x0: &SVector<f64, NX>,
+    input: impl Fn(usize) -> SVector<f64, NU>,
+    nodes: Option<&[SVector<f64, NX>]>,
+) -> NonFinite
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    let np = p.settings.prediction_horizon;
+    let gauss_newton = p.settings.hessian == HessianApproximation::GaussNewton;
+    let mut x = *x0;
+    let mut g = vec![0.0; p.constraints.count()];
+    for i in 0..np {
+        let stage = i + 1;
+        let from = nodes.map_or(x, |n| n[i]);
+        let u = input(i);
+        let lin = p.model.linearize(&from, &u);
+        if let Some(component) = lin.next.iter().position(|v| !v.is_finite()) {
+            return NonFinite::State { stage, component };
+        }
+        let jac_row = (0..NX).find(|&r| {
+            !(lin.a.row(r).iter().all(|v| v.is_finite())
+                && lin.b.row(r).iter().all(|v| v.is_finite()))
+        });
+        if let Some(component) = jac_row {
+            return NonFinite::Jacobian { stage, component };
+        }
+        x = nodes.map_or(lin.next, |n| n[stage]);
+        let t = p.t0 + stage as f64 * p.dt;
+        if !cost_finite(p, stage, t, &x, &u, gauss_newton, stage == np) {
+            return NonFinite::Cost { stage };
+        }
+        p.constraints.evaluate(stage, t, &x, &u, &mut g);
+        let gx = constraint_x_derivatives(p, stage, t, &x, &u);
+        let gu = constraint_u_derivatives(p, stage, t, &x, &u);
+        let bad_row = (0..g.len()).find(|&r| {
+            !(g[r].is_finite()
+                && gx[r].iter().all(|v| v.is_finite())
+                && gu[r].iter().all(|v| v.is_finite()))
+        });
+        if let Some(row) = bad_row {
+            return NonFinite::Constraint { stage, row };
+        }
+    }
+    NonFinite::Unlocated
+}
+
+/// Whether the stage's cost (with its max terms, its residuals under
+/// Gauss-Newton and, on the last stage, the terminal cost) and its first
+/// derivatives in `x` and `u` are finite.
+fn cost_finite<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    stage: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    gauss_newton: bool,
+    last: bool,
+) -> bool {
+    let xd = fwd::seed_at::<NX, NX>(x, 0);
+    let ud = u.map(Fwd64::<NX>::from);
+    let xc = x.map(Fwd64::<NU>::from);
+    let uc = fwd::seed_at::<NU, NU>(u, 0);
+    let finite_x = |v: &Fwd64<NX>| v.re.is_finite() && v.eps.0.iter().all(|e| e.is_finite());
+    let finite_u = |v: &Fwd64<NU>| v.re.is_finite() && v.eps.0.iter().all(|e| e.is_finite());
+    let (cost, w) = (p.cost, p.w);
+    if !(finite_x(&cost.stage(stage, t, &xd, &ud, w))
+        && finite_u(&cost.stage(stage, t, &xc, &uc, w)))
+    {
+        return false;
+    }
+    if last && !finite_x(&cost.terminal(t, &xd, w)) {
+        return false;
+    }
+    let nh = cost.max_term_count();
+    if nh > 0 {
+        let mut hx = vec![Fwd64::<NX>::from(0.0); nh];
+        let mut hu = vec![Fwd64::<NU>::from(0.0); nh];
+        cost.max_terms(stage, t, &xd, &ud, w, &mut hx);
+        cost.max_terms(stage, t, &xc, &uc, w, &mut hu);
+        if !(hx.iter().all(finite_x) && hu.iter().all(finite_u)) {
+            return false;
+        }
+    }
+    let nr = cost.residual_count();
+    if gauss_newton && nr > 0 {
+        let mut rx = vec![Fwd64::<NX>::from(0.0); nr];
+        let mut ru = vec![Fwd64::<NU>::from(0.0); nr];
+        cost.residuals(stage, t, &xd, &ud, w, &mut rx);
+        cost.residuals(stage, t, &xc, &uc, w, &mut ru);
+        if !(rx.iter().all(finite_x) && ru.iter().all(finite_u)) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The constraint rows' derivatives in `x`, one vector per row.
+fn constraint_x_derivatives<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    stage: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+) -> Vec<SVector<f64, NX>>
+where
+    G: Constraint<NX, NU>,
+{
+    let mut out = vec![Fwd64::<NX>::from(0.0); p.constraints.count()];
+    p.constraints.evaluate(
+        stage,
+        t,
+        &fwd::seed_at::<NX, NX>(x, 0),
+        &u.map(Fwd64::<NX>::from),
+        &mut out,
+    );
+    out.iter()
+        .map(|v| fwd::jacobian(&SVector::<_, 1>::from([*v])).transpose())
+        .collect()
+}
+
+/// The constraint rows' derivatives in `u`, one vector per row.
+fn constraint_u_derivatives<const NX: usize, const NU: usize, M, C: Cost<NX, NU>, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    stage: usize,
+    t: f64,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+) -> Vec<SVector<f64, NU>>
+where
+    G: Constraint<NX, NU>,
+{
+    let mut out = vec![Fwd64::<NU>::from(0.0); p.constraints.count()];
+    p.constraints.evaluate(
+        stage,
+        t,
+        &x.map(Fwd64::<NU>::from),
+        &fwd::seed_at::<NU, NU>(u, 0),
+        &mut out,
+    );
+    out.iter()
+        .map(|v| fwd::jacobian(&SVector::<_, 1>::from([*v])).transpose())
+        .collect()
+}
