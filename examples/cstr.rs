@@ -35,7 +35,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("{}", run.json());
         return Ok(());
     }
-    for (k, ((x, u), r)) in run.states.iter().zip(&run.inputs).zip(&run.reports).enumerate() {
+    for (k, ((x, u), r)) in run
+        .states
+        .iter()
+        .zip(&run.inputs)
+        .zip(&run.reports)
+        .enumerate()
+    {
         if k % 5 == 0 || k + 1 == run.steps() {
             println!(
                 "t = {:.3} h  C_a {:.3}  C_b {:.4}  T_R {:6.2}  T_K {:6.2}  F {:6.2}  Q_dot {:8.1}  {} ({} it)",
@@ -56,7 +62,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "{} steps ({}): converged {:.0} %, final C_b {:.4} mol/l (set point {}), highest T_R {:.2} C, \
          step time median {:.0} µs, p95 {:.0} µs",
         run.steps(),
-        if args.unscaled { "unscaled" } else { "scaled as do-mpc" },
+        if args.unscaled {
+            "unscaled"
+        } else {
+            "scaled as do-mpc"
+        },
         run.converged_fraction() * 100.0,
         run.cb_final(),
         cstr::CB_SET_POINT,

@@ -238,7 +238,10 @@ impl CstrRun {
     /// The highest reactor temperature over the loop (measured states and
     /// the final one).
     pub fn tr_max(&self) -> f64 {
-        self.states.iter().map(|x| x[2]).fold(f64::NEG_INFINITY, f64::max)
+        self.states
+            .iter()
+            .map(|x| x[2])
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     /// Median and 95th percentile (nearest rank) of the step's solve time.
