@@ -5,7 +5,7 @@
 //! obstacles-near closed loop with full SQP (the default settings), with two
 //! SQP iterations a step (exact Hessian) and with real-time iteration; the
 //! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
-//! at Np = 20 and 50. The long horizons run with single and with multiple
+//! at Np = 20 and 50; do-mpc's CSTR at Np = 20. The long horizons run with single and with multiple
 //! shooting.
 //!
 //! Run with `cargo run --release --example bench -- --json`.
@@ -26,6 +26,9 @@ use serde_json::json;
 #[path = "support/cart_pole.rs"]
 mod cart_pole;
 use cart_pole::{CART_POLE, SwingUpCost};
+
+#[path = "support/cstr.rs"]
+mod cstr;
 
 /// Closed-loop solve-time benchmark.
 #[derive(Parser, Debug)]
@@ -213,6 +216,22 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
     })
 }
 
+/// do-mpc's CSTR (as `examples/cstr.rs`, with its scaling), 50 steps.
+fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
+    let run = cstr::run(true, cstr::STEPS)?;
+    Ok(Row {
+        case: "cstr_np20".into(),
+        formulation: Formulation::SingleShooting,
+        prediction_horizon: cstr::HORIZON,
+        control_horizon: cstr::HORIZON,
+        states: 4,
+        inputs: 2,
+        objective_mean: mean(run.reports.iter().map(|r| r.objective)),
+        reports: run.reports,
+        tracking: None,
+    })
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let started = Instant::now();
@@ -241,6 +260,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("arm_np80_ms", Box::new(move || arm_long(80, 10, ms))),
         ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
+        ("cstr_np20", Box::new(cstr_np20)),
     ];
     if !args.json {
         println!(

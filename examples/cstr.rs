@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     {
         if k % 5 == 0 || k + 1 == run.steps() {
             println!(
-                "t = {:.3} h  C_a {:.3}  C_b {:.4}  T_R {:6.2}  T_K {:6.2}  F {:6.2}  Q_dot {:8.1}  {} ({} it)",
+                "t = {:.3} h  C_a {:.3}  C_b {:.4}  T_R {:6.2}  T_K {:6.2}  F {:6.2}  Q_dot {:8.1}  {} ({} it, KKT {:.1e})",
                 k as f64 * 0.005,
                 x[0],
                 x[1],
@@ -53,7 +53,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 u[0],
                 u[1],
                 r.status,
-                r.sqp_iterations
+                r.sqp_iterations,
+                r.kkt_residual
             );
         }
     }

@@ -1,0 +1,84 @@
+//! do-mpc's CSTR example (`examples/cstr.rs`): the control result with
+//! do-mpc's scaling, and what the solver does without it.
+//!
+//! Quality only; the step time is the benchmark's (`cstr_np20` in
+//! `examples/bench.rs`).
+
+#[path = "../examples/support/cstr.rs"]
+mod cstr;
+
+use nmpc_core::Status;
+
+#[test]
+fn the_scaled_cstr_tracks_the_set_point_within_the_soft_limit() {
+    let run = cstr::run(true, cstr::STEPS).expect("the loop runs");
+    assert_eq!(run.steps(), 50);
+    assert!(
+        run.converged_fraction() >= 0.95,
+        "converged {}: {:?}",
+        run.converged_fraction(),
+        run.reports.iter().map(|r| r.status).collect::<Vec<_>>()
+    );
+    assert!(
+        (run.cb_final() - cstr::CB_SET_POINT).abs() <= 2e-3,
+        "final C_b {}",
+        run.cb_final()
+    );
+    assert!(run.tr_max() <= 140.5, "highest T_R {}", run.tr_max());
+    assert!(run.reports.iter().all(|r| !r.fallback));
+    // do-mpc's hard bounds hold on the plant; inputs within theirs.
+    let bounds = cstr::state_bounds();
+    for x in &run.states {
+        assert!(bounds.contains(x), "{x}");
+    }
+    let inputs = cstr::input_bounds();
+    assert!(run.inputs.iter().all(|u| inputs.contains(u)));
+    let json = run.json();
+    for key in [
+        "steps",
+        "converged_fraction",
+        "cb_final",
+        "tr_max",
+        "median_step_us",
+        "p95_step_us",
+    ] {
+        assert!(json[key].is_number(), "{key}: {json}");
+    }
+}
+
+#[test]
+fn without_scaling_the_solver_stalls_and_scaling_fixes_it() {
+    let unscaled = cstr::run(false, cstr::STEPS).expect("the loop runs");
+    let scaled = cstr::run(true, cstr::STEPS).expect("the loop runs");
+    let stalled = |run: &cstr::CstrRun| {
+        run.reports
+            .iter()
+            .filter(|r| r.status == Status::Stalled)
+            .count()
+    };
+    // In natural units (Q_dot spans 8500 kJ/h, the concentrations tenths of
+    // mol/l) most steps end at the iteration cap with a residual that no
+    // longer falls, and the loop settles off the set point; the status says
+    // so.
+    assert!(
+        unscaled.converged_fraction() < 0.5,
+        "unscaled converged {}",
+        unscaled.converged_fraction()
+    );
+    assert!(
+        stalled(&unscaled) >= 20,
+        "stalled steps {}",
+        stalled(&unscaled)
+    );
+    assert!(
+        (unscaled.cb_final() - cstr::CB_SET_POINT).abs() > 2e-3,
+        "unscaled final C_b {}",
+        unscaled.cb_final()
+    );
+    assert!(scaled.converged_fraction() >= 0.95);
+    assert!(
+        stalled(&scaled) <= 1,
+        "scaled stalled steps {}",
+        stalled(&scaled)
+    );
+}
