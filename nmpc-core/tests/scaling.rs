@@ -4,8 +4,8 @@
 
 use nmpc_core::nalgebra::{SVector, Vector1, Vector2};
 use nmpc_core::{
-    Bounds, Controller, Cost, Discretized, Dynamics, Error, Fixed, Formulation, Integrator,
-    Number, Settings, Softening,
+    Bounds, Controller, Cost, Discretized, Dynamics, Error, Fixed, Formulation, Integrator, Number,
+    Settings, Softening,
 };
 
 /// A damped pendulum driven by a torque.
@@ -107,7 +107,12 @@ fn assert_same(
     for (k, (xa, xb)) in a.1.iter().zip(&b.1).enumerate() {
         assert!((xa - xb).amax() < 1e-6, "{what}: state {k}: {xa} vs {xb}");
     }
-    assert!((a.2 - b.2).abs() < 1e-8 * a.2.abs().max(1.0), "{what}: objective {} vs {}", a.2, b.2);
+    assert!(
+        (a.2 - b.2).abs() < 1e-8 * a.2.abs().max(1.0),
+        "{what}: objective {} vs {}",
+        a.2,
+        b.2
+    );
 }
 
 #[test]
@@ -116,7 +121,11 @@ fn scaling_leaves_the_optimum_of_a_well_scaled_problem_in_place() {
     for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
         // The hard velocity limit is active on the optimum.
         let plain = solve(formulation, Softening::Hard, 1.2, None);
-        assert!((plain.3 - 1.2).abs() < 1e-6, "the limit is active: {}", plain.3);
+        assert!(
+            (plain.3 - 1.2).abs() < 1e-6,
+            "the limit is active: {}",
+            plain.3
+        );
         let scaled = solve(formulation, Softening::Hard, 1.2, factors);
         assert_same(&plain, &scaled, &format!("{formulation:?}"));
         assert!(plain.0.iter().all(|u| u.abs() <= 6.0));
@@ -132,7 +141,11 @@ fn a_soft_state_bound_keeps_its_price_under_scaling() {
     let factors = Some((Vector2::new(2.0, 4.0), Vector1::new(3.0)));
     for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
         let plain = solve(formulation, soft, 0.8, None);
-        assert!(plain.3 > 0.8 + 1e-3, "the soft limit is violated: {}", plain.3);
+        assert!(
+            plain.3 > 0.8 + 1e-3,
+            "the soft limit is violated: {}",
+            plain.3
+        );
         let scaled = solve(formulation, soft, 0.8, factors);
         assert_same(&plain, &scaled, &format!("{formulation:?}"));
     }
@@ -181,7 +194,13 @@ fn bad_scale_factors_are_refused_by_name() {
         );
         let err = build_error(two, Vector1::new(bad), Softening::Hard, false);
         assert!(
-            matches!(err, Error::InvalidSetting { name: "u_scale", .. }),
+            matches!(
+                err,
+                Error::InvalidSetting {
+                    name: "u_scale",
+                    ..
+                }
+            ),
             "{err:?}"
         );
     }
@@ -190,7 +209,13 @@ fn bad_scale_factors_are_refused_by_name() {
     let soft = Softening::Soft { penalty: 10.0 };
     let err = build_error(Vector2::new(1.0, 100.0), one, soft, true);
     assert!(
-        matches!(err, Error::InvalidSetting { name: "scaling", .. }),
+        matches!(
+            err,
+            Error::InvalidSetting {
+                name: "scaling",
+                ..
+            }
+        ),
         "{err:?}"
     );
     // Hard ones, or one factor, are fine.
