@@ -58,6 +58,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     }
+    let mut statuses: Vec<(&str, usize)> = Vec::new();
+    for r in &run.reports {
+        match statuses
+            .iter_mut()
+            .find(|(name, _)| *name == r.status.as_str())
+        {
+            Some((_, n)) => *n += 1,
+            None => statuses.push((r.status.as_str(), 1)),
+        }
+    }
+    let statuses: Vec<String> = statuses.iter().map(|(s, n)| format!("{s} {n}")).collect();
+    println!("statuses: {}", statuses.join(", "));
     let (median, p95) = run.step_time();
     println!(
         "{} steps ({}): converged {:.0} %, final C_b {:.4} mol/l (set point {}), highest T_R {:.2} C, \

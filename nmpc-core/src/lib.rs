@@ -70,6 +70,31 @@
 //! The solver is condensed single shooting (the decision variables are the
 //! `Nc * nu` free inputs), globalised by a line search on an L1 merit
 //! function; see [`Settings`] and [`HessianApproximation`].
+//!
+//! # Scaling
+//!
+//! The solver's tolerances and its regularisation are absolute, so it
+//! works best when states and inputs are of order one. A plant in natural
+//! units often is not: do-mpc's CSTR (the root package's
+//! `examples/cstr.rs`) has concentrations in tenths of mol/l, temperatures
+//! near 130 degrees C and a jacket heat flow `Q_dot` in [-8500, 0] kJ/h.
+//! [`ControllerBuilder::scaling`] gives each state and input a factor; the
+//! solver then works in `x / x_scale` and `u / u_scale`, and everything the
+//! user writes and reads stays in user units:
+//!
+//! ```ignore
+//! // do-mpc's factors: T_R and T_K by 100, F by 100 and Q_dot by 2000.
+//! let controller = Controller::builder(Cstr::NOMINAL, CbTracking, Fixed(()))
+//!     .scaling(SVector::from([1.0, 1.0, 100.0, 100.0]), SVector::from([100.0, 2000.0]))
+//!     .build()?;
+//! ```
+//!
+//! On that example without scaling, most steps end at the iteration cap
+//! with [`Status::Stalled`] (the KKT residual no longer falls) and the loop
+//! settles off its set point; with it nearly every step converges in a few
+//! iterations. A step whose prediction goes NaN or infinite reports
+//! [`Status::NonFiniteModel`] with the stage and component at fault
+//! ([`NonFinite`]).
 #![warn(missing_docs)]
 
 mod active_set;
