@@ -164,7 +164,8 @@ pub struct Report {
     pub objective: f64,
     /// The KKT residual at the last linearisation point: the infinity norm of
     /// the Lagrangian's gradient, of complementarity and of the violation of
-    /// hard constraints, with the last QP's multipliers.
+    /// hard constraints, with the last QP's multipliers. Under
+    /// [`crate::ControllerBuilder::scaling`], of the scaled problem.
     pub kkt_residual: f64,
     /// The largest violation of a softened constraint or state bound along
     /// the returned prediction (zero when all hold).
