@@ -61,7 +61,7 @@ fn scenario(c: &Config, cap: usize) -> Result<Scenario, Box<dyn std::error::Erro
     s.controller.control_horizon = c.horizon;
     s.controller.solver.max_iterations = cap;
     s.controller.solver.formulation = c.formulation;
-    s.controller.solver.hessian = c.hessian;
+    s.controller.solver.hessian = Some(c.hessian);
     s.controller.solver.regularization = c.regularization;
     Ok(s)
 }

@@ -8,6 +8,7 @@ use crate::constraint::InputRate;
 use crate::cost::{Objective, Parted};
 use crate::multiple::MultipleShooting;
 use crate::report::Report;
+use crate::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::scheduler::SchedulerContext;
 use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::{Problem, RowPrices};
@@ -79,6 +80,7 @@ pub struct ControllerBuilder<
     input_bounds: Bounds<NU>,
     state_bounds: Bounds<NX>,
     input_rate: Option<InputRateBound<NU>>,
+    scaling: Option<(SVector<f64, NX>, SVector<f64, NU>)>,
     initial_input: SVector<f64, NU>,
     parts: core::marker::PhantomData<P>,
 }
@@ -102,6 +104,7 @@ impl<const NX: usize, const NU: usize, M, C, S, G, P> ControllerBuilder<NX, NU, 
             input_bounds: self.input_bounds,
             state_bounds: self.state_bounds,
             input_rate: self.input_rate,
+            scaling: self.scaling,
             initial_input: self.initial_input,
             parts: core::marker::PhantomData,
         }
@@ -200,6 +203,7 @@ where
             input_bounds: self.input_bounds,
             state_bounds: self.state_bounds,
             input_rate: self.input_rate,
+            scaling: self.scaling,
             initial_input: self.initial_input,
             parts: self.parts,
         }
@@ -243,6 +247,28 @@ where
             softening,
         });
         Ok(self)
+    }
+
+    /// Per-variable scaling: the solver works in `x / x_scale` and
+    /// `u / u_scale` (component-wise), so that variables of very different
+    /// magnitudes (a heat flow in thousands next to concentrations in
+    /// tenths) reach it near one. Everything the user sees stays in user
+    /// units: the measurement, the returned input and predictions, the
+    /// bounds, the arguments of the model, the cost and the constraints,
+    /// and the objective. [`Report::kkt_residual`] is the scaled problem's
+    /// (its gradient is taken with respect to the scaled variables, which is
+    /// what the tolerance then means), and so is the state-bound part of
+    /// [`Report::constraint_violation`]. Choose each factor near the
+    /// variable's typical magnitude or range.
+    ///
+    /// A soft state bound's penalty prices a violation in user units: each
+    /// side's penalty in the solver is its own (or the settings' default)
+    /// times its state's factor.
+    ///
+    /// Validated by [`Self::build`]: every factor positive and finite.
+    pub fn scaling(mut self, x_scale: SVector<f64, NX>, u_scale: SVector<f64, NU>) -> Self {
+        self.scaling = Some((x_scale, u_scale));
+        self
     }
 
     /// The rows on the input moves (none without rate bounds).
@@ -363,31 +389,52 @@ where
                 });
             }
         }
+        let scaling = match self.scaling {
+            Some((x, u)) => Some(Scaling::new(x, u)?),
+            None => None,
+        };
+        let (solver_input_bounds, solver_state_bounds) = match &scaling {
+            Some(s) => (
+                scale_bounds(&self.input_bounds, s.u(), None)?,
+                scale_bounds(
+                    &self.state_bounds,
+                    s.x(),
+                    Some(self.settings.state_bound_softening),
+                )?,
+            ),
+            None => (self.input_bounds.clone(), self.state_bounds.clone()),
+        };
         let prices = RowPrices::new(
             &self.settings,
-            &self.state_bounds,
+            &solver_state_bounds,
             &(&self.constraints, &rate),
         );
         let u0 = self.input_bounds.clamp(&self.initial_input);
+        let u0_solver = scaling.as_ref().map_or(u0, |s| s.u_to_solver(&u0));
+        let user_len = if scaling.is_some() {
+            self.settings.prediction_horizon
+        } else {
+            0
+        };
         let g_prev = self.constraints.uses_previous_input()
             || Constraint::<NX, NU>::uses_previous_input(&rate);
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
                 &self.settings,
-                &self.input_bounds,
-                &self.state_bounds,
+                &solver_input_bounds,
+                &solver_state_bounds,
                 P::residual_count(&self.cost),
                 P::max_term_count(&self.cost),
-                u0,
+                u0_solver,
                 prices,
             ))),
             Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
                 &self.settings,
-                &self.input_bounds,
-                &self.state_bounds,
+                &solver_input_bounds,
+                &solver_state_bounds,
                 P::max_term_count(&self.cost),
                 (self.cost.uses_previous_input(), g_prev),
-                u0,
+                u0_solver,
                 prices,
             ))),
         };
@@ -408,6 +455,11 @@ where
             sample_time: dt,
             parts: core::marker::PhantomData,
             prepared_at: None,
+            scaling,
+            solver_input_bounds,
+            solver_state_bounds,
+            user_states: vec![SVector::repeat(f64::NAN); user_len],
+            user_inputs: vec![SVector::repeat(f64::NAN); user_len],
         })
     }
 }
@@ -442,6 +494,14 @@ where
     parts: core::marker::PhantomData<P>,
     /// The time of the step whose preparation phase has run.
     prepared_at: Option<f64>,
+    /// The scale factors, when the solver works scaled.
+    scaling: Option<Scaling<NX, NU>>,
+    /// The bounds in the solver's units (the user's own when unscaled).
+    solver_input_bounds: Bounds<NU>,
+    solver_state_bounds: Bounds<NX>,
+    /// The last predictions in user units when scaled (empty otherwise).
+    user_states: Vec<SVector<f64, NX>>,
+    user_inputs: Vec<SVector<f64, NU>>,
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -482,6 +542,7 @@ where
             input_bounds: Bounds::unbounded(),
             state_bounds: Bounds::unbounded(),
             input_rate: None,
+            scaling: None,
             initial_input: SVector::zeros(),
             parts: core::marker::PhantomData,
         }
@@ -527,31 +588,49 @@ where
         let weights = match scheduled {
             Some(weights) => weights,
             None => {
+                let last_prediction = match self.scaling {
+                    Some(_) if self.shooting.prediction().valid => &self.user_states[..],
+                    Some(_) => &[],
+                    None => self.shooting.prediction().last(),
+                };
                 let context = SchedulerContext {
                     step: self.step_count,
                     time: t,
                     state: x,
                     last_input: self.last_input.as_ref(),
-                    last_prediction: self.shooting.prediction().last(),
+                    last_prediction,
                 };
                 self.scheduler.weights(&context).map_err(Error::Scheduler)?
             }
         };
         let weights = self.weights.insert(weights);
-        let objective = Parted::<C, P>::new(&self.cost);
-        let constraints = (&self.constraints, &self.rate);
+        let scale = self.scaling.as_ref();
+        let objective = ScaledCost {
+            inner: Parted::<C, P>::new(&self.cost),
+            scale,
+        };
+        let constraints = ScaledConstraints {
+            inner: (&self.constraints, &self.rate),
+            scale,
+        };
+        let previous_input =
+            scale.map_or(self.previous_input, |s| s.u_to_solver(&self.previous_input));
         let problem = Problem {
-            model: &self.model,
+            model: &ScaledModel {
+                inner: &self.model,
+                scale,
+            },
             cost: &objective,
             constraints: &constraints,
             w: weights,
             settings: &self.settings,
-            input_bounds: &self.input_bounds,
-            state_bounds: &self.state_bounds,
+            input_bounds: &self.solver_input_bounds,
+            state_bounds: &self.solver_state_bounds,
             t0: t,
             dt: self.sample_time,
-            last_input: &self.previous_input,
+            last_input: &previous_input,
         };
+        let x = &scale.map_or(*x, |s| s.x_to_solver(x));
         let split = self.settings.mode == IterationMode::RealTimeIteration;
         let mut preparation = Duration::ZERO;
         let mut report = match &mut self.shooting {
@@ -566,16 +645,32 @@ where
             }
             shooting => shooting.solve(&problem, x, start),
         };
-        let input = self.input_bounds.clamp(&self.shooting.first_input());
+        let first = self.shooting.first_input();
+        let input = self
+            .input_bounds
+            .clamp(&scale.map_or(first, |s| s.u_to_user(&first)));
         self.step_count += 1;
         self.last_input = Some(input);
         self.previous_input = input;
+        let prediction = self.shooting.prediction();
+        let (predicted_states, predicted_inputs) = match scale {
+            Some(s) => {
+                for (user, solver) in self.user_states.iter_mut().zip(&prediction.states) {
+                    *user = s.x_to_user(solver);
+                }
+                for (user, solver) in self.user_inputs.iter_mut().zip(&prediction.inputs) {
+                    *user = s.u_to_user(solver);
+                }
+                (&self.user_states[..], &self.user_inputs[..])
+            }
+            None => (&prediction.states[..], &prediction.inputs[..]),
+        };
         report.solve_time = start.elapsed();
         report.feedback_time = report.solve_time.saturating_sub(preparation);
         Ok(Step {
             input,
-            predicted_states: &self.shooting.prediction().states,
-            predicted_inputs: &self.shooting.prediction().inputs,
+            predicted_states,
+            predicted_inputs,
             weights,
             report,
         })
@@ -614,28 +709,45 @@ where
         let Some(predicted) = ms.predicted_next_state() else {
             return Ok(());
         };
+        let (predicted_user, last_prediction) = match &self.scaling {
+            Some(s) if ms.prediction().valid => (s.x_to_user(&predicted), &self.user_states[..]),
+            Some(s) => (s.x_to_user(&predicted), &[][..]),
+            None => (predicted, ms.prediction().last()),
+        };
         let context = SchedulerContext {
             step: self.step_count,
             time: t,
-            state: &predicted,
+            state: &predicted_user,
             last_input: self.last_input.as_ref(),
-            last_prediction: ms.prediction().last(),
+            last_prediction,
         };
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
-        let objective = Parted::<C, P>::new(&self.cost);
-        let constraints = (&self.constraints, &self.rate);
+        let scale = self.scaling.as_ref();
+        let objective = ScaledCost {
+            inner: Parted::<C, P>::new(&self.cost),
+            scale,
+        };
+        let constraints = ScaledConstraints {
+            inner: (&self.constraints, &self.rate),
+            scale,
+        };
+        let previous_input =
+            scale.map_or(self.previous_input, |s| s.u_to_solver(&self.previous_input));
         let problem = Problem {
-            model: &self.model,
+            model: &ScaledModel {
+                inner: &self.model,
+                scale,
+            },
             cost: &objective,
             constraints: &constraints,
             w: weights,
             settings: &self.settings,
-            input_bounds: &self.input_bounds,
-            state_bounds: &self.state_bounds,
+            input_bounds: &self.solver_input_bounds,
+            state_bounds: &self.solver_state_bounds,
             t0: t,
             dt: self.sample_time,
-            last_input: &self.previous_input,
+            last_input: &previous_input,
         };
         // A second call replaces the first one's preparation without
         // shifting the plan again.
@@ -666,7 +778,11 @@ where
     /// the horizon (clamped to the bounds).
     pub fn reset(&mut self, input: SVector<f64, NU>) {
         let input = self.input_bounds.clamp(&input);
-        self.shooting.reset(input);
+        self.shooting.reset(
+            self.scaling
+                .as_ref()
+                .map_or(input, |s| s.u_to_solver(&input)),
+        );
         self.previous_input = input;
         self.last_input = None;
         self.step_count = 0;

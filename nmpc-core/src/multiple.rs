@@ -886,12 +886,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let mut report = sqp::initial_report();
         let mut merit = self.merit(p, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
-            report.status = Status::NonFiniteModel;
+            report.status = self.non_finite(p, x0);
             self.has_states = false;
             return self.finish(p, x0, report);
         }
         let mut reg = settings.regularization;
         self.log.clear();
+        let mut kkt = sqp::KktHistory::new();
         for iter in 0..sqp::iteration_cap(settings) {
             if sqp::out_of_time(settings, iter, start) {
                 report.status = Status::MaxTime;
@@ -900,7 +901,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             report.sqp_iterations += 1;
             let begin = Instant::now();
             if !self.linearize(p) {
-                report.status = Status::NonFiniteModel;
+                report.status = self.non_finite(p, x0);
                 break;
             }
             self.assemble_p(reg);
@@ -913,6 +914,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             report.qp_iterations += self.solver.iterations as usize;
             report.kkt_residual = self.kkt_residual(&merit);
+            kkt.record(report.kkt_residual);
             let solved = Instant::now();
             let search = self.line_search(
                 p,
@@ -961,6 +963,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 break;
             }
         }
+        sqp::mark_stall(&mut report, &kkt);
         self.finish(p, x0, report)
     }
 
@@ -1217,6 +1220,23 @@ fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// The status naming where the plan went non-finite, at the shooting
+    /// nodes.
+    fn non_finite<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Status {
+        let plan = |i: usize| Self::stage_input(&self.u, self.block(i) * NU);
+        Status::NonFiniteModel(crate::diagnose::locate(
+            p,
+            x0,
+            plan,
+            Some(&self.xs),
+            (self.lay.nh, 0),
+        ))
+    }
+
     /// The prediction and report for the returned plan: the plan simulated
     /// from the measured state (at a solution it coincides with the states
     /// the QP carried).
@@ -1240,7 +1260,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let m = self.merit(p, true);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
-        self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        if finite {
+            self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        } else {
+            self.pred.states.fill(SVector::repeat(f64::NAN));
+        }
         self.pred.valid = finite;
         report
     }
@@ -1319,11 +1343,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let merit = self.merit(p, false);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
             self.has_states = false;
-            self.prepared = Some(Err(Status::NonFiniteModel));
+            self.prepared = Some(Err(self.non_finite(p, x0)));
             return;
         }
         if !self.linearize(p) {
-            self.prepared = Some(Err(Status::NonFiniteModel));
+            self.prepared = Some(Err(self.non_finite(p, x0)));
             return;
         }
         self.assemble_p(p.settings.regularization);
@@ -1357,7 +1381,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 return self.finish(p, x0, report);
             }
             None => {
-                report.status = Status::NonFiniteModel;
+                report.status = self.non_finite(p, x0);
                 return self.finish(p, x0, report);
             }
         };
