@@ -263,7 +263,9 @@ where
     ///
     /// A soft state bound's penalty prices a violation in user units: each
     /// side's penalty in the solver is its own (or the settings' default)
-    /// times its state's factor.
+    /// times its state's factor. Soft sides of one penalty share a slack per
+    /// stage, so they need one factor ([`Self::build`] refuses otherwise,
+    /// naming `scaling`); sides of different penalties may have any.
     ///
     /// Validated by [`Self::build`]: every factor positive and finite.
     pub fn scaling(mut self, x_scale: SVector<f64, NX>, u_scale: SVector<f64, NU>) -> Self {

@@ -102,6 +102,38 @@ pub(crate) fn scale_bounds<const N: usize>(
     let Some(default) = default_softening else {
         return Ok(scaled);
     };
+    // Soft sides of one price share a slack per stage (their largest
+    // violation is charged): in the solver's units they must keep one price,
+    // so their states need one factor.
+    let mut classes: Vec<(f64, f64, usize)> = Vec::new();
+    for i in 0..N {
+        for (bound, side) in [
+            (bounds.lower()[i], bounds.lower_softening(i)),
+            (bounds.upper()[i], bounds.upper_softening(i)),
+        ] {
+            let Softening::Soft { penalty } = side.unwrap_or(default) else {
+                continue;
+            };
+            if !bound.is_finite() {
+                continue;
+            }
+            match classes.iter().find(|c| c.0 == penalty) {
+                Some(&(_, factor, j)) if factor != factors[i] => {
+                    return Err(Error::InvalidSetting {
+                        name: "scaling",
+                        value: format!(
+                            "states {j} and {i}: one soft-bound penalty {penalty}, factors {factor} and {}",
+                            factors[i]
+                        ),
+                        reason: "soft state-bound sides of one penalty share a slack and need one \
+                                 scale factor: give them one factor, or different penalties",
+                    });
+                }
+                Some(_) => {}
+                None => classes.push((penalty, factors[i], i)),
+            }
+        }
+    }
     for i in 0..N {
         let scale = |s: Softening| match s {
             Softening::Soft { penalty } => Softening::Soft {

@@ -198,8 +198,8 @@ fn bad_scale_factors_are_refused_by_name() {
             "{err:?}"
         );
     }
-    // Soft bounds on two states of different factors: one penalty cannot
-    // price both in user units.
+    // Soft bounds of one price on two states of different factors: they
+    // share a slack, which one price per solver unit cannot keep.
     let soft = Softening::Soft { penalty: 10.0 };
     let err = build_error(Vector2::new(1.0, 100.0), one, soft, true);
     assert!(
@@ -223,5 +223,59 @@ fn bad_scale_factors_are_refused_by_name() {
             .scaling(x, one)
             .build()
             .unwrap();
+    }
+}
+
+/// Both states soft-bounded, at cheap and different prices, under differing
+/// factors: each side keeps its price per user unit, so the plan does not
+/// move.
+#[test]
+fn soft_bounds_over_differing_factors_keep_their_prices() {
+    let plan = |scaling: Option<(Vector2<f64>, Vector1<f64>)>, formulation| {
+        let bounds = Bounds::new(
+            "state",
+            Vector2::new(f64::NEG_INFINITY, -0.8),
+            Vector2::new(0.5, 0.8),
+        )
+        .unwrap()
+        .soft(0, 0.05)
+        .unwrap()
+        .soft(1, 0.07)
+        .unwrap();
+        let mut builder = Controller::builder(model(), Target, Fixed(()))
+            .settings(settings(formulation, Softening::Hard))
+            .input_bounds(Bounds::symmetric("input", Vector1::new(6.0)).unwrap())
+            .state_bounds(bounds);
+        if let Some((x, u)) = scaling {
+            builder = builder.scaling(x, u);
+        }
+        let mut ctrl = builder.build().unwrap();
+        let step = ctrl.step(0.0, &Vector2::new(0.0, 0.0)).unwrap();
+        assert!(step.report.status.is_converged(), "{}", step.report.status);
+        let top = step
+            .predicted_states
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x[0]));
+        (
+            step.predicted_inputs
+                .iter()
+                .map(|u| u[0])
+                .collect::<Vec<_>>(),
+            top,
+        )
+    };
+    for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
+        let (plain, top) = plan(None, formulation);
+        assert!(top > 0.5 + 1e-3, "the soft angle limit is violated: {top}");
+        let (scaled, _) = plan(
+            Some((Vector2::new(0.25, 8.0), Vector1::new(3.0))),
+            formulation,
+        );
+        for (k, (a, b)) in plain.iter().zip(&scaled).enumerate() {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "{formulation:?}: input {k}: {a} vs {b}"
+            );
+        }
     }
 }
