@@ -404,7 +404,7 @@ where
                     Some(self.settings.state_bound_softening),
                 )?,
             ),
-            None => (self.input_bounds.clone(), self.state_bounds.clone()),
+            None => (self.input_bounds, self.state_bounds),
         };
         let prices = RowPrices::new(
             &self.settings,

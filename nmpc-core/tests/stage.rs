@@ -336,7 +336,6 @@ fn a_binding_rate_bound_ramps_the_inputs() {
                 let plan: Vec<f64> = step.predicted_inputs.iter().map(|u| u[0]).collect();
 
                 // The same bound as a user constraint gives the same plan.
-                let mut s = s;
                 s.constraint_softening = softening;
                 let mut by_hand = Controller::builder(Integrator, FarTarget, Fixed(()))
                     .settings(s)
