@@ -319,8 +319,10 @@ where
     /// [`Error::InvalidSetting`] for a setting out of its domain (including a
     /// non-positive sampling time of the model, Gauss-Newton settings
     /// without [`Self::gauss_newton`] or [`Self::least_squares`], input
-    /// bounds with a soft side, or a constraint row whose own penalty is not
-    /// positive and finite),
+    /// bounds with a soft side, a constraint row whose own penalty is not
+    /// positive and finite, a scale factor that is not positive and finite
+    /// (named `x_scale` or `u_scale`), or soft state-bound sides of one
+    /// penalty over differing scale factors (named `scaling`),
     /// [`Error::WorkspaceTooLarge`] when the
     /// workspace's estimate exceeds [`Settings::memory_limit`] (checked
     /// before anything is allocated), [`Error::NonFinite`] for a non-finite
