@@ -468,6 +468,57 @@ where
     }
 }
 
+/// The user's model, cost and constraints (with the rate rows after them)
+/// as the solver sees them: in the solver's units when the controller
+/// scales, with the first stage's previous input in those units too.
+struct SolverParts<'a, const NX: usize, const NU: usize, M, C, G, P> {
+    model: ScaledModel<'a, M, NX, NU>,
+    cost: ScaledCost<'a, Parted<'a, C, P>, NX, NU>,
+    constraints: ScaledConstraints<'a, (&'a G, &'a InputRate<NU>), NX, NU>,
+    previous_input: SVector<f64, NU>,
+}
+
+impl<'a, const NX: usize, const NU: usize, M, C, G, P> SolverParts<'a, NX, NU, M, C, G, P> {
+    fn new(
+        model: &'a M,
+        cost: &'a C,
+        constraints: (&'a G, &'a InputRate<NU>),
+        scale: Option<&'a Scaling<NX, NU>>,
+        previous_input: &SVector<f64, NU>,
+    ) -> Self {
+        Self {
+            model: ScaledModel {
+                inner: model,
+                scale,
+            },
+            cost: ScaledCost {
+                inner: Parted::new(cost),
+                scale,
+            },
+            constraints: ScaledConstraints {
+                inner: constraints,
+                scale,
+            },
+            previous_input: scale.map_or(*previous_input, |s| s.u_to_solver(previous_input)),
+        }
+    }
+}
+
+/// The last prediction in user units, as the scheduler sees it: the
+/// solver's own when unscaled, else its user-unit copy (nothing when the
+/// plan has no finite prediction).
+fn user_prediction<'a, const NX: usize, const NU: usize>(
+    prediction: &'a Prediction<NX, NU>,
+    scaled: bool,
+    user_states: &'a [SVector<f64, NX>],
+) -> &'a [SVector<f64, NX>] {
+    match (scaled, prediction.valid) {
+        (true, true) => user_states,
+        (true, false) => &[],
+        (false, _) => prediction.last(),
+    }
+}
+
 /// A nonlinear model predictive controller.
 ///
 /// Built by [`Controller::builder`]; each [`Controller::step`] measures, asks
@@ -592,11 +643,11 @@ where
         let weights = match scheduled {
             Some(weights) => weights,
             None => {
-                let last_prediction = match self.scaling {
-                    Some(_) if self.shooting.prediction().valid => &self.user_states[..],
-                    Some(_) => &[],
-                    None => self.shooting.prediction().last(),
-                };
+                let last_prediction = user_prediction(
+                    self.shooting.prediction(),
+                    self.scaling.is_some(),
+                    &self.user_states,
+                );
                 let context = SchedulerContext {
                     step: self.step_count,
                     time: t,
@@ -609,30 +660,24 @@ where
         };
         let weights = self.weights.insert(weights);
         let scale = self.scaling.as_ref();
-        let objective = ScaledCost {
-            inner: Parted::<C, P>::new(&self.cost),
+        let parts = SolverParts::<NX, NU, M, C, G, P>::new(
+            &self.model,
+            &self.cost,
+            (&self.constraints, &self.rate),
             scale,
-        };
-        let constraints = ScaledConstraints {
-            inner: (&self.constraints, &self.rate),
-            scale,
-        };
-        let previous_input =
-            scale.map_or(self.previous_input, |s| s.u_to_solver(&self.previous_input));
+            &self.previous_input,
+        );
         let problem = Problem {
-            model: &ScaledModel {
-                inner: &self.model,
-                scale,
-            },
-            cost: &objective,
-            constraints: &constraints,
+            model: &parts.model,
+            cost: &parts.cost,
+            constraints: &parts.constraints,
             w: weights,
             settings: &self.settings,
             input_bounds: &self.solver_input_bounds,
             state_bounds: &self.solver_state_bounds,
             t0: t,
             dt: self.sample_time,
-            last_input: &previous_input,
+            last_input: &parts.previous_input,
         };
         let x = &scale.map_or(*x, |s| s.x_to_solver(x));
         let split = self.settings.mode == IterationMode::RealTimeIteration;
@@ -713,11 +758,12 @@ where
         let Some(predicted) = ms.predicted_next_state() else {
             return Ok(());
         };
-        let (predicted_user, last_prediction) = match &self.scaling {
-            Some(s) if ms.prediction().valid => (s.x_to_user(&predicted), &self.user_states[..]),
-            Some(s) => (s.x_to_user(&predicted), &[][..]),
-            None => (predicted, ms.prediction().last()),
-        };
+        let predicted_user = self
+            .scaling
+            .as_ref()
+            .map_or(predicted, |s| s.x_to_user(&predicted));
+        let last_prediction =
+            user_prediction(ms.prediction(), self.scaling.is_some(), &self.user_states);
         let context = SchedulerContext {
             step: self.step_count,
             time: t,
@@ -728,30 +774,24 @@ where
         let weights = self.scheduler.weights(&context).map_err(Error::Scheduler)?;
         let weights = self.weights.insert(weights);
         let scale = self.scaling.as_ref();
-        let objective = ScaledCost {
-            inner: Parted::<C, P>::new(&self.cost),
+        let parts = SolverParts::<NX, NU, M, C, G, P>::new(
+            &self.model,
+            &self.cost,
+            (&self.constraints, &self.rate),
             scale,
-        };
-        let constraints = ScaledConstraints {
-            inner: (&self.constraints, &self.rate),
-            scale,
-        };
-        let previous_input =
-            scale.map_or(self.previous_input, |s| s.u_to_solver(&self.previous_input));
+            &self.previous_input,
+        );
         let problem = Problem {
-            model: &ScaledModel {
-                inner: &self.model,
-                scale,
-            },
-            cost: &objective,
-            constraints: &constraints,
+            model: &parts.model,
+            cost: &parts.cost,
+            constraints: &parts.constraints,
             w: weights,
             settings: &self.settings,
             input_bounds: &self.solver_input_bounds,
             state_bounds: &self.solver_state_bounds,
             t0: t,
             dt: self.sample_time,
-            last_input: &previous_input,
+            last_input: &parts.previous_input,
         };
         // A second call replaces the first one's preparation without
         // shifting the plan again.
