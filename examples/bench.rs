@@ -18,7 +18,8 @@ use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
 use nmpc_core::stats::median;
 use nmpc_core::{
-    Bounds, Controller, Fixed, Formulation, HessianApproximation, IterationMode, Report, Settings,
+    Bounds, Controller, Fixed, Formulation, HessianApproximation, IterationMode, QpMethod, Report,
+    Settings,
 };
 use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
@@ -41,6 +42,19 @@ struct Args {
     /// Run only the cases whose name starts with this (for profiling one).
     #[arg(long, value_name = "PREFIX")]
     only: Option<String>,
+    /// Multiple shooting's QP solver in the arm's rows: auto, clarabel or
+    /// riccati.
+    #[arg(long, value_name = "METHOD", default_value = "auto", value_parser = parse_qp)]
+    qp: QpMethod,
+}
+
+fn parse_qp(s: &str) -> Result<QpMethod, String> {
+    match s {
+        "auto" => Ok(QpMethod::Auto),
+        "clarabel" => Ok(QpMethod::Clarabel),
+        "riccati" => Ok(QpMethod::Riccati),
+        _ => Err(format!("{s:?}: give auto, clarabel or riccati")),
+    }
 }
 
 type Case = Box<dyn Fn() -> Result<Row, Box<dyn std::error::Error>>>;
@@ -163,8 +177,13 @@ fn arm_long(
     steps: usize,
     formulation: Formulation,
     mode: IterationMode,
+    qp: QpMethod,
 ) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
+    // Single shooting's QP is dense: the choice is multiple shooting's.
+    if formulation == Formulation::MultipleShooting {
+        scenario.controller.solver.qp_method = qp;
+    }
     scenario.controller.prediction_horizon = horizon;
     scenario.controller.control_horizon = horizon;
     scenario.controller.solver.max_iterations = 10;
@@ -257,6 +276,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ms = Formulation::MultipleShooting;
     let sqp = IterationMode::Sqp;
     let rti = IterationMode::RealTimeIteration;
+    let qp = args.qp;
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",
@@ -270,17 +290,50 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "arm_paper_rti",
             Box::new(|| arm_paper(IterationMode::RealTimeIteration, false, "arm_paper_rti")),
         ),
-        ("arm_np10_ss", Box::new(move || arm_long(10, 20, ss, sqp))),
-        ("arm_np10_ms", Box::new(move || arm_long(10, 20, ms, sqp))),
-        ("arm_np20_ss", Box::new(move || arm_long(20, 10, ss, sqp))),
-        ("arm_np20_ms", Box::new(move || arm_long(20, 10, ms, sqp))),
-        ("arm_np40_ss", Box::new(move || arm_long(40, 4, ss, sqp))),
-        ("arm_np40_ms", Box::new(move || arm_long(40, 10, ms, sqp))),
-        ("arm_np80_ss", Box::new(move || arm_long(80, 1, ss, sqp))),
-        ("arm_np80_ms", Box::new(move || arm_long(80, 10, ms, sqp))),
-        ("arm_np10_rti", Box::new(move || arm_long(10, 20, ms, rti))),
-        ("arm_np40_rti", Box::new(move || arm_long(40, 10, ms, rti))),
-        ("arm_np80_rti", Box::new(move || arm_long(80, 10, ms, rti))),
+        (
+            "arm_np10_ss",
+            Box::new(move || arm_long(10, 20, ss, sqp, qp)),
+        ),
+        (
+            "arm_np10_ms",
+            Box::new(move || arm_long(10, 20, ms, sqp, qp)),
+        ),
+        (
+            "arm_np20_ss",
+            Box::new(move || arm_long(20, 10, ss, sqp, qp)),
+        ),
+        (
+            "arm_np20_ms",
+            Box::new(move || arm_long(20, 10, ms, sqp, qp)),
+        ),
+        (
+            "arm_np40_ss",
+            Box::new(move || arm_long(40, 4, ss, sqp, qp)),
+        ),
+        (
+            "arm_np40_ms",
+            Box::new(move || arm_long(40, 10, ms, sqp, qp)),
+        ),
+        (
+            "arm_np80_ss",
+            Box::new(move || arm_long(80, 1, ss, sqp, qp)),
+        ),
+        (
+            "arm_np80_ms",
+            Box::new(move || arm_long(80, 10, ms, sqp, qp)),
+        ),
+        (
+            "arm_np10_rti",
+            Box::new(move || arm_long(10, 20, ms, rti, qp)),
+        ),
+        (
+            "arm_np40_rti",
+            Box::new(move || arm_long(40, 10, ms, rti, qp)),
+        ),
+        (
+            "arm_np80_rti",
+            Box::new(move || arm_long(80, 10, ms, rti, qp)),
+        ),
         ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
         ("cstr_np20", Box::new(cstr_np20)),

@@ -14,8 +14,8 @@ use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::{Problem, RowPrices};
 use crate::{
     Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, IterationMode,
-    IterationRecord, LeastSquares, MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings,
-    Softening, WeightScheduler, WithMaxTerms, WithResiduals, WithResidualsAndMaxTerms,
+    IterationRecord, LeastSquares, MaxTerms, Model, NoConstraints, Plain, ProblemSize, QpMethod,
+    Settings, Softening, WeightScheduler, WithMaxTerms, WithResiduals, WithResidualsAndMaxTerms,
 };
 
 /// The formulation chosen in the settings.
@@ -422,6 +422,25 @@ where
         };
         let g_prev = self.constraints.uses_previous_input()
             || Constraint::<NX, NU>::uses_previous_input(&rate);
+        let cost_prev = self.cost.uses_previous_input();
+        let structure = crate::multiple::riccati_structure(
+            self.settings.prediction_horizon,
+            self.settings.control_horizon,
+            cost_prev,
+            g_prev && self.constraints.count() + Constraint::<NX, NU>::count(&rate) > 0,
+        );
+        let riccati = match self.settings.qp_method {
+            QpMethod::Clarabel => false,
+            QpMethod::Auto => structure.is_ok(),
+            QpMethod::Riccati => {
+                structure.map_err(|reason| Error::InvalidSetting {
+                    name: "qp_method",
+                    value: "Riccati".into(),
+                    reason,
+                })?;
+                true
+            }
+        };
         let shooting = match self.settings.formulation {
             Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
                 &self.settings,
@@ -437,9 +456,10 @@ where
                 &solver_input_bounds,
                 &solver_state_bounds,
                 P::max_term_count(&self.cost),
-                (self.cost.uses_previous_input(), g_prev),
+                (cost_prev, g_prev),
                 u0_solver,
                 prices,
+                riccati,
             ))),
         };
         Ok(Controller {

@@ -151,7 +151,8 @@ pub use report::{NonFinite, QpFailure, Report, Status};
 pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,
-    MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, SettingsBuilder, Softening,
+    MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, QpMethod, Settings, SettingsBuilder,
+    Softening,
 };
 pub use stage::Stage;
 

@@ -23,6 +23,10 @@ use crate::shooting::{
 use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
 
+mod structured;
+
+use structured::Structured;
+
 /// The largest diagonal damping the SQP's adaptive regularisation adds.
 const MAX_REGULARIZATION: f64 = 1.0;
 
@@ -116,6 +120,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     top_terms: Vec<usize>,
     /// Per inequality row: whether the last QP's multiplier was positive.
     active_rows: Vec<bool>,
+    /// The Riccati QP, when it solves the QPs in Clarabel's place.
+    structured: Option<Box<Structured<NX, NU>>>,
 }
 
 /// What a real-time iteration's preparation phase leaves for its feedback
@@ -138,6 +144,10 @@ struct Merit {
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the controller's build hands over each part it validated"
+    )]
     pub fn new(
         settings: &Settings,
         input_bounds: &Bounds<NU>,
@@ -146,6 +156,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         (cost_prev, g_prev): (bool, bool),
         initial_input: SVector<f64, NU>,
         prices: RowPrices,
+        riccati: bool,
     ) -> Self {
         let RowPrices {
             constraints: g_price,
@@ -252,13 +263,26 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             log: Vec::with_capacity(settings.max_iterations.clamp(1, LOG_CAPACITY)),
             top_terms: vec![0; np],
             active_rows: vec![false; m - rows_eq],
+            structured: None,
         };
         // Record the structure with the assembly routines themselves.
         me.assemble_p(1.0);
         me.assemble_a();
         me.p_asm.finish_recording();
         me.a_asm.finish_recording();
+        // Clarabel's wrapper also holds the right-hand sides, the step and
+        // the multipliers in the layout the line search reads, whichever
+        // solver fills them (it builds Clarabel itself only at a first solve).
         me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
+        if riccati {
+            debug_assert!(riccati_structure(np, nc, cost_prev, g_prev).is_ok());
+            me.structured = Some(Box::new(Structured::new(
+                &me.lay,
+                &me.state_rows,
+                &me.g_price,
+                &me.x_price,
+            )));
+        }
         me
     }
 
@@ -816,6 +840,34 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
     }
 
+    /// The QP's matrices (the Hessian only for Clarabel) and vectors.
+    fn assemble_qp(&mut self, reg: f64, input_bounds: &Bounds<NU>, state_bounds: &Bounds<NX>) {
+        if self.structured.is_none() {
+            self.assemble_p(reg);
+        }
+        self.assemble_a();
+        self.fill_qp_vectors(input_bounds, state_bounds);
+    }
+
+    /// Solves the assembled QP (with the Riccati QP or Clarabel), leaving
+    /// the step in `solver.x` and the multipliers in `solver.z`.
+    fn solve_qp(&mut self, reg: f64, input_bounds: &Bounds<NU>) -> Result<(), crate::QpFailure> {
+        #[cfg(test)]
+        if self.structured.is_some() && structured::comparing() {
+            return self.compare_qp_solvers(reg, input_bounds);
+        }
+        if self.structured.is_some() && self.solve_structured(reg, input_bounds).is_ok() {
+            return Ok(());
+        }
+        // Clarabel is the general path, and the rescue of a Riccati QP
+        // that failed (on rounding near the end, or on an infeasible QP,
+        // whose verdict Clarabel then confirms or corrects).
+        if self.structured.is_some() {
+            self.assemble_p(reg);
+        }
+        self.solver.solve(self.p_asm.values(), self.a_asm.values())
+    }
+
     /// `A' z` over the inputs and states plus the cost gradient: the
     /// Lagrangian's gradient, whose infinity norm is the stationarity part of
     /// the KKT residual.
@@ -904,11 +956,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 report.status = self.non_finite(p, x0);
                 break;
             }
-            self.assemble_p(reg);
-            self.assemble_a();
-            self.fill_qp_vectors(input_bounds, state_bounds);
+            self.assemble_qp(reg, input_bounds, state_bounds);
             let linearized = Instant::now();
-            if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
+            if let Err(why) = self.solve_qp(reg, input_bounds) {
                 report.status = Status::QpFailed(why);
                 break;
             }
@@ -1196,6 +1246,35 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 }
 
+/// Whether multiple shooting's QP has the stage structure of the Riccati QP
+/// ([`crate::ocp_qp`]); `Err` says what breaks it.
+pub(crate) fn riccati_structure(
+    np: usize,
+    nc: usize,
+    cost_prev: bool,
+    g_prev: bool,
+) -> Result<(), &'static str> {
+    if nc != np {
+        Err(
+            "held inputs (control_horizon < prediction_horizon) couple stages beyond the \
+             Riccati recursion's structure",
+        )
+    } else if cost_prev {
+        Err(
+            "the cost reads the previous input (Cost::uses_previous_input), which couples \
+             each stage to the one before its input",
+        )
+    } else if g_prev {
+        Err(
+            "the constraints or the input-rate bounds read the previous input \
+             (Constraint::uses_previous_input), which couples each stage to the one before its \
+             input",
+        )
+    } else {
+        Ok(())
+    }
+}
+
 /// The input box's rows over all free input blocks: `(column, is_upper)`.
 pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec<(usize, bool)> {
     let sides = bounds.finite_sides();
@@ -1350,9 +1429,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             self.prepared = Some(Err(self.non_finite(p, x0)));
             return;
         }
-        self.assemble_p(p.settings.regularization);
-        self.assemble_a();
-        self.fill_qp_vectors(p.input_bounds, p.state_bounds);
+        self.assemble_qp(p.settings.regularization, p.input_bounds, p.state_bounds);
         self.prepared = Some(Ok(Prepared { merit }));
     }
 
@@ -1395,7 +1472,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.defect[1] = first;
         self.solver.b[..NX].copy_from_slice(first.as_slice());
         self.xs[0] = *x0;
-        if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
+        if let Err(why) = self.solve_qp(settings.regularization, p.input_bounds) {
             report.status = Status::QpFailed(why);
             return self.finish(p, x0, report);
         }

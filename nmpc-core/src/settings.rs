@@ -57,6 +57,34 @@ pub enum Formulation {
     MultipleShooting,
 }
 
+/// The solver of multiple shooting's QPs.
+///
+/// With the `serde` feature it reads and writes as `"auto"`, `"clarabel"`
+/// or `"riccati"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
+#[non_exhaustive]
+pub enum QpMethod {
+    /// The Riccati interior point wherever multiple shooting's QP has its
+    /// stage structure (`Nc = Np`, and neither the cost nor the constraints
+    /// read the previous input); Clarabel elsewhere. Single shooting ignores
+    /// the choice: its condensed QP is dense.
+    #[default]
+    Auto,
+    /// Clarabel, the general sparse interior point, always.
+    Clarabel,
+    /// The stage-structured interior point of [`crate::ocp_qp`], whose
+    /// Newton systems are solved by a Riccati recursion in time linear in the
+    /// horizon. Needs multiple shooting with `Nc = Np`, and a cost and
+    /// constraints that do not read the previous input: settings and
+    /// controllers without them are refused, naming which is missing.
+    Riccati,
+}
+
 /// The quadratic model of the cost that each SQP iteration minimises.
 ///
 /// Single shooting accepts each; multiple shooting only
@@ -212,6 +240,8 @@ pub struct Settings {
     pub hessian: HessianApproximation,
     /// Full SQP or real-time iteration.
     pub mode: IterationMode,
+    /// The QP solver of multiple shooting.
+    pub qp_method: QpMethod,
     /// The cap on SQP iterations per control step (at least 1).
     pub max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
@@ -262,6 +292,7 @@ impl Default for Settings {
             formulation: Formulation::default(),
             hessian: HessianApproximation::default(),
             mode: IterationMode::default(),
+            qp_method: QpMethod::default(),
             max_iterations: 20,
             kkt_tolerance: 1.0e-6,
             objective_tolerance: 0.0,
@@ -400,6 +431,28 @@ impl Settings {
                          HessianApproximation::Exact with it, or single shooting",
             });
         }
+        if self.qp_method == QpMethod::Riccati {
+            if self.formulation != Formulation::MultipleShooting {
+                return Err(invalid(
+                    "qp_method",
+                    "Riccati (formulation = SingleShooting)",
+                    "the Riccati QP solves multiple shooting's stage-structured QPs; single \
+                     shooting's condensed QP is dense: choose multiple shooting or QpMethod::Auto",
+                ));
+            }
+            if self.control_horizon != self.prediction_horizon {
+                return Err(Error::InvalidSetting {
+                    name: "qp_method",
+                    value: format!(
+                        "Riccati (control_horizon = {} < prediction_horizon = {})",
+                        self.control_horizon, self.prediction_horizon
+                    ),
+                    reason: "held inputs (move blocking) couple stages beyond the Riccati \
+                             recursion's structure: set control_horizon = prediction_horizon or \
+                             choose QpMethod::Auto",
+                });
+            }
+        }
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(invalid("armijo", self.armijo, "must lie in (0, 0.5)"));
         }
@@ -452,6 +505,8 @@ setters! {
     hessian: HessianApproximation;
     /// [`Settings::mode`].
     mode: IterationMode;
+    /// [`Settings::qp_method`].
+    qp_method: QpMethod;
     /// [`Settings::max_iterations`].
     max_iterations: usize;
     /// [`Settings::kkt_tolerance`].

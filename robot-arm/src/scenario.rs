@@ -114,8 +114,9 @@ pub struct ControllerConfig {
     /// The smoothing length of the tracking distance, m (default 0.001).
     pub tracking_smoothing: f64,
     /// The SQP solver's settings (`hessian`, `iteration`, `max_iterations`,
-    /// `kkt_tolerance`, `regularization`, `formulation`; defaults: damped
-    /// BFGS in single shooting, full SQP, 20, 1e-6, 1e-6, single shooting).
+    /// `kkt_tolerance`, `regularization`, `formulation`, `qp_method`;
+    /// defaults: damped BFGS in single shooting, full SQP, 20, 1e-6, 1e-6,
+    /// single shooting, automatic).
     pub solver: SolverConfig,
 }
 
@@ -138,6 +139,9 @@ pub struct SolverConfig {
     pub regularization: f64,
     /// Single or multiple shooting (`formulation = "single" | "multiple"`).
     pub formulation: nmpc_core::Formulation,
+    /// Multiple shooting's QP solver (`qp_method = "auto" | "clarabel" |
+    /// "riccati"`, default `"auto"`).
+    pub qp_method: nmpc_core::QpMethod,
 }
 
 /// The default relative objective tolerance of the arm's SQP: a full step
@@ -163,6 +167,7 @@ impl Default for SolverConfig {
             objective_tolerance: OBJECTIVE_TOLERANCE,
             regularization: 1e-6,
             formulation: nmpc_core::Formulation::SingleShooting,
+            qp_method: nmpc_core::QpMethod::Auto,
         }
     }
 }
@@ -283,6 +288,7 @@ struct RawController {
     objective_tolerance: Option<f64>,
     regularization: Option<f64>,
     formulation: Option<nmpc_core::Formulation>,
+    qp_method: Option<nmpc_core::QpMethod>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -947,6 +953,7 @@ impl Scenario {
             objective_tolerance,
             regularization,
             formulation,
+            qp_method: c.qp_method.unwrap_or(d.qp_method),
         };
         Ok(ControllerConfig {
             solver,
@@ -1180,6 +1187,7 @@ impl Scenario {
         s.objective_tolerance = self.controller.solver.objective_tolerance;
         s.regularization = self.controller.solver.regularization;
         s.formulation = self.controller.solver.formulation;
+        s.qp_method = self.controller.solver.qp_method;
         s
     }
 

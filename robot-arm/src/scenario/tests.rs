@@ -399,6 +399,7 @@ kkt_tolerance = 1e-5
 objective_tolerance = 1e-9
 regularization = 1e-7
 formulation = "multiple"
+qp_method = "clarabel"
 [path]
 kind = "polyline"
 closed = false
@@ -447,6 +448,7 @@ fn every_field_loads_and_is_documented() {
             objective_tolerance: 1e-9,
             regularization: 1e-7,
             formulation: nmpc_core::Formulation::MultipleShooting,
+            qp_method: nmpc_core::QpMethod::Clarabel,
         }
     );
     assert_eq!(s.controller.ranges.obstacle, [0.0, 1.0]);

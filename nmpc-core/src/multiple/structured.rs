@@ -1,0 +1,753 @@
+//! Multiple shooting's QP solved by the stage-structured interior point of
+//! [`crate::ocp_qp`], whose Newton systems cost time linear in the horizon.
+//!
+//! Multiple shooting pairs each stage's cost and rows with `(x_j, u_{j-1})`,
+//! the state a step reaches and the input that reached it; the Riccati QP
+//! pairs `(x_k, u_k)`. On the QP's feasible set `dx_j = A dx_{j-1} + B du +
+//! d` holds exactly, so each stage's input part and its rows are rewritten
+//! onto the preceding stage by that substitution: the cross term
+//! `dx_j' H_xu du` becomes `dx_{j-1}' A' H_xu du + du' B' H_xu du + d' H_xu
+//! du`, and a row `c' dx_j + e' du` becomes `(A' c)' dx_{j-1} + (B' c + e)'
+//! du + c' d`. The two QPs have the same feasible set and the same objective
+//! on it, hence the same solution and the same inequality multipliers; the
+//! dynamics' multipliers, which the substitution changes, are recovered in
+//! multiple shooting's own form by a backward pass over the states'
+//! stationarity, so that the line search and the KKT test read the same
+//! multipliers whichever solver ran.
+//!
+//! Soft rows keep multiple shooting's pricing: the rows of one class share a
+//! stage-local slack (cost: the class's penalty), the max terms share a
+//! stage-local epigraph variable.
+
+// Stage blocks over several parallel arrays read best with indices.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::{SMatrix, SVector};
+
+use super::{Layout, MultipleShooting};
+use crate::ocp_qp::{IpmSettings, OcpQp, OcpQpError, OcpQpSolver, OcpQpStatus, StageDims};
+use crate::report::QpFailure;
+use crate::sqp::Pricing;
+
+/// The Riccati QP's data and solver, and where multiple shooting's rows sit
+/// in it.
+pub(super) struct Structured<const NX: usize, const NU: usize> {
+    qp: OcpQp<NX, NU>,
+    solver: OcpQpSolver<NX, NU>,
+    /// Per state-bound side: its index among the soft sides (a general row
+    /// with the class's slack), or `None` for a hard side (a box bound).
+    soft_side: Vec<Option<usize>>,
+}
+
+/// Where a stage's rows and locals start: `(g rows, max-term rows, soft
+/// state rows)` and `(g slacks, epigraph, state slacks)`.
+#[derive(Clone, Copy)]
+struct Offsets {
+    h_row: usize,
+    x_row: usize,
+    tau: usize,
+    x_local: usize,
+}
+
+fn offsets(lay: &Layout, g_classes: usize, k: usize) -> Offsets {
+    // Stage `k` carries the rows of multiple shooting's stage `k + 1`
+    // (rewritten onto it) and the soft state rows of its own state.
+    let carries = k < lay.np;
+    let (ng, nh) = if carries { (lay.ng, lay.nh) } else { (0, 0) };
+    let (gc, tau) = if carries {
+        (g_classes, usize::from(lay.nh > 0))
+    } else {
+        (0, 0)
+    };
+    Offsets {
+        h_row: ng,
+        x_row: ng + nh,
+        tau: gc,
+        x_local: gc + tau,
+    }
+}
+
+impl<const NX: usize, const NU: usize> Structured<NX, NU> {
+    /// The QP's shape and its constant parts (the slacks' and epigraph's
+    /// costs and coefficients, the soft state rows' coefficients).
+    pub fn new(
+        lay: &Layout,
+        state_rows: &[(usize, bool)],
+        g_price: &Pricing,
+        x_price: &Pricing,
+    ) -> Self {
+        let (gc, xc) = (g_price.classes(), x_price.classes());
+        let mut soft_side = Vec::with_capacity(state_rows.len());
+        let mut n_soft = 0;
+        for k in 0..state_rows.len() {
+            if x_price.class(k).is_some() {
+                soft_side.push(Some(n_soft));
+                n_soft += 1;
+            } else {
+                soft_side.push(None);
+            }
+        }
+        let dims = |k: usize| {
+            let o = offsets(lay, gc, k);
+            let own = k >= 1;
+            StageDims {
+                rows: o.x_row + if own { n_soft } else { 0 },
+                locals: o.x_local + if own { xc } else { 0 },
+            }
+        };
+        let mut qp = OcpQp::<NX, NU>::new(lay.np, dims);
+        for k in 0..=lay.np {
+            let o = offsets(lay, gc, k);
+            let st = &mut qp.stages[k];
+            let locals = st.local_cost.len();
+            if k < lay.np {
+                for c in 0..gc {
+                    st.local_cost[c] = 1.0;
+                    st.local_bounds.lower[c] = 0.0;
+                }
+                for r in 0..lay.ng {
+                    if let Some(c) = g_price.class(r) {
+                        st.rows_e[r * locals + c] = -1.0 / g_price.penalty(c);
+                    }
+                }
+                if lay.nh > 0 {
+                    st.local_cost[o.tau] = 1.0;
+                    for r in 0..lay.nh {
+                        st.rows_e[(o.h_row + r) * locals + o.tau] = -1.0;
+                    }
+                }
+            }
+            if k >= 1 {
+                for c in 0..xc {
+                    st.local_cost[o.x_local + c] = 1.0;
+                    st.local_bounds.lower[o.x_local + c] = 0.0;
+                }
+                for (side, &(i, upper)) in state_rows.iter().enumerate() {
+                    if let (Some(s), Some(c)) = (soft_side[side], x_price.class(side)) {
+                        let row = o.x_row + s;
+                        st.rows_x[row][i] = if upper { 1.0 } else { -1.0 };
+                        st.rows_e[row * locals + o.x_local + c] = -1.0 / x_price.penalty(c);
+                    }
+                }
+            }
+        }
+        // The SQP's line search and KKT test read the step and multipliers
+        // to about the accuracy of its own tolerances; tighter ones cost
+        // iterations at a complementarity that rounding already limits.
+        let settings = IpmSettings {
+            tol_stationarity: 1e-9,
+            tol_feasibility: 1e-10,
+            tol_complementarity: 1e-10,
+            ..IpmSettings::default()
+        };
+        // A comparison of steps with Clarabel's (at 1e-10) asks for more
+        // digits.
+        #[cfg(test)]
+        let settings = if TIGHT.with(std::cell::Cell::get) {
+            IpmSettings {
+                tol_stationarity: 1e-11,
+                tol_feasibility: 1e-11,
+                tol_complementarity: 1e-13,
+                ..settings
+            }
+        } else {
+            settings
+        };
+        Self {
+            solver: OcpQpSolver::new(&qp, settings),
+            qp,
+            soft_side,
+        }
+    }
+}
+
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Solves the QP that multiple shooting's linearisation, bounds and
+    /// right-hand sides (as [`Self::fill_qp_vectors`] leaves them) describe,
+    /// and writes its step and multipliers into the Clarabel layout
+    /// (`solver.x`, `solver.z`).
+    pub(super) fn solve_structured(
+        &mut self,
+        reg: f64,
+        input_bounds: &crate::Bounds<NU>,
+    ) -> Result<(), QpFailure> {
+        let Some(mut st) = self.structured.take() else {
+            return Err(QpFailure::Numerical);
+        };
+        self.load_structured(&mut st, reg, input_bounds);
+        let result = match st.solver.solve(&st.qp) {
+            Ok(OcpQpStatus::Solved) => {
+                self.unload_structured(&st, reg);
+                Ok(())
+            }
+            Ok(OcpQpStatus::Infeasible) => Err(QpFailure::Infeasible),
+            Ok(OcpQpStatus::MaxIterations) => Err(QpFailure::NotConverged),
+            Ok(_) => Err(QpFailure::Numerical),
+            Err(OcpQpError::NonFinite { .. }) => Err(QpFailure::NonFiniteData),
+            Err(_) => Err(QpFailure::Numerical),
+        };
+        self.solver.iterations = st.solver.solution().iterations as u32;
+        self.structured = Some(st);
+        result
+    }
+
+    /// The stage blocks `(H_xx, H_ux, H_uu)` of stage `j`'s Hessian.
+    fn stage_blocks(
+        hess: &[f64],
+        k: usize,
+        j: usize,
+    ) -> (
+        SMatrix<f64, NX, NX>,
+        SMatrix<f64, NU, NX>,
+        SMatrix<f64, NU, NU>,
+    ) {
+        let h = &hess[(j - 1) * k * k..j * k * k];
+        (
+            SMatrix::from_fn(|r, c| h[c * k + r]),
+            SMatrix::from_fn(|l, c| h[c * k + NX + l]),
+            SMatrix::from_fn(|l, l2| h[(NX + l2) * k + NX + l]),
+        )
+    }
+
+    fn load_structured(
+        &self,
+        st: &mut Structured<NX, NU>,
+        reg: f64,
+        input_bounds: &crate::Bounds<NU>,
+    ) {
+        let lay = self.lay;
+        let gc = self.g_price.classes();
+        let b_rhs = &self.solver.b;
+        let nsr = self.state_rows.len();
+        let eye_x = SMatrix::<f64, NX, NX>::identity() * reg;
+        let eye_u = SMatrix::<f64, NU, NU>::identity() * reg;
+        for k in 0..lay.np {
+            let j = k + 1;
+            let o = offsets(&lay, gc, k);
+            let (a, b, d) = (self.a[k], self.b[k], self.defect[j]);
+            let (hxx, hux, huu) = Self::stage_blocks(&self.hess, lay.kh, j);
+            let hub = hux * b;
+            let s = &mut st.qp.stages[k];
+            s.a = a;
+            s.b = b;
+            s.b_offset = d;
+            s.s_ux = hux * a;
+            s.r_uu = huu + hub + hub.transpose() + eye_u;
+            s.r_u = SVector::<f64, NU>::from_column_slice(&self.grad_u[k * NU..j * NU]) + hux * d;
+            let u = SVector::<f64, NU>::from_column_slice(&self.u[k * NU..j * NU]);
+            s.u_bounds.lower = input_bounds.lower() - u;
+            s.u_bounds.upper = input_bounds.upper() - u;
+            for r in 0..lay.ng {
+                let src = (j - 1) * lay.ng + r;
+                let c = self.g_jx[src];
+                s.rows_x[r] = a.tr_mul(&c);
+                s.rows_u[r] = b.tr_mul(&c) + self.g_ju[src];
+                s.row_bounds.upper[r] = b_rhs[self.row_g + src] - c.dot(&d);
+            }
+            for r in 0..lay.nh {
+                let src = (j - 1) * lay.nh + r;
+                let c = self.h_jx[src];
+                s.rows_x[o.h_row + r] = a.tr_mul(&c);
+                s.rows_u[o.h_row + r] = b.tr_mul(&c) + self.h_ju[src];
+                s.row_bounds.upper[o.h_row + r] = b_rhs[self.row_h + src] - c.dot(&d);
+            }
+            // The state's own part of stage `j` sits at stage `j`.
+            let s = &mut st.qp.stages[j];
+            s.q_xx = hxx + eye_x;
+            s.q_x = self.grad_x[j];
+            let ox = offsets(&lay, gc, j).x_row;
+            for (side, &(i, upper)) in self.state_rows.iter().enumerate() {
+                let rhs = b_rhs[self.row_x + (j - 1) * nsr + side];
+                match st.soft_side[side] {
+                    Some(n) => s.row_bounds.upper[ox + n] = rhs,
+                    None if upper => s.x_bounds.upper[i] = rhs,
+                    None => s.x_bounds.lower[i] = -rhs,
+                }
+            }
+        }
+    }
+
+    /// The step and multipliers in the Clarabel layout.
+    fn unload_structured(&mut self, st: &Structured<NX, NU>, reg: f64) {
+        let lay = self.lay;
+        let (gc, xc) = (self.g_price.classes(), self.x_price.classes());
+        let nsr = self.state_rows.len();
+        let sol = st.solver.solution();
+        let (x, z) = (&mut self.solver.x, &mut self.solver.z);
+        for k in 0..lay.np {
+            x[k * NU..(k + 1) * NU].copy_from_slice(sol.stages[k].u.as_slice());
+        }
+        for j in 1..=lay.np {
+            let xc0 = lay.x_col::<NX>(j);
+            x[xc0..xc0 + NX].copy_from_slice(sol.stages[j].x.as_slice());
+        }
+        // Slacks in the Clarabel layout are the class's price times the
+        // local (their cost is 1, their coefficient `-1 / penalty`); the
+        // sign rows' multipliers are the locals' bound multipliers divided
+        // by the same price.
+        let mut sign_row = self.row_s;
+        if let Some(s0) = lay.g_slack {
+            for j in 1..=lay.np {
+                let so = &sol.stages[j - 1];
+                for c in 0..gc {
+                    x[s0 + (j - 1) * gc + c] = so.locals[c];
+                    z[sign_row + (j - 1) * gc + c] = so.local_multipliers.lower[c];
+                }
+            }
+            sign_row += lay.np * gc;
+        }
+        if let Some(s0) = lay.x_slack {
+            for j in 1..=lay.np {
+                let so = &sol.stages[j];
+                let o = offsets(&lay, gc, j).x_local;
+                for c in 0..xc {
+                    x[s0 + (j - 1) * xc + c] = so.locals[o + c];
+                    z[sign_row + (j - 1) * xc + c] = so.local_multipliers.lower[o + c];
+                }
+            }
+        }
+        if let Some(t0) = lay.tau {
+            for j in 1..=lay.np {
+                x[t0 + j - 1] = sol.stages[j - 1].locals[offsets(&lay, gc, j - 1).tau];
+            }
+        }
+        for (n, &(col, upper)) in self.input_rows.iter().enumerate() {
+            let m = &sol.stages[col / NU].u_multipliers;
+            let side = if upper { &m.upper } else { &m.lower };
+            z[self.row_in + n] = side[col % NU];
+        }
+        for j in 1..=lay.np {
+            let so = &sol.stages[j - 1];
+            let o = offsets(&lay, gc, j - 1);
+            for r in 0..lay.ng {
+                z[self.row_g + (j - 1) * lay.ng + r] = so.row_multipliers.upper[r];
+            }
+            for r in 0..lay.nh {
+                z[self.row_h + (j - 1) * lay.nh + r] = so.row_multipliers.upper[o.h_row + r];
+            }
+            let own = &sol.stages[j];
+            let ox = offsets(&lay, gc, j).x_row;
+            for (side, &(i, upper)) in self.state_rows.iter().enumerate() {
+                z[self.row_x + (j - 1) * nsr + side] = match st.soft_side[side] {
+                    Some(n) => own.row_multipliers.upper[ox + n],
+                    None if upper => own.x_multipliers.upper[i],
+                    None => own.x_multipliers.lower[i],
+                };
+            }
+        }
+        // The dynamics' multipliers from the states' stationarity, last
+        // stage first: `z_j = A_j' z_{j+1} - (H dx + g + rows' z)_x`.
+        let mut next = SVector::<f64, NX>::zeros();
+        for j in (1..=lay.np).rev() {
+            let (hxx, hux, _) = Self::stage_blocks(&self.hess, lay.kh, j);
+            let (dx, du) = (sol.stages[j].x, sol.stages[j - 1].u);
+            let mut gx = hxx * dx + hux.tr_mul(&du) + dx * reg + self.grad_x[j];
+            for r in 0..lay.ng {
+                let src = (j - 1) * lay.ng + r;
+                gx += self.g_jx[src] * z[self.row_g + src];
+            }
+            for r in 0..lay.nh {
+                let src = (j - 1) * lay.nh + r;
+                gx += self.h_jx[src] * z[self.row_h + src];
+            }
+            for (side, &(i, upper)) in self.state_rows.iter().enumerate() {
+                let zr = z[self.row_x + (j - 1) * nsr + side];
+                gx[i] += if upper { zr } else { -zr };
+            }
+            let zj = if j < lay.np {
+                self.a[j].tr_mul(&next) - gx
+            } else {
+                -gx
+            };
+            z[(j - 1) * NX..j * NX].copy_from_slice(zj.as_slice());
+            next = zj;
+        }
+    }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// When set, every QP the Riccati path serves is also solved by Clarabel
+    /// and the two are compared (tests only).
+    static COMPARISON: std::cell::RefCell<Option<Vec<Comparison>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Whether the Riccati QPs built on this thread solve to tighter
+    /// tolerances (tests only).
+    static TIGHT: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// One QP solved by both solvers.
+#[cfg(test)]
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Comparison {
+    /// Whether each solver solved it.
+    riccati_solved: bool,
+    clarabel_solved: bool,
+    /// The largest difference of the steps in the inputs and states (what
+    /// the line search moves along), relative to the largest entry (at
+    /// least 1). Slacks count in price units, which scale their rounding.
+    step: f64,
+    /// The KKT residual of each solution in the Clarabel layout.
+    kkt: f64,
+    reference_kkt: f64,
+    /// The reference's strict-complementarity margin: the smallest, over
+    /// the inequality rows, of the larger of slack and multiplier. Near
+    /// zero a row is weakly active, and interior-point solutions at a
+    /// complementarity `mu` may differ by about `sqrt(mu)` there.
+    margin: f64,
+    /// Inequality rows whose multiplier exceeds 1e-6 (the active set's
+    /// size, so that a test can tell that bounds and rows were active).
+    active: usize,
+}
+
+#[cfg(test)]
+pub(super) fn comparing() -> bool {
+    COMPARISON.with(|c| c.borrow().is_some())
+}
+
+#[cfg(test)]
+impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
+    /// Solves the QP with Clarabel, then with the Riccati QP, records the
+    /// differences, and leaves Clarabel's solution (so that both runs of a
+    /// comparison follow the reference's iterates).
+    pub(super) fn compare_qp_solvers(
+        &mut self,
+        reg: f64,
+        input_bounds: &crate::Bounds<NU>,
+    ) -> Result<(), QpFailure> {
+        self.assemble_p(reg);
+        let reference = self.solver.solve(self.p_asm.values(), self.a_asm.values());
+        let (x_ref, z_ref) = (self.solver.x.clone(), self.solver.z.clone());
+        let riccati = self.solve_structured(reg, input_bounds);
+        let rel = |a: &[f64], b: &[f64]| {
+            let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+                / scale
+        };
+        // The KKT residual of a solution in the Clarabel layout's own terms
+        // (`P x + q + A' z`, the rows' feasibility, the complementarity and
+        // the sign of the multipliers), relative to the data's scale.
+        let kkt = |x: &[f64], z: &[f64]| {
+            let mut g = self.solver.q.clone();
+            for ((r, c), v) in self.p_asm.entries().iter().zip(self.p_asm.values()) {
+                g[*r] += v * x[*c];
+                if r != c {
+                    g[*c] += v * x[*r];
+                }
+            }
+            let mut ax = vec![0.0; z.len()];
+            for ((r, c), v) in self.a_asm.entries().iter().zip(self.a_asm.values()) {
+                g[*c] += v * z[*r];
+                ax[*r] += v * x[*c];
+            }
+            let mut res = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for r in 0..z.len() {
+                let slack = self.solver.b[r] - ax[r];
+                if r < self.rows_eq {
+                    res = res.max(slack.abs());
+                } else {
+                    res = res
+                        .max((-slack).max(0.0))
+                        .max((-z[r]).max(0.0))
+                        .max((slack * z[r]).abs());
+                }
+            }
+            let scale = self
+                .solver
+                .q
+                .iter()
+                .chain(&self.solver.b)
+                .fold(1.0f64, |m, v| m.max(v.abs()));
+            res / scale
+        };
+        let ncols = self.lay.nuf + self.lay.np * NX;
+        // How far the reference is from degeneracy: the smallest, over the
+        // inequality rows, of the larger of slack and multiplier.
+        let mut ax = vec![0.0; z_ref.len()];
+        for ((r, c), v) in self.a_asm.entries().iter().zip(self.a_asm.values()) {
+            ax[*r] += v * x_ref[*c];
+        }
+        let margin = (self.rows_eq..z_ref.len())
+            .map(|r| (self.solver.b[r] - ax[r]).max(z_ref[r]))
+            .fold(f64::INFINITY, f64::min);
+        let record = Comparison {
+            riccati_solved: riccati.is_ok(),
+            clarabel_solved: reference.is_ok(),
+            step: rel(&self.solver.x[..ncols], &x_ref[..ncols]),
+            kkt: kkt(&self.solver.x, &self.solver.z),
+            reference_kkt: kkt(&x_ref, &z_ref),
+            margin,
+            active: z_ref[self.rows_eq..].iter().filter(|z| **z > 1e-6).count(),
+        };
+        COMPARISON.with(|c| {
+            if let Some(log) = c.borrow_mut().as_mut() {
+                log.push(record);
+            }
+        });
+        self.solver.x.copy_from_slice(&x_ref);
+        self.solver.z.copy_from_slice(&z_ref);
+        reference
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::SVector;
+
+    use super::{COMPARISON, Comparison, TIGHT};
+    use crate::{
+        Bounds, Constraint, Controller, Cost, Fixed, Formulation, MaxTerms, Model, Number,
+        QpMethod, Settings, Softening, Stage,
+    };
+
+    /// A unicycle (position, heading; speed and turn rate), explicit Euler
+    /// in 4 substeps of a 0.1 s sample.
+    #[derive(Clone, Copy)]
+    struct Unicycle;
+
+    impl Model<3, 2> for Unicycle {
+        fn sample_time(&self) -> f64 {
+            0.1
+        }
+
+        fn predict<D: Number>(&self, x: &SVector<D, 3>, u: &SVector<D, 2>) -> SVector<D, 3> {
+            let h = 0.025;
+            let mut s = *x;
+            for _ in 0..4 {
+                s = SVector::from([
+                    s[0] + s[2].cos() * u[0] * h,
+                    s[1] + s[2].sin() * u[0] * h,
+                    s[2] + u[1] * h,
+                ]);
+            }
+            s
+        }
+    }
+
+    /// Drives to `(2, 0.3)`; the cross term couples each state with the
+    /// input that reached it, the max part penalises the larger of two
+    /// lateral excursions.
+    #[derive(Clone, Copy)]
+    struct Goal;
+
+    impl Cost<3, 2> for Goal {
+        type Weights = f64;
+
+        fn stage<D: Number>(&self, s: &Stage<'_, D, 3, 2>, w: &f64) -> D {
+            let (x, u) = (s.x, s.u);
+            let (ex, ey) = (x[0] - 2.0, x[1] - 0.3);
+            let cross = x[2] + u[1] * 0.5;
+            ex * ex + ey * ey + cross * cross * 0.2 + (u[0] * u[0] + u[1] * u[1]) * *w
+        }
+
+        fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 3>, _w: &f64) -> D {
+            let (ex, ey) = (x[0] - 2.0, x[1] - 0.3);
+            (ex * ex + ey * ey) * 5.0
+        }
+
+        fn uses_previous_input(&self) -> bool {
+            false
+        }
+    }
+
+    impl MaxTerms<3, 2> for Goal {
+        fn max_term_count(&self) -> usize {
+            2
+        }
+
+        fn max_terms<D: Number>(&self, s: &Stage<'_, D, 3, 2>, _w: &f64, out: &mut [D]) {
+            out[0] = (s.x[1] - 0.5) * 2.0;
+            out[1] = (s.x[2] + s.u[1] * 0.1) * 0.5 - 0.2;
+        }
+    }
+
+    /// A round obstacle on the way (soft, its own price), and a hard wall
+    /// `y <= 0.8`.
+    #[derive(Clone, Copy)]
+    struct Obstacle;
+
+    impl Constraint<3, 2> for Obstacle {
+        fn count(&self) -> usize {
+            2
+        }
+
+        fn evaluate<D: Number>(&self, s: &Stage<'_, D, 3, 2>, out: &mut [D]) {
+            let (dx, dy) = (s.x[0] - 1.0, s.x[1] - 0.1);
+            out[0] = D::from(0.3 * 0.3) - dx * dx - dy * dy;
+            out[1] = s.x[1] - 0.8;
+        }
+
+        fn softening(&self, row: usize) -> Option<Softening> {
+            Some(if row == 0 {
+                Softening::Soft { penalty: 50.0 }
+            } else {
+                Softening::Hard
+            })
+        }
+
+        fn uses_previous_input(&self) -> bool {
+            false
+        }
+    }
+
+    fn controller(
+        np: usize,
+        qp: QpMethod,
+        state: Bounds<3>,
+        regularization: f64,
+    ) -> impl FnMut(&SVector<f64, 3>) -> SVector<f64, 2> {
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(np)
+            .formulation(Formulation::MultipleShooting)
+            .qp_method(qp)
+            .max_iterations(8)
+            .regularization(regularization)
+            .build()
+            .expect("valid settings");
+        let mut c = Controller::builder(Unicycle, Goal, Fixed(0.05))
+            .max_terms()
+            .settings(settings)
+            .input_bounds(
+                Bounds::new(
+                    "input",
+                    SVector::from([0.0, -1.5]),
+                    SVector::from([1.2, 1.5]),
+                )
+                .expect("valid bounds"),
+            )
+            .state_bounds(state)
+            .constraints(Obstacle)
+            .build()
+            .expect("valid controller");
+        let mut k = 0;
+        move |x| {
+            let step = c.step(k as f64 * 0.1, x).expect("a step");
+            k += 1;
+            step.input
+        }
+    }
+
+    fn state_bounds() -> Bounds<3> {
+        // A soft heading limit at its own price and a hard one below.
+        Bounds::new(
+            "state",
+            SVector::from([-1.0, -0.5, -0.6]),
+            SVector::from([3.0, 2.0, 0.6]),
+        )
+        .and_then(|b| b.soft_upper(2, 20.0))
+        .and_then(|b| b.hard(1))
+        .expect("valid bounds")
+    }
+
+    /// Runs `steps` closed-loop steps with every QP solved by both solvers.
+    fn compared(
+        np: usize,
+        steps: usize,
+        state: Bounds<3>,
+        regularization: f64,
+        tight: bool,
+    ) -> Vec<Comparison> {
+        COMPARISON.with(|c| *c.borrow_mut() = Some(Vec::new()));
+        TIGHT.with(|t| t.set(tight));
+        let mut step = controller(np, QpMethod::Riccati, state, regularization);
+        let mut x = SVector::zeros();
+        for _ in 0..steps {
+            let u = step(&x);
+            x = Unicycle.predict(&x, &u);
+        }
+        COMPARISON
+            .with(|c| c.borrow_mut().take())
+            .expect("recording")
+    }
+
+    #[test]
+    fn riccati_solutions_meet_the_kkt_conditions_of_clarabels_form() {
+        // The residual is computed from the matrices assembled for
+        // Clarabel, not from the Riccati QP's data: it checks the rewriting
+        // onto the preceding stage and the recovered multipliers.
+        for np in [3, 12, 30] {
+            let log = compared(np, 12, state_bounds(), 1e-6, false);
+            assert!(log.len() >= 12, "Np {np}: {} QPs", log.len());
+            let mut active = 0;
+            for (i, c) in log.iter().enumerate() {
+                assert!(
+                    c.clarabel_solved && c.riccati_solved,
+                    "Np {np}, QP {i}: {c:?}"
+                );
+                // The Riccati QP stops at a stationarity of 1e-9 and a
+                // mean complementarity of 1e-10; one row's product may
+                // exceed the mean by up to the number of rows.
+                assert!(c.kkt <= 1e-7, "Np {np}, QP {i}: {c:?}");
+                assert!(c.reference_kkt <= 1e-7, "Np {np}, QP {i}: {c:?}");
+                // Both are solutions to their tolerances; where rows are
+                // weakly active (the margin near zero) or the regularisation
+                // is a direction's only curvature, such solutions may differ
+                // by far more than their residuals.
+                assert!(c.step <= 1e-3, "Np {np}, QP {i}: {c:?}");
+                active = active.max(c.active);
+            }
+            // The input box, the obstacle and the bounds were in play.
+            assert!(active >= 3, "Np {np}: at most {active} active rows");
+        }
+    }
+
+    #[test]
+    fn riccati_steps_match_clarabel_on_strictly_complementary_qps() {
+        // Well-determined: every direction has curvature 1e-2 at least.
+        let mut strict = 0;
+        for np in [3, 12, 30] {
+            for c in compared(np, 12, state_bounds(), 1e-2, true) {
+                assert!(c.clarabel_solved && c.riccati_solved, "Np {np}: {c:?}");
+                if c.margin >= 1e-2 {
+                    strict += 1;
+                    // The multipliers are not compared: with more rows
+                    // active than the step has free entries they are not
+                    // unique (the KKT test above checks them).
+                    assert!(c.step <= 1e-8, "Np {np}: {c:?}");
+                }
+            }
+        }
+        assert!(strict >= 10, "{strict} strictly complementary QPs");
+    }
+
+    #[test]
+    fn riccati_and_clarabel_agree_on_infeasible_qps() {
+        // A hard heading window that the start violates: the first QPs
+        // cannot meet it within one step at the turn-rate limit.
+        let state = Bounds::new(
+            "state",
+            SVector::from([-1.0, -0.5, 1.0]),
+            SVector::from([3.0, 2.0, 1.05]),
+        )
+        .and_then(|b| b.hard(0))
+        .and_then(|b| b.hard(1))
+        .and_then(|b| b.hard(2))
+        .expect("valid bounds");
+        let log = compared(6, 2, state, 1e-6, false);
+        assert!(!log.is_empty());
+        assert!(log.iter().any(|c| !c.clarabel_solved), "{log:?}");
+        for c in &log {
+            assert_eq!(c.riccati_solved, c.clarabel_solved, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn riccati_closed_loop_follows_clarabel() {
+        let mut a = controller(15, QpMethod::Riccati, state_bounds(), 1e-6);
+        let mut b = controller(15, QpMethod::Clarabel, state_bounds(), 1e-6);
+        let (mut xa, mut xb) = (SVector::<f64, 3>::zeros(), SVector::<f64, 3>::zeros());
+        for k in 0..15 {
+            let (ua, ub) = (a(&xa), b(&xb));
+            assert!((ua - ub).amax() <= 1e-6, "step {k}: {ua} against {ub}");
+            xa = Unicycle.predict(&xa, &ua);
+            xb = Unicycle.predict(&xb, &ub);
+        }
+    }
+}
