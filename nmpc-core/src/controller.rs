@@ -4,14 +4,15 @@ use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 
-use crate::constraint::InputRate;
-use crate::cost::{Objective, Parted};
-use crate::multiple::MultipleShooting;
+use crate::problem::constraint::InputRate;
+use crate::problem::cost::{Objective, Parted};
+use crate::problem::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
+use crate::problem::scheduler::SchedulerContext;
 use crate::report::Report;
-use crate::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
-use crate::scheduler::SchedulerContext;
-use crate::shooting::{Prediction, SingleShooting};
 use crate::sqp::{Problem, RowPrices};
+use crate::transcription::Prediction;
+use crate::transcription::multiple::MultipleShooting;
+use crate::transcription::single::SingleShooting;
 use crate::{
     Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, IterationMode,
     IterationRecord, LeastSquares, MaxTerms, Model, NoConstraints, Plain, ProblemSize, Settings,

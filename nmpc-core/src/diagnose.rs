@@ -5,8 +5,8 @@
 
 use nalgebra::SVector;
 
-use crate::cost::Objective;
-use crate::fwd::{self, Fwd64};
+use crate::ad::fwd::{self, Fwd64};
+use crate::problem::cost::Objective;
 use crate::report::NonFinite;
 use crate::sqp::Problem;
 use crate::{Constraint, HessianApproximation, Model, Stage};

@@ -111,49 +111,42 @@
 //! ([`NonFinite`]).
 #![warn(missing_docs)]
 
-mod active_set;
-mod constraint;
+mod ad;
 mod controller;
-mod cost;
-mod dense;
 mod diagnose;
 mod error;
-mod fwd;
-mod integrator;
 mod iterations;
-mod model;
-mod multiple;
-mod number;
-pub mod ocp_qp;
+mod problem;
 mod qp;
 mod report;
-mod scaling;
-mod scheduler;
 mod settings;
-mod shooting;
 pub mod simulate;
 mod sqp;
-mod stage;
 pub mod stats;
+mod transcription;
 
-pub use constraint::{Constraint, NoConstraints};
+pub use qp::ocp_qp;
+
+pub use ad::number::Number;
 pub use controller::{Controller, ControllerBuilder, Step};
-pub use cost::{
+pub use error::Error;
+pub use iterations::IterationRecord;
+pub use problem::constraint::{Constraint, NoConstraints};
+pub use problem::cost::{
     Cost, CostParts, LeastSquares, MaxTerms, Plain, WithMaxTerms, WithResiduals,
     WithResidualsAndMaxTerms,
 };
-pub use error::Error;
-pub use integrator::{Discretized, Integrator, euler, rk4};
-pub use iterations::IterationRecord;
-pub use model::{Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at};
-pub use number::Number;
+pub use problem::integrator::{Discretized, Integrator, euler, rk4};
+pub use problem::model::{
+    Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at,
+};
+pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
+pub use problem::stage::Stage;
 pub use report::{NonFinite, QpFailure, Report, Status};
-pub use scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use settings::{
     Bounds, DEFAULT_MEMORY_LIMIT, Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS,
     MAX_PREDICTION_HORIZON, MAX_SUBSTEPS, ProblemSize, Settings, SettingsBuilder, Softening,
 };
-pub use stage::Stage;
 
 pub use nalgebra;
 pub use num_dual;
@@ -168,6 +161,6 @@ pub mod fuzzing;
 /// any release.
 #[doc(hidden)]
 pub mod __private {
-    pub use crate::fwd::{jacobian, seed_at};
+    pub use crate::ad::fwd::{jacobian, seed_at};
     pub use nalgebra::SVector;
 }

@@ -6,9 +6,9 @@
 //!   cart-pole discretised by RK4.
 //! - The cost's gradient and Hessian blocks, the constraint Jacobians and the
 //!   Gauss-Newton residual Jacobians, with dual numbers seeded exactly as the
-//!   solver seeds them (`shooting.rs`: `stage_second_order_x`,
+//!   solver seeds them (`ad/second_order.rs`: `stage_second_order_x`,
 //!   `stage_input_terms`, `terminal_second_order`, the constraint rows in
-//!   `linearize`, `condense_residuals`).
+//!   `transcription/single`'s `linearize`, `condense_residuals`).
 //! - The solver's condensed gradient and Hessian, which are not public, where
 //!   they are observable: the first SQP step of an unconstrained problem is
 //!   `-H^-1 g` and its KKT residual is `|g|_inf`, with `g` and the

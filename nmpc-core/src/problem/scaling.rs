@@ -10,7 +10,7 @@
 
 use nalgebra::SVector;
 
-use crate::cost::Objective;
+use crate::problem::cost::Objective;
 use crate::{Bounds, Constraint, Error, Linearization, Model, Number, Softening, Stage};
 
 /// The scale factors of states and inputs, validated positive and finite,

@@ -11,16 +11,16 @@ use std::time::{Duration, Instant};
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
 
-use crate::cost::Objective;
-use crate::dense::clip_eigenvalues;
-use crate::fwd::{self, Fwd64};
+use crate::ad::fwd::{self, Fwd64};
+use crate::ad::second_order::{
+    stage_input_terms, stage_previous_input_terms, stage_second_order_x, terminal_second_order,
+};
+use crate::problem::cost::Objective;
+use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
-use crate::shooting::{
-    Prediction, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
-    terminal_second_order,
-};
 use crate::sqp::{self, Pricing, Problem, RowPrices};
+use crate::transcription::{Prediction, input_rows};
 use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
 
 /// The largest diagonal damping the SQP's adaptive regularisation adds.
@@ -1194,14 +1194,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     pub fn iteration_log(&self) -> &[IterationRecord] {
         &self.log
     }
-}
-
-/// The input box's rows over all free input blocks: `(column, is_upper)`.
-pub(crate) fn input_rows<const NU: usize>(bounds: &Bounds<NU>, nc: usize) -> Vec<(usize, bool)> {
-    let sides = bounds.finite_sides();
-    (0..nc)
-        .flat_map(|blk| sides.iter().map(move |&(i, upper)| (blk * NU + i, upper)))
-        .collect()
 }
 
 /// The regularisation for the next iteration: a tenth of it after a full

@@ -8,45 +8,25 @@
 // Dense numerics over several parallel arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
 
-use std::any::Any;
 use std::time::Instant;
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Derivative, Dual2SVec64, DualSVec64, HyperDualSVec64};
+use num_dual::Dual2SVec64;
 
-use crate::fwd::{self, Fwd64};
+use crate::ad::fwd::{self, Fwd64};
 
-use crate::active_set::ActiveSet;
-use crate::cost::Objective;
-use crate::dense::clip_eigenvalues;
-use crate::model::seed_vector;
+use crate::ad::second_order::{
+    InputTerms, PreviousInputTerms, stage_input_terms, stage_previous_input_terms,
+    stage_second_order_x, terminal_second_order, to_second_order,
+};
+use crate::problem::cost::Objective;
+use crate::qp::ActiveSet;
+use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{DenseQp, QpSolver};
 use crate::report::{Report, Status};
 use crate::sqp::{self, Pricing, Problem, RowPrices};
+use crate::transcription::{Prediction, input_rows};
 use crate::{Bounds, Constraint, HessianApproximation, Model, Settings, Stage};
-
-/// The plan a formulation returns: the predicted states `x_1..x_Np` and
-/// inputs `u_0..u_{Np-1}`, and whether they are finite.
-pub(crate) struct Prediction<const NX: usize, const NU: usize> {
-    pub states: Vec<SVector<f64, NX>>,
-    pub inputs: Vec<SVector<f64, NU>>,
-    pub valid: bool,
-}
-
-impl<const NX: usize, const NU: usize> Prediction<NX, NU> {
-    pub fn new(np: usize) -> Self {
-        Self {
-            states: vec![SVector::zeros(); np],
-            inputs: vec![SVector::zeros(); np],
-            valid: false,
-        }
-    }
-
-    /// The predicted states, or nothing when there is no valid prediction.
-    pub fn last(&self) -> &[SVector<f64, NX>] {
-        if self.valid { &self.states } else { &[] }
-    }
-}
 
 /// Which side of a bound a QP row encodes.
 #[derive(Clone, Copy, Debug)]
@@ -60,7 +40,9 @@ struct BoundRow {
 /// Jacobians.
 const DIRECT_INPUTS: usize = 8;
 
-pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
+/// The QP's sizes, row offsets and column maps: fixed when the controller is
+/// built.
+struct Layout {
     np: usize,
     nc: usize,
     /// Free input variables, `Nc * NU`.
@@ -84,20 +66,17 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     row_x: usize,
     row_h: usize,
     row_s: usize,
+}
 
-    u: Vec<f64>,
-    u_trial: Vec<f64>,
-    xs: Vec<SVector<f64, NX>>,
-    us: Vec<SVector<f64, NU>>,
+/// The buffers each iteration overwrites: the linearisation, the condensed
+/// model, the QP and its solvers.
+struct Workspace<const NX: usize, const NU: usize> {
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
     /// `S_j = dx_j/dU` for `j = 1..Np`, each `NX x nuf`, column-major.
     sens: Vec<f64>,
     grad: Vec<f64>,
     hess: Vec<f64>,
-    bfgs: Vec<f64>,
-    lag_prev: Vec<f64>,
-    u_prev: Vec<f64>,
     tmp: Vec<f64>,
     work: Vec<f64>,
     g_val: Vec<f64>,
@@ -122,15 +101,25 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     active: ActiveSet,
     start_x: Vec<f64>,
     start_w: Vec<usize>,
+    /// The few-inputs path's duals, for the direction count chosen at build.
+    direct: Direct,
+}
+
+/// What carries over from iteration to iteration and from step to step: the
+/// plan and its rollout, the quasi-Newton memory, the active-set method's
+/// warm start.
+struct State<const NX: usize, const NU: usize> {
+    u: Vec<f64>,
+    u_trial: Vec<f64>,
+    xs: Vec<SVector<f64, NX>>,
+    us: Vec<SVector<f64, NU>>,
+    bfgs: Vec<f64>,
+    lag_prev: Vec<f64>,
+    u_prev: Vec<f64>,
     /// The rows active at the last QP solution (a warm working set).
     last_w: Vec<usize>,
     /// QPs left to Clarabel after the active-set method failed.
     active_pause: usize,
-    /// Typed scratch of the few-inputs path ([`Self::linearize_direct`]).
-    direct_g: Option<Box<dyn Any + Send>>,
-    direct_r: Option<Box<dyn Any + Send>>,
-    direct_h: Option<Box<dyn Any + Send>>,
-    direct_h2: Option<Box<dyn Any + Send>>,
     pred: Prediction<NX, NU>,
     shift_pending: bool,
     /// Whether `xs` and `us` are the rollout of `u` (not of a trial).
@@ -140,6 +129,12 @@ pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
     speculate: bool,
     /// Accepted full steps whose dual pass served the next iteration.
     speculated: usize,
+}
+
+pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
+    lay: Layout,
+    ws: Workspace<NX, NU>,
+    st: State<NX, NU>,
 }
 
 /// The merit function's parts at one point.
@@ -183,7 +178,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
         let nuf = nc * NU;
-        let input_rows = crate::multiple::input_rows(input_bounds, nc);
+        let input_rows = input_rows(input_bounds, nc);
         let state_rows: Vec<BoundRow> = state_bounds
             .finite_sides()
             .into_iter()
@@ -239,117 +234,124 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             u[blk * NU..(blk + 1) * NU].copy_from_slice(initial_input.as_slice());
         }
         Self {
-            np,
-            nc,
-            nuf,
-            ng,
-            nr,
-            input_rows,
-            state_rows,
-            g_price,
-            x_price,
-            g_slack,
-            x_slack,
-            nvar,
-            nh,
-            tau,
-            n_slack,
-            row_g,
-            row_x,
-            row_h,
-            row_s,
-            u_trial: u.clone(),
-            u,
-            xs: vec![SVector::zeros(); np + 1],
-            us: vec![SVector::zeros(); np],
-            a: vec![SMatrix::zeros(); np],
-            b: vec![SMatrix::zeros(); np],
-            sens: vec![0.0; np * NX * nuf],
-            grad: vec![0.0; nuf],
-            hess: vec![0.0; nuf * nuf],
-            bfgs: vec![0.0; nuf * nuf],
-            lag_prev: vec![0.0; nuf],
-            u_prev: vec![0.0; nuf],
-            tmp: vec![0.0; NX.max(nr) * nuf],
-            work: vec![0.0; 2 * nuf * nuf + nuf],
-            g_val: vec![0.0; np * ng],
-            g_jac: vec![0.0; np * ng * nuf],
-            h_val: vec![0.0; np * nh],
-            h_jac: vec![0.0; np * nh * nuf],
-            hf: vec![0.0; nh],
-            hx: vec![Fwd64::from(0.0); nh],
-            hu: vec![Fwd64::from(0.0); nh],
-            gx: vec![Fwd64::from(0.0); ng],
-            gu: vec![Fwd64::from(0.0); ng],
-            gp: vec![Fwd64::from(0.0); ng],
-            hp: vec![Fwd64::from(0.0); nh],
-            gf: vec![0.0; ng],
-            rx: vec![Fwd64::from(0.0); nr],
-            ru: vec![Fwd64::from(0.0); nr],
-            rp: vec![Fwd64::from(0.0); nr],
-            rf: vec![0.0; nr],
-            qp: DenseQp::new(nvar, m),
-            solver,
-            active: ActiveSet::new(nvar, m),
-            start_x: vec![0.0; nvar],
-            start_w: Vec::with_capacity(nvar),
-            last_w: Vec::with_capacity(nvar),
-            active_pause: 0,
-            direct_g: None,
-            direct_r: None,
-            direct_h: None,
-            direct_h2: None,
-            pred: Prediction::new(np),
-            shift_pending: false,
-            xs_current: false,
-            speculate: true,
-            speculated: 0,
+            lay: Layout {
+                np,
+                nc,
+                nuf,
+                ng,
+                nr,
+                input_rows,
+                state_rows,
+                g_price,
+                x_price,
+                g_slack,
+                x_slack,
+                nvar,
+                nh,
+                tau,
+                n_slack,
+                row_g,
+                row_x,
+                row_h,
+                row_s,
+            },
+            ws: Workspace {
+                a: vec![SMatrix::zeros(); np],
+                b: vec![SMatrix::zeros(); np],
+                sens: vec![0.0; np * NX * nuf],
+                grad: vec![0.0; nuf],
+                hess: vec![0.0; nuf * nuf],
+                tmp: vec![0.0; NX.max(nr) * nuf],
+                work: vec![0.0; 2 * nuf * nuf + nuf],
+                g_val: vec![0.0; np * ng],
+                g_jac: vec![0.0; np * ng * nuf],
+                h_val: vec![0.0; np * nh],
+                h_jac: vec![0.0; np * nh * nuf],
+                hf: vec![0.0; nh],
+                hx: vec![Fwd64::from(0.0); nh],
+                hu: vec![Fwd64::from(0.0); nh],
+                gx: vec![Fwd64::from(0.0); ng],
+                gu: vec![Fwd64::from(0.0); ng],
+                gp: vec![Fwd64::from(0.0); ng],
+                hp: vec![Fwd64::from(0.0); nh],
+                gf: vec![0.0; ng],
+                rx: vec![Fwd64::from(0.0); nr],
+                ru: vec![Fwd64::from(0.0); nr],
+                rp: vec![Fwd64::from(0.0); nr],
+                rf: vec![0.0; nr],
+                qp: DenseQp::new(nvar, m),
+                solver,
+                active: ActiveSet::new(nvar, m),
+                start_x: vec![0.0; nvar],
+                start_w: Vec::with_capacity(nvar),
+                direct: Direct::new(nuf, ng, nr, nh),
+            },
+            st: State {
+                u_trial: u.clone(),
+                u,
+                xs: vec![SVector::zeros(); np + 1],
+                us: vec![SVector::zeros(); np],
+                bfgs: vec![0.0; nuf * nuf],
+                lag_prev: vec![0.0; nuf],
+                u_prev: vec![0.0; nuf],
+                last_w: Vec::with_capacity(nvar),
+                active_pause: 0,
+                pred: Prediction::new(np),
+                shift_pending: false,
+                xs_current: false,
+                speculate: true,
+                speculated: 0,
+            },
         }
     }
 
     pub fn qp_pattern_sizes(&self) -> (usize, usize) {
-        self.solver.pattern_sizes()
+        self.ws.solver.pattern_sizes()
     }
 
     pub fn prediction(&self) -> &Prediction<NX, NU> {
-        &self.pred
+        &self.st.pred
     }
 
     pub fn first_input(&self) -> SVector<f64, NU> {
-        SVector::from_column_slice(&self.u[..NU])
+        SVector::from_column_slice(&self.st.u[..NU])
     }
 
     pub fn reset(&mut self, input: SVector<f64, NU>) {
-        for blk in 0..self.nc {
-            self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
+        for blk in 0..self.lay.nc {
+            self.st.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
         }
-        self.pred.valid = false;
-        self.shift_pending = false;
-        self.last_w.clear();
+        self.st.pred.valid = false;
+        self.st.shift_pending = false;
+        self.st.last_w.clear();
     }
 
     #[inline]
     fn block(&self, stage_input: usize) -> usize {
-        stage_input.min(self.nc - 1)
+        stage_input.min(self.lay.nc - 1)
     }
 
     /// Stage `j`'s previous input `u_{j-2}`: the last applied input for
     /// `j = 1`.
     #[inline]
     fn previous_input(&self, j: usize, last_input: &SVector<f64, NU>) -> SVector<f64, NU> {
-        if j >= 2 { self.us[j - 2] } else { *last_input }
+        if j >= 2 {
+            self.st.us[j - 2]
+        } else {
+            *last_input
+        }
     }
 
     /// Writes the stage inputs of the plan (or of the trial) into `us` and
     /// `x0` into `xs[0]`, the start of a rollout (the rest of `xs` is then
     /// stale).
     fn set_stage_inputs(&mut self, x0: &SVector<f64, NX>, trial: bool) {
-        self.xs_current = false;
-        self.xs[0] = *x0;
-        for i in 0..self.np {
+        self.st.xs_current = false;
+        self.st.xs[0] = *x0;
+        for i in 0..self.lay.np {
             let off = self.block(i) * NU;
-            let src = if trial { &self.u_trial } else { &self.u };
-            self.us[i] = SVector::<f64, NU>::from_column_slice(&src[off..off + NU]);
+            let src = if trial { &self.st.u_trial } else { &self.st.u };
+            self.st.us[i] = SVector::<f64, NU>::from_column_slice(&src[off..off + NU]);
         }
     }
 
@@ -361,33 +363,38 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
-        match self.nuf {
-            1 => self.linearize_direct::<1, _, _, _>(p),
-            2 => self.linearize_direct::<2, _, _, _>(p),
-            3 => self.linearize_direct::<3, _, _, _>(p),
-            4 => self.linearize_direct::<4, _, _, _>(p),
-            5..=DIRECT_INPUTS => self.linearize_direct::<DIRECT_INPUTS, _, _, _>(p),
-            _ => self.linearize(p),
-        }
+        // Moved out for the pass (the buffers' storage moves, nothing is
+        // allocated) and back after it.
+        let mut direct = std::mem::replace(&mut self.ws.direct, Direct::General);
+        let ok = match &mut direct {
+            Direct::W1(bufs) => self.linearize_direct(p, bufs),
+            Direct::W2(bufs) => self.linearize_direct(p, bufs),
+            Direct::W3(bufs) => self.linearize_direct(p, bufs),
+            Direct::W4(bufs) => self.linearize_direct(p, bufs),
+            Direct::W8(bufs) => self.linearize_direct(p, bufs),
+            Direct::General => self.linearize(p),
+        };
+        self.ws.direct = direct;
+        ok
     }
 
     /// Simulates the plan `u` from `x0` into `xs`, `us`; false when not finite.
     fn rollout<M: Model<NX, NU>>(&mut self, model: &M, x0: &SVector<f64, NX>, trial: bool) -> bool {
         // A trial's states replace the plan's until the trial is accepted; a
         // rollout that fails leaves no plan's states either.
-        self.xs_current = false;
-        self.xs[0] = *x0;
-        for i in 0..self.np {
+        self.st.xs_current = false;
+        self.st.xs[0] = *x0;
+        for i in 0..self.lay.np {
             let off = self.block(i) * NU;
-            let src = if trial { &self.u_trial } else { &self.u };
+            let src = if trial { &self.st.u_trial } else { &self.st.u };
             let ui = SVector::<f64, NU>::from_column_slice(&src[off..off + NU]);
-            self.us[i] = ui;
-            self.xs[i + 1] = model.predict(&self.xs[i], &ui);
-            if !self.xs[i + 1].iter().all(|v| v.is_finite()) {
+            self.st.us[i] = ui;
+            self.st.xs[i + 1] = model.predict(&self.st.xs[i], &ui);
+            if !self.st.xs[i + 1].iter().all(|v| v.is_finite()) {
                 return false;
             }
         }
-        self.xs_current = !trial;
+        self.st.xs_current = !trial;
         true
     }
 
@@ -413,28 +420,28 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         let mut x_violation = 0.0;
         let mut soft = 0.0;
         let mut max_violation: f64 = 0.0;
-        for j in 1..=self.np {
+        for j in 1..=self.lay.np {
             let t = t0 + j as f64 * dt;
-            let (x, u) = (&self.xs[j], &self.us[j - 1]);
+            let (x, u) = (&self.st.xs[j], &self.st.us[j - 1]);
             let up = self.previous_input(j, last_input);
             let stage = Stage::new(j, t, x, u, &up);
             if gauss_newton {
-                cost.residuals(&stage, w, &mut self.rf);
-                objective += 0.5 * self.rf.iter().map(|r| r * r).sum::<f64>();
+                cost.residuals(&stage, w, &mut self.ws.rf);
+                objective += 0.5 * self.ws.rf.iter().map(|r| r * r).sum::<f64>();
             } else {
                 objective += cost.stage(&stage, w);
             }
-            if j == self.np {
+            if j == self.lay.np {
                 objective += cost.terminal(t, x, w);
             }
-            if self.nh > 0 {
-                cost.max_terms(&stage, w, &mut self.hf);
-                objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            if self.lay.nh > 0 {
+                cost.max_terms(&stage, w, &mut self.ws.hf);
+                objective += self.ws.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             }
-            if self.ng > 0 {
-                constraints.evaluate(&stage, &mut self.gf);
-                let gf = &self.gf;
-                let (hard, priced) = self.g_price.stage_violation(|r| gf[r]);
+            if self.lay.ng > 0 {
+                constraints.evaluate(&stage, &mut self.ws.gf);
+                let gf = &self.ws.gf;
+                let (hard, priced) = self.lay.g_price.stage_violation(|r| gf[r]);
                 g_violation += hard;
                 soft += priced;
                 max_violation = gf.iter().fold(max_violation, |m, &g| m.max(g));
@@ -447,10 +454,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     state_bounds.lower()[r.component] - xi
                 }
             };
-            let (hard, priced) = self.x_price.stage_violation(|k| side(&self.state_rows[k]));
+            let (hard, priced) = self
+                .lay
+                .x_price
+                .stage_violation(|k| side(&self.lay.state_rows[k]));
             x_violation += hard;
             soft += priced;
             max_violation = self
+                .lay
                 .state_rows
                 .iter()
                 .map(side)
@@ -488,26 +499,26 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             ..
         } = *p;
         // Warm start: the last plan shifted by one sample, clamped.
-        if self.shift_pending && self.nc > 1 {
-            self.u.copy_within(NU.., 0);
+        if self.st.shift_pending && self.lay.nc > 1 {
+            self.st.u.copy_within(NU.., 0);
         }
-        self.shift_pending = true;
-        for blk in 0..self.nc {
+        self.st.shift_pending = true;
+        for blk in 0..self.lay.nc {
             for i in 0..NU {
                 let k = blk * NU + i;
-                self.u[k] = self.u[k].clamp(input_bounds.lower()[i], input_bounds.upper()[i]);
+                self.st.u[k] = self.st.u[k].clamp(input_bounds.lower()[i], input_bounds.upper()[i]);
             }
         }
 
         // The hard rows' merit penalties, grown with their multipliers.
         let (mut g_pen, mut x_pen) = (0.0f64, 0.0f64);
-        let g_hard = self.ng > 0 && self.g_price.any_hard();
-        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
+        let g_hard = self.lay.ng > 0 && self.lay.g_price.any_hard();
+        let x_hard = !self.lay.state_rows.is_empty() && self.lay.x_price.any_hard();
         let mut report = sqp::initial_report();
 
         // The few-inputs path rolls the plan out inside its first dual pass
         // (the real parts), so the start needs no separate rollout there.
-        let direct = self.nuf <= DIRECT_INPUTS;
+        let direct = !self.ws.direct.is_general();
         let mut merit = Merit::NONE;
         if direct {
             self.set_stage_inputs(x0, false);
@@ -539,7 +550,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             if iter == 0 && direct {
                 // The first pass left the plan's rollout in `xs`.
-                self.xs_current = true;
+                self.st.xs_current = true;
                 merit = self.merit(p);
                 if !merit.objective.is_finite() {
                     report.status = self.non_finite(p, x0);
@@ -554,11 +565,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             if self.solve_by_active_set() {
                 // The active-set method reached the QP's KKT point: the
                 // interior-point solve is not needed.
-            } else if let Err(why) = self.solver.solve(&self.qp) {
+            } else if let Err(why) = self.ws.solver.solve(&self.ws.qp) {
                 report.status = Status::QpFailed(why);
                 break;
             } else {
-                report.qp_iterations += self.solver.iterations as usize;
+                report.qp_iterations += self.ws.solver.iterations as usize;
             }
             report.kkt_residual = self.kkt_residual();
             kkt.record(report.kkt_residual);
@@ -566,17 +577,19 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 self.store_lagrangian_gradient();
             }
             // Exact penalties for hard constraints: above the multipliers' sums.
-            let z = &self.solver.z;
+            let z = &self.ws.solver.z;
             if g_hard {
                 let sum = self
+                    .lay
                     .g_price
-                    .hard_multiplier_sum(&z[self.row_g..self.row_x], self.np);
+                    .hard_multiplier_sum(&z[self.lay.row_g..self.lay.row_x], self.lay.np);
                 g_pen = g_pen.max(1.1 * sum + 1e-6);
             }
             if x_hard {
                 let sum = self
+                    .lay
                     .x_price
-                    .hard_multiplier_sum(&z[self.row_x..self.row_h], self.np);
+                    .hard_multiplier_sum(&z[self.lay.row_x..self.lay.row_h], self.lay.np);
                 x_pen = x_pen.max(1.1 * sum + 1e-6);
             }
 
@@ -586,9 +599,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             // leaves slightly positive and would spoil the slope near a
             // solution).
             let slope = self
+                .ws
                 .grad
                 .iter()
-                .zip(&self.solver.x)
+                .zip(&self.ws.solver.x)
                 .map(|(g, d)| g * d)
                 .sum::<f64>()
                 + self.linearised_max_change()
@@ -599,10 +613,10 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let mut alpha = 1.0;
             let mut accepted = None;
             while alpha >= settings.min_step {
-                for k in 0..self.nuf {
+                for k in 0..self.lay.nuf {
                     let lo = input_bounds.lower()[k % NU];
                     let hi = input_bounds.upper()[k % NU];
-                    self.u_trial[k] = (self.u[k] + alpha * self.solver.x[k]).clamp(lo, hi);
+                    self.st.u_trial[k] = (self.st.u[k] + alpha * self.ws.solver.x[k]).clamp(lo, hi);
                 }
                 let mut next = 0.5 * alpha;
                 // The full step of an iteration that has a successor is tried
@@ -616,7 +630,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 // iteration, whose full steps are refused more often, does not
                 // speculate.
                 let speculate =
-                    self.speculate && direct && alpha == 1.0 && iter + 1 < cap && last_full;
+                    self.st.speculate && direct && alpha == 1.0 && iter + 1 < cap && last_full;
                 let rolled = if speculate {
                     self.set_stage_inputs(x0, true);
                     self.linearize_any(p)
@@ -629,7 +643,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     if sqp::accepts(settings, phi, phi0, alpha, slope) {
                         accepted = Some((m, phi));
                         linearized = speculate;
-                        self.speculated += usize::from(speculate);
+                        self.st.speculated += usize::from(speculate);
                         break;
                     }
                     next = sqp::next_step(settings, alpha, phi0, phi, slope);
@@ -644,12 +658,12 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 break;
             };
             if settings.hessian == HessianApproximation::DampedBfgs {
-                self.u_prev.copy_from_slice(&self.u);
+                self.st.u_prev.copy_from_slice(&self.st.u);
             }
             last_full = alpha == 1.0;
-            std::mem::swap(&mut self.u, &mut self.u_trial);
+            std::mem::swap(&mut self.st.u, &mut self.st.u_trial);
             // The accepted trial's rollout is the plan's now.
-            self.xs_current = true;
+            self.st.xs_current = true;
             merit = m;
             let negligible = sqp::full_step_negligible(settings, alpha, phi0, phi);
             if sqp::after_step(&mut report, settings, negligible) {
@@ -668,14 +682,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     ) -> Status {
         let plan = |i: usize| {
             let off = self.block(i) * NU;
-            SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU])
+            SVector::<f64, NU>::from_column_slice(&self.st.u[off..off + NU])
         };
         Status::NonFiniteModel(crate::diagnose::locate(
             p,
             x0,
             plan,
             None,
-            (self.nh, self.nr),
+            (self.lay.nh, self.lay.nr),
         ))
     }
 
@@ -688,23 +702,24 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     ) -> Report {
         // The states of the plan are at hand unless a rejected trial
         // overwrote them or no rollout of the plan succeeded.
-        let finite = self.xs_current || self.rollout(p.model, x0, false);
+        let finite = self.st.xs_current || self.rollout(p.model, x0, false);
         let m = self.merit(p);
         report.objective = if finite { m.objective } else { f64::NAN };
         report.constraint_violation = m.max_violation;
         if finite {
-            self.pred.states.copy_from_slice(&self.xs[1..]);
+            self.st.pred.states.copy_from_slice(&self.st.xs[1..]);
         } else {
             // No prediction: the rollout stopped where it went non-finite.
-            self.pred.states.fill(SVector::repeat(f64::NAN));
+            self.st.pred.states.fill(SVector::repeat(f64::NAN));
         }
         // From the plan itself: a rollout that stopped early left later
         // stage inputs of an earlier trial.
-        for i in 0..self.np {
+        for i in 0..self.lay.np {
             let off = self.block(i) * NU;
-            self.pred.inputs[i] = SVector::<f64, NU>::from_column_slice(&self.u[off..off + NU]);
+            self.st.pred.inputs[i] =
+                SVector::<f64, NU>::from_column_slice(&self.st.u[off..off + NU]);
         }
-        self.pred.valid = finite;
+        self.st.pred.valid = finite;
         report
     }
 
@@ -725,27 +740,27 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             last_input,
             ..
         } = *p;
-        let (np, nuf) = (self.np, self.nuf);
+        let (np, nuf) = (self.lay.np, self.lay.nuf);
         for i in 0..np {
-            let lin = model.linearize(&self.xs[i], &self.us[i]);
+            let lin = model.linearize(&self.st.xs[i], &self.st.us[i]);
             if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
                 return false;
             }
-            self.a[i] = lin.a;
-            self.b[i] = lin.b;
+            self.ws.a[i] = lin.a;
+            self.ws.b[i] = lin.b;
         }
         // S_1 = B_0 E_0, S_{j+1} = A_j S_j + B_j E_j.
         let stride = NX * nuf;
-        self.sens.fill(0.0);
+        self.ws.sens.fill(0.0);
         for j in 1..=np {
             let i = j - 1;
             let off = self.block(i) * NU;
-            let (before, cur) = self.sens.split_at_mut(i * stride);
+            let (before, cur) = self.ws.sens.split_at_mut(i * stride);
             let cur = &mut cur[..stride];
             if i > 0 {
                 let prev = &before[(i - 1) * stride..];
-                let ncol = i.min(self.nc) * NU;
-                let a = &self.a[i];
+                let ncol = i.min(self.lay.nc) * NU;
+                let a = &self.ws.a[i];
                 for c in 0..ncol {
                     for r in 0..NX {
                         let mut s = 0.0;
@@ -756,7 +771,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     }
                 }
             }
-            let b = &self.b[i];
+            let b = &self.ws.b[i];
             for l in 0..NU {
                 for r in 0..NX {
                     cur[(off + l) * NX + r] += b[(r, l)];
@@ -764,20 +779,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
         }
 
-        self.grad.fill(0.0);
-        self.hess.fill(0.0);
+        self.ws.grad.fill(0.0);
+        self.ws.hess.fill(0.0);
         let gauss_newton = settings.hessian == HessianApproximation::GaussNewton;
         // The previous input is a decision variable from the second stage on
         // (the first stage's is the last applied input, a constant).
         let cost_prev = cost.uses_previous_input();
         for j in 1..=np {
             let t = t0 + j as f64 * dt;
-            let x = self.xs[j];
-            let u = self.us[j - 1];
+            let x = self.st.xs[j];
+            let u = self.st.us[j - 1];
             let up = self.previous_input(j, last_input);
             let off = self.block(j - 1) * NU;
             let offp = (cost_prev && j >= 2).then(|| self.block(j - 2) * NU);
-            let ncol = j.min(self.nc) * NU;
+            let ncol = j.min(self.lay.nc) * NU;
             if gauss_newton {
                 self.condense_residuals(cost, w, (j, t), (&x, &u, &up), off, offp, ncol);
                 if j == np {
@@ -800,39 +815,45 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
             }
         }
-        if !self.grad.iter().chain(&self.hess).all(|v| v.is_finite()) {
+        if !self
+            .ws
+            .grad
+            .iter()
+            .chain(&self.ws.hess)
+            .all(|v| v.is_finite())
+        {
             return false;
         }
 
         // Constraint rows: G_j = Gx_j S_j + Gu_j E_{j-1}.
-        if self.ng > 0 {
-            let ng = self.ng;
+        if self.lay.ng > 0 {
+            let ng = self.lay.ng;
             let g_prev = constraints.uses_previous_input();
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
                 let up = self.previous_input(j, last_input);
-                let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
-                let ud = self.us[j - 1].map(Fwd64::<NX>::from);
+                let xd = fwd::seed_at::<NX, NX>(&self.st.xs[j], 0);
+                let ud = self.st.us[j - 1].map(Fwd64::<NX>::from);
                 let upd = up.map(Fwd64::<NX>::from);
-                constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut self.gx);
-                let xf = self.xs[j].map(Fwd64::<NU>::from);
-                let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
+                constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut self.ws.gx);
+                let xf = self.st.xs[j].map(Fwd64::<NU>::from);
+                let uf = fwd::seed_at::<NU, NU>(&self.st.us[j - 1], 0);
                 let upf = up.map(Fwd64::<NU>::from);
-                constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut self.gu);
+                constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut self.ws.gu);
                 if g_prev && j >= 2 {
                     let ups = fwd::seed_at::<NU, NU>(&up, 0);
-                    let uc = self.us[j - 1].map(Fwd64::<NU>::from);
-                    constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut self.gp);
+                    let uc = self.st.us[j - 1].map(Fwd64::<NU>::from);
+                    constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut self.ws.gp);
                 }
                 let off = self.block(j - 1) * NU;
-                let ncol = j.min(self.nc) * NU;
-                let s = &self.sens[(j - 1) * stride..j * stride];
+                let ncol = j.min(self.lay.nc) * NU;
+                let s = &self.ws.sens[(j - 1) * stride..j * stride];
                 for r in 0..ng {
                     let row = (j - 1) * ng + r;
-                    self.g_val[row] = self.gx[r].re;
-                    let jac = &mut self.g_jac[row * nuf..(row + 1) * nuf];
+                    self.ws.g_val[row] = self.ws.gx[r].re;
+                    let jac = &mut self.ws.g_jac[row * nuf..(row + 1) * nuf];
                     jac.fill(0.0);
-                    let e = &self.gx[r].eps.0;
+                    let e = &self.ws.gx[r].eps.0;
                     for c in 0..ncol {
                         let mut v = 0.0;
                         for k in 0..NX {
@@ -840,69 +861,81 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                         }
                         jac[c] = v;
                     }
-                    let e = &self.gu[r].eps.0;
+                    let e = &self.ws.gu[r].eps.0;
                     for l in 0..NU {
                         jac[off + l] += e[l];
                     }
                     if g_prev && j >= 2 {
-                        let offp = (j - 2).min(self.nc - 1) * NU;
-                        let e = &self.gp[r].eps.0;
+                        let offp = (j - 2).min(self.lay.nc - 1) * NU;
+                        let e = &self.ws.gp[r].eps.0;
                         for l in 0..NU {
                             jac[offp + l] += e[l];
                         }
                     }
                 }
             }
-            if !self.g_val.iter().chain(&self.g_jac).all(|v| v.is_finite()) {
+            if !self
+                .ws
+                .g_val
+                .iter()
+                .chain(&self.ws.g_jac)
+                .all(|v| v.is_finite())
+            {
                 return false;
             }
         }
         // The max part's rows (first order only on this path: its curvature
         // is left to the regularisation).
-        if self.nh > 0 {
-            let nh = self.nh;
+        if self.lay.nh > 0 {
+            let nh = self.lay.nh;
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
                 let up = self.previous_input(j, last_input);
-                let xd = fwd::seed_at::<NX, NX>(&self.xs[j], 0);
-                let ud = self.us[j - 1].map(Fwd64::<NX>::from);
+                let xd = fwd::seed_at::<NX, NX>(&self.st.xs[j], 0);
+                let ud = self.st.us[j - 1].map(Fwd64::<NX>::from);
                 let upd = up.map(Fwd64::<NX>::from);
-                cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.hx);
-                let xf = self.xs[j].map(Fwd64::<NU>::from);
-                let uf = fwd::seed_at::<NU, NU>(&self.us[j - 1], 0);
+                cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.ws.hx);
+                let xf = self.st.xs[j].map(Fwd64::<NU>::from);
+                let uf = fwd::seed_at::<NU, NU>(&self.st.us[j - 1], 0);
                 let upf = up.map(Fwd64::<NU>::from);
-                cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.hu);
+                cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.ws.hu);
                 if cost_prev && j >= 2 {
                     let ups = fwd::seed_at::<NU, NU>(&up, 0);
-                    let uc = self.us[j - 1].map(Fwd64::<NU>::from);
-                    cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.hp);
+                    let uc = self.st.us[j - 1].map(Fwd64::<NU>::from);
+                    cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.ws.hp);
                 }
                 let off = self.block(j - 1) * NU;
-                let ncol = j.min(self.nc) * NU;
-                let s = &self.sens[(j - 1) * stride..j * stride];
+                let ncol = j.min(self.lay.nc) * NU;
+                let s = &self.ws.sens[(j - 1) * stride..j * stride];
                 for k in 0..nh {
                     let row = (j - 1) * nh + k;
-                    self.h_val[row] = self.hx[k].re;
-                    let jac = &mut self.h_jac[row * nuf..(row + 1) * nuf];
+                    self.ws.h_val[row] = self.ws.hx[k].re;
+                    let jac = &mut self.ws.h_jac[row * nuf..(row + 1) * nuf];
                     jac.fill(0.0);
-                    let e = &self.hx[k].eps.0;
+                    let e = &self.ws.hx[k].eps.0;
                     for c in 0..ncol {
                         jac[c] = (0..NX).map(|i| e[i] * s[c * NX + i]).sum();
                     }
-                    let e = &self.hu[k].eps.0;
+                    let e = &self.ws.hu[k].eps.0;
                     for l in 0..NU {
                         jac[off + l] += e[l];
                     }
                     if cost_prev && j >= 2 {
-                        let offp = (j - 2).min(self.nc - 1) * NU;
-                        let e = &self.hp[k].eps.0;
+                        let offp = (j - 2).min(self.lay.nc - 1) * NU;
+                        let e = &self.ws.hp[k].eps.0;
                         for l in 0..NU {
                             jac[offp + l] += e[l];
                         }
                     }
                 }
             }
-            if !self.h_val.iter().chain(&self.h_jac).all(|v| v.is_finite()) {
+            if !self
+                .ws
+                .h_val
+                .iter()
+                .chain(&self.ws.h_jac)
+                .all(|v| v.is_finite())
+            {
                 return false;
             }
         }
@@ -924,31 +957,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     >(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
+        bufs: &mut DirectBuffers<N>,
     ) -> bool {
-        debug_assert!(self.nuf <= N);
-        self.grad.fill(0.0);
-        self.hess.fill(0.0);
+        debug_assert!(self.lay.nuf <= N);
+        self.ws.grad.fill(0.0);
+        self.ws.hess.fill(0.0);
         let gauss_newton = p.settings.hessian == HessianApproximation::GaussNewton;
-        let zero = Fwd64::<N>::from(0.0);
-        let mut gbuf = take_buffer(&mut self.direct_g, self.ng, zero);
-        let mut rbuf = take_buffer(&mut self.direct_r, self.nr, zero);
-        let mut hbuf = take_buffer(&mut self.direct_h, self.nh, zero);
-        let mut h2buf = take_buffer(&mut self.direct_h2, self.nh, Dual2SVec64::<N>::from(0.0));
-        let ok = self.direct_pass::<N, M, C, G>(
-            p,
-            gauss_newton,
-            &mut DirectBuffers {
-                g: &mut gbuf,
-                r: &mut rbuf,
-                h: &mut hbuf,
-                h2: &mut h2buf,
-            },
-        );
-        put_buffer(&mut self.direct_g, gbuf);
-        put_buffer(&mut self.direct_r, rbuf);
-        put_buffer(&mut self.direct_h, hbuf);
-        put_buffer(&mut self.direct_h2, h2buf);
-        ok
+        self.direct_pass::<N, M, C, G>(p, gauss_newton, bufs)
     }
 
     fn direct_pass<
@@ -960,7 +975,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         gauss_newton: bool,
-        bufs: &mut DirectBuffers<'_, N>,
+        bufs: &mut DirectBuffers<N>,
     ) -> bool {
         let Problem {
             model,
@@ -978,9 +993,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             h: hbuf,
             h2: h2buf,
         } = bufs;
-        let (np, nuf) = (self.np, self.nuf);
+        let (np, nuf) = (self.lay.np, self.lay.nuf);
         let stride = NX * nuf;
-        let mut x: SVector<Fwd64<N>, NX> = self.xs[0].map(Fwd64::<N>::from);
+        let mut x: SVector<Fwd64<N>, NX> = self.st.xs[0].map(Fwd64::<N>::from);
         // The previous input as the cost and the constraints see it: seeded
         // in its block's directions from the second stage on, a constant for
         // the first stage and for a part that does not read it.
@@ -991,7 +1006,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         for j in 1..=np {
             let off = self.block(j - 1) * NU;
             let u_prev = u;
-            u = SVector::from_fn(|l, _| Fwd64::<N>::seeded(self.us[j - 1][l], off + l));
+            u = SVector::from_fn(|l, _| Fwd64::<N>::seeded(self.st.us[j - 1][l], off + l));
             let u_prev_const = if j >= 2 {
                 u_prev.map(|v| Fwd64::<N>::from(v.re))
             } else {
@@ -1000,13 +1015,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             let up_cost = if cost_prev { &u_prev } else { &u_prev_const };
             let up_g = if g_prev { &u_prev } else { &u_prev_const };
             x = model.predict(&x, &u);
-            let s = &mut self.sens[(j - 1) * stride..j * stride];
+            let s = &mut self.ws.sens[(j - 1) * stride..j * stride];
             for (k, xk) in x.iter().enumerate() {
                 if !xk.re.is_finite() {
                     return false;
                 }
                 // The real parts are the rollout (the same operations).
-                self.xs[j][k] = xk.re;
+                self.st.xs[j][k] = xk.re;
                 for c in 0..nuf {
                     s[c * NX + k] = xk.eps.0[c];
                 }
@@ -1020,9 +1035,9 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 for r in rbuf.iter() {
                     let (re, e) = (r.re, r.eps.0);
                     for c in 0..nuf {
-                        self.grad[c] += e[c] * re;
+                        self.ws.grad[c] += e[c] * re;
                         for c2 in 0..nuf {
-                            self.hess[c2 * nuf + c] += e[c] * e[c2];
+                            self.ws.hess[c2 * nuf + c] += e[c] * e[c2];
                         }
                     }
                 }
@@ -1040,27 +1055,27 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 }
                 self.add_second_order(&v);
             }
-            if self.ng > 0 {
-                let ng = self.ng;
+            if self.lay.ng > 0 {
+                let ng = self.lay.ng;
                 constraints.evaluate(&Stage::new(j, t, &x, &u, up_g), gbuf);
                 for r in 0..ng {
                     let row = (j - 1) * ng + r;
-                    self.g_val[row] = gbuf[r].re;
-                    self.g_jac[row * nuf..(row + 1) * nuf]
+                    self.ws.g_val[row] = gbuf[r].re;
+                    self.ws.g_jac[row * nuf..(row + 1) * nuf]
                         .copy_from_slice(&gbuf[r].eps.0.as_slice()[..nuf]);
                 }
             }
-            if self.nh > 0 {
-                let nh = self.nh;
+            if self.lay.nh > 0 {
+                let nh = self.lay.nh;
                 cost.max_terms(&stage, w, hbuf);
                 let mut top = 0;
                 for k in 0..nh {
                     let row = (j - 1) * nh + k;
-                    self.h_val[row] = hbuf[k].re;
+                    self.ws.h_val[row] = hbuf[k].re;
                     if hbuf[k].re > hbuf[top].re {
                         top = k;
                     }
-                    self.h_jac[row * nuf..(row + 1) * nuf]
+                    self.ws.h_jac[row * nuf..(row + 1) * nuf]
                         .copy_from_slice(&hbuf[k].eps.0.as_slice()[..nuf]);
                 }
                 // The curvature of the largest term (its gradient enters
@@ -1081,33 +1096,34 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 if let Some(h) = &top_term.v2.0 {
                     for c2 in 0..nuf {
                         for c1 in 0..nuf {
-                            self.hess[c2 * nuf + c1] += h[(c1, c2)];
+                            self.ws.hess[c2 * nuf + c1] += h[(c1, c2)];
                         }
                     }
                 }
             }
         }
-        self.grad
+        self.ws
+            .grad
             .iter()
-            .chain(&self.hess)
-            .chain(&self.g_val)
-            .chain(&self.g_jac)
-            .chain(&self.h_val)
-            .chain(&self.h_jac)
+            .chain(&self.ws.hess)
+            .chain(&self.ws.g_val)
+            .chain(&self.ws.g_jac)
+            .chain(&self.ws.h_val)
+            .chain(&self.ws.h_jac)
             .all(|v| v.is_finite())
     }
 
     fn add_second_order<const N: usize>(&mut self, v: &Dual2SVec64<N>) {
-        let nuf = self.nuf;
+        let nuf = self.lay.nuf;
         if let Some(g) = &v.v1.0 {
             for c in 0..nuf {
-                self.grad[c] += g[c];
+                self.ws.grad[c] += g[c];
             }
         }
         if let Some(h) = &v.v2.0 {
             for c2 in 0..nuf {
                 for c1 in 0..nuf {
-                    self.hess[c2 * nuf + c1] += h[(c1, c2)];
+                    self.ws.hess[c2 * nuf + c1] += h[(c1, c2)];
                 }
             }
         }
@@ -1124,15 +1140,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         hxx: &SMatrix<f64, NX, NX>,
         uterms: Option<&InputTerms<NX, NU>>,
     ) {
-        let nuf = self.nuf;
+        let nuf = self.lay.nuf;
         let stride = NX * nuf;
-        let s = &self.sens[(j - 1) * stride..j * stride];
+        let s = &self.ws.sens[(j - 1) * stride..j * stride];
         for c in 0..ncol {
             let mut v = 0.0;
             for k in 0..NX {
                 v += gx[k] * s[c * NX + k];
             }
-            self.grad[c] += v;
+            self.ws.grad[c] += v;
         }
         // T = Hxx S, then S' T.
         for c in 0..ncol {
@@ -1141,24 +1157,24 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 for k in 0..NX {
                     v += hxx[(r, k)] * s[c * NX + k];
                 }
-                self.tmp[c * NX + r] = v;
+                self.ws.tmp[c * NX + r] = v;
             }
         }
         for c2 in 0..ncol {
             for c1 in 0..=c2 {
                 let mut v = 0.0;
                 for k in 0..NX {
-                    v += s[c1 * NX + k] * self.tmp[c2 * NX + k];
+                    v += s[c1 * NX + k] * self.ws.tmp[c2 * NX + k];
                 }
-                self.hess[c2 * nuf + c1] += v;
+                self.ws.hess[c2 * nuf + c1] += v;
                 if c1 != c2 {
-                    self.hess[c1 * nuf + c2] += v;
+                    self.ws.hess[c1 * nuf + c2] += v;
                 }
             }
         }
         if let Some(ut) = uterms {
             for l in 0..NU {
-                self.grad[off + l] += ut.gu[l];
+                self.ws.grad[off + l] += ut.gu[l];
             }
             for c in 0..ncol {
                 for l in 0..NU {
@@ -1166,13 +1182,13 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     for k in 0..NX {
                         v += s[c * NX + k] * ut.hxu[(k, l)];
                     }
-                    self.hess[(off + l) * nuf + c] += v;
-                    self.hess[c * nuf + off + l] += v;
+                    self.ws.hess[(off + l) * nuf + c] += v;
+                    self.ws.hess[c * nuf + off + l] += v;
                 }
             }
             for l1 in 0..NU {
                 for l2 in 0..NU {
-                    self.hess[(off + l2) * nuf + off + l1] += ut.huu[(l1, l2)];
+                    self.ws.hess[(off + l2) * nuf + off + l1] += ut.huu[(l1, l2)];
                 }
             }
         }
@@ -1190,11 +1206,11 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         ncol: usize,
         pt: &PreviousInputTerms<NX, NU>,
     ) {
-        let nuf = self.nuf;
+        let nuf = self.lay.nuf;
         let stride = NX * nuf;
-        let s = &self.sens[(j - 1) * stride..j * stride];
+        let s = &self.ws.sens[(j - 1) * stride..j * stride];
         for l in 0..NU {
-            self.grad[offp + l] += pt.gp[l];
+            self.ws.grad[offp + l] += pt.gp[l];
         }
         for c in 0..ncol {
             for l in 0..NU {
@@ -1202,20 +1218,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 for k in 0..NX {
                     v += s[c * NX + k] * pt.hxp[(k, l)];
                 }
-                self.hess[(offp + l) * nuf + c] += v;
-                self.hess[c * nuf + offp + l] += v;
+                self.ws.hess[(offp + l) * nuf + c] += v;
+                self.ws.hess[c * nuf + offp + l] += v;
             }
         }
         for lu in 0..NU {
             for lp in 0..NU {
                 let v = pt.hup[(lu, lp)];
-                self.hess[(offp + lp) * nuf + off + lu] += v;
-                self.hess[(off + lu) * nuf + offp + lp] += v;
+                self.ws.hess[(offp + lp) * nuf + off + lu] += v;
+                self.ws.hess[(off + lu) * nuf + offp + lp] += v;
             }
         }
         for l1 in 0..NU {
             for l2 in 0..NU {
-                self.hess[(offp + l2) * nuf + offp + l1] += pt.hpp[(l1, l2)];
+                self.ws.hess[(offp + l2) * nuf + offp + l1] += pt.hpp[(l1, l2)];
             }
         }
     }
@@ -1234,39 +1250,39 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         offp: Option<usize>,
         ncol: usize,
     ) {
-        let (nr, nuf) = (self.nr, self.nuf);
+        let (nr, nuf) = (self.lay.nr, self.lay.nuf);
         let stride = NX * nuf;
         let xd = fwd::seed_at::<NX, NX>(x, 0);
         let (ud, upd) = (u.map(Fwd64::<NX>::from), up.map(Fwd64::<NX>::from));
-        cost.residuals(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.rx);
+        cost.residuals(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.ws.rx);
         let xf = x.map(Fwd64::<NU>::from);
         let (uf, upf) = (fwd::seed_at::<NU, NU>(u, 0), up.map(Fwd64::<NU>::from));
-        cost.residuals(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.ru);
+        cost.residuals(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.ws.ru);
         if offp.is_some() {
             let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(up, 0));
-            cost.residuals(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.rp);
+            cost.residuals(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.ws.rp);
         }
-        let s = &self.sens[(j - 1) * stride..j * stride];
+        let s = &self.ws.sens[(j - 1) * stride..j * stride];
         // tmp: J_r, nr x nuf column-major.
         for c in 0..ncol {
             for r in 0..nr {
-                let e = &self.rx[r].eps.0;
+                let e = &self.ws.rx[r].eps.0;
                 let mut v = 0.0;
                 for k in 0..NX {
                     v += e[k] * s[c * NX + k];
                 }
-                self.tmp[c * nr + r] = v;
+                self.ws.tmp[c * nr + r] = v;
             }
         }
         for r in 0..nr {
-            let e = &self.ru[r].eps.0;
+            let e = &self.ws.ru[r].eps.0;
             for l in 0..NU {
-                self.tmp[(off + l) * nr + r] += e[l];
+                self.ws.tmp[(off + l) * nr + r] += e[l];
             }
             if let Some(offp) = offp {
-                let e = &self.rp[r].eps.0;
+                let e = &self.ws.rp[r].eps.0;
                 for l in 0..NU {
-                    self.tmp[(offp + l) * nr + r] += e[l];
+                    self.ws.tmp[(offp + l) * nr + r] += e[l];
                 }
             }
         }
@@ -1274,48 +1290,53 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         for c in 0..ncol {
             let mut v = 0.0;
             for r in 0..nr {
-                v += self.tmp[c * nr + r] * self.rx[r].re;
+                v += self.ws.tmp[c * nr + r] * self.ws.rx[r].re;
             }
-            self.grad[c] += v;
+            self.ws.grad[c] += v;
         }
         for c2 in 0..ncol {
             for c1 in 0..ncol {
                 let mut v = 0.0;
                 for r in 0..nr {
-                    v += self.tmp[c1 * nr + r] * self.tmp[c2 * nr + r];
+                    v += self.ws.tmp[c1 * nr + r] * self.ws.tmp[c2 * nr + r];
                 }
-                self.hess[c2 * nuf + c1] += v;
+                self.ws.hess[c2 * nuf + c1] += v;
             }
         }
     }
 
     /// Makes the condensed Hessian positive definite (or updates BFGS).
     fn hessian_model(&mut self, settings: &Settings, iter: usize) {
-        let n = self.nuf;
+        let n = self.lay.nuf;
         match settings.hessian {
             HessianApproximation::DampedBfgs if iter > 0 => {
                 self.bfgs_update();
-                self.hess.copy_from_slice(&self.bfgs);
+                self.ws.hess.copy_from_slice(&self.st.bfgs);
             }
             _ => {}
         }
-        clip_eigenvalues(&mut self.hess, n, settings.regularization, &mut self.work);
+        clip_eigenvalues(
+            &mut self.ws.hess,
+            n,
+            settings.regularization,
+            &mut self.ws.work,
+        );
         if settings.hessian == HessianApproximation::DampedBfgs {
-            self.bfgs.copy_from_slice(&self.hess);
+            self.st.bfgs.copy_from_slice(&self.ws.hess);
         }
     }
 
     /// The gradient of the Lagrangian at the current point with the QP's
     /// multipliers (for the next BFGS update).
     fn store_lagrangian_gradient(&mut self) {
-        let nuf = self.nuf;
-        let m = self.qp.m;
+        let nuf = self.lay.nuf;
+        let m = self.ws.qp.m;
         for c in 0..nuf {
-            let mut v = self.grad[c];
+            let mut v = self.ws.grad[c];
             for row in 0..m {
-                v += self.qp.a[c * m + row] * self.solver.z[row];
+                v += self.ws.qp.a[c * m + row] * self.ws.solver.z[row];
             }
-            self.lag_prev[c] = v;
+            self.st.lag_prev[c] = v;
         }
     }
 
@@ -1324,20 +1345,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// (`qp.a` already holds the new point's constraint Jacobian; the old
     /// point's Lagrangian gradient was stored after the last QP).
     fn bfgs_update(&mut self) {
-        let n = self.nuf;
-        let m = self.qp.m;
-        let (y, rest) = self.work.split_at_mut(n);
+        let n = self.lay.nuf;
+        let m = self.ws.qp.m;
+        let (y, rest) = self.ws.work.split_at_mut(n);
         let (sv, rest) = rest.split_at_mut(n);
         let bs = &mut rest[..n];
         for c in 0..n {
-            let mut v = self.grad[c];
+            let mut v = self.ws.grad[c];
             for row in 0..m {
-                v += self.qp.a[c * m + row] * self.solver.z[row];
+                v += self.ws.qp.a[c * m + row] * self.ws.solver.z[row];
             }
-            y[c] = v - self.lag_prev[c];
-            sv[c] = self.u[c] - self.u_prev[c];
+            y[c] = v - self.st.lag_prev[c];
+            sv[c] = self.st.u[c] - self.st.u_prev[c];
         }
-        let b = &mut self.bfgs;
+        let b = &mut self.st.bfgs;
         for r in 0..n {
             bs[r] = (0..n).map(|c| b[c * n + r] * sv[c]).sum();
         }
@@ -1367,93 +1388,93 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// Copies the (positive definite) Hessian model into the QP.
     fn fill_qp_hessian(&mut self) {
-        let (nuf, n) = (self.nuf, self.nvar);
+        let (nuf, n) = (self.lay.nuf, self.lay.nvar);
         for c in 0..nuf {
-            self.qp.h[c * n..c * n + nuf].copy_from_slice(&self.hess[c * nuf..(c + 1) * nuf]);
+            self.ws.qp.h[c * n..c * n + nuf].copy_from_slice(&self.ws.hess[c * nuf..(c + 1) * nuf]);
         }
     }
 
     fn build_qp(&mut self, input_bounds: &Bounds<NU>, state_bounds: &Bounds<NX>) {
-        let (nuf, np, ng) = (self.nuf, self.np, self.ng);
-        let qp = &mut self.qp;
-        qp.q[..nuf].copy_from_slice(&self.grad);
+        let (nuf, np, ng) = (self.lay.nuf, self.lay.np, self.lay.ng);
+        let qp = &mut self.ws.qp;
+        qp.q[..nuf].copy_from_slice(&self.ws.grad);
         // Slack variables enter scaled by their penalty (the QP's variable is
         // `penalty * s`, priced 1), so that a large penalty does not dominate
         // the QP's data and with it the interior point's relative accuracy.
-        if let Some(s0) = self.g_slack {
-            qp.q[s0..s0 + np * self.g_price.classes()].fill(1.0);
+        if let Some(s0) = self.lay.g_slack {
+            qp.q[s0..s0 + np * self.lay.g_price.classes()].fill(1.0);
         }
-        if let Some(s0) = self.x_slack {
-            qp.q[s0..s0 + np * self.x_price.classes()].fill(1.0);
+        if let Some(s0) = self.lay.x_slack {
+            qp.q[s0..s0 + np * self.lay.x_price.classes()].fill(1.0);
         }
         qp.a.fill(0.0);
-        for (row, &(col, upper)) in self.input_rows.iter().enumerate() {
+        for (row, &(col, upper)) in self.lay.input_rows.iter().enumerate() {
             let i = col % NU;
             if upper {
                 *qp.a_mut(row, col) = 1.0;
-                qp.b[row] = input_bounds.upper()[i] - self.u[col];
+                qp.b[row] = input_bounds.upper()[i] - self.st.u[col];
             } else {
                 *qp.a_mut(row, col) = -1.0;
-                qp.b[row] = self.u[col] - input_bounds.lower()[i];
+                qp.b[row] = self.st.u[col] - input_bounds.lower()[i];
             }
         }
         for j in 1..=np {
             for r in 0..ng {
-                let row = self.row_g + (j - 1) * ng + r;
+                let row = self.lay.row_g + (j - 1) * ng + r;
                 let src = (j - 1) * ng + r;
                 for c in 0..nuf {
-                    *qp.a_mut(row, c) = self.g_jac[src * nuf + c];
+                    *qp.a_mut(row, c) = self.ws.g_jac[src * nuf + c];
                 }
                 if let (Some(col), Some(c)) = (
-                    slack_col(self.g_slack, &self.g_price, j, r),
-                    self.g_price.class(r),
+                    slack_col(self.lay.g_slack, &self.lay.g_price, j, r),
+                    self.lay.g_price.class(r),
                 ) {
-                    *qp.a_mut(row, col) = -1.0 / self.g_price.penalty(c);
+                    *qp.a_mut(row, col) = -1.0 / self.lay.g_price.penalty(c);
                 }
-                qp.b[row] = -self.g_val[src];
+                qp.b[row] = -self.ws.g_val[src];
             }
         }
-        let nsr = self.state_rows.len();
+        let nsr = self.lay.state_rows.len();
         let stride = NX * nuf;
         for j in 1..=np {
-            let s = &self.sens[(j - 1) * stride..j * stride];
-            for (k, br) in self.state_rows.iter().enumerate() {
-                let row = self.row_x + (j - 1) * nsr + k;
+            let s = &self.ws.sens[(j - 1) * stride..j * stride];
+            for (k, br) in self.lay.state_rows.iter().enumerate() {
+                let row = self.lay.row_x + (j - 1) * nsr + k;
                 let i = br.component;
                 let sign = if br.upper { 1.0 } else { -1.0 };
                 for c in 0..nuf {
                     *qp.a_mut(row, c) = sign * s[c * NX + i];
                 }
                 if let (Some(col), Some(c)) = (
-                    slack_col(self.x_slack, &self.x_price, j, k),
-                    self.x_price.class(k),
+                    slack_col(self.lay.x_slack, &self.lay.x_price, j, k),
+                    self.lay.x_price.class(k),
                 ) {
-                    *qp.a_mut(row, col) = -1.0 / self.x_price.penalty(c);
+                    *qp.a_mut(row, col) = -1.0 / self.lay.x_price.penalty(c);
                 }
                 qp.b[row] = if br.upper {
-                    state_bounds.upper()[i] - self.xs[j][i]
+                    state_bounds.upper()[i] - self.st.xs[j][i]
                 } else {
-                    self.xs[j][i] - state_bounds.lower()[i]
+                    self.st.xs[j][i] - state_bounds.lower()[i]
                 };
             }
         }
-        if let Some(t0) = self.tau {
-            let nh = self.nh;
+        if let Some(t0) = self.lay.tau {
+            let nh = self.lay.nh;
             qp.q[t0..t0 + np].fill(1.0);
             for j in 1..=np {
                 for k in 0..nh {
-                    let row = self.row_h + (j - 1) * nh + k;
+                    let row = self.lay.row_h + (j - 1) * nh + k;
                     let src = (j - 1) * nh + k;
                     for c in 0..nuf {
-                        *qp.a_mut(row, c) = self.h_jac[src * nuf + c];
+                        *qp.a_mut(row, c) = self.ws.h_jac[src * nuf + c];
                     }
                     *qp.a_mut(row, t0 + j - 1) = -1.0;
-                    qp.b[row] = -self.h_val[src];
+                    qp.b[row] = -self.ws.h_val[src];
                 }
             }
         }
-        for k in 0..self.n_slack {
-            let row = self.row_s + k;
+        for k in 0..self.lay.n_slack {
+            let row = self.lay.row_s + k;
             *qp.a_mut(row, nuf + k) = -1.0;
             qp.b[row] = 0.0;
         }
@@ -1462,33 +1483,38 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// Stationarity, complementarity and hard-constraint violation at the
     /// current point with the QP's multipliers.
     fn kkt_residual(&self) -> f64 {
-        let (nuf, m) = (self.nuf, self.qp.m);
-        let z = &self.solver.z;
+        let (nuf, m) = (self.lay.nuf, self.ws.qp.m);
+        let z = &self.ws.solver.z;
         let mut res: f64 = 0.0;
         for c in 0..nuf {
-            let mut v = self.grad[c];
+            let mut v = self.ws.grad[c];
             for row in 0..m {
-                v += self.qp.a[c * m + row] * z[row];
+                v += self.ws.qp.a[c * m + row] * z[row];
             }
             res = res.max(v.abs());
         }
         // Row slack at (d = 0, s = current violation): b - A (0, s).
-        for j in 0..self.np {
+        for j in 0..self.lay.np {
             let top = self.stage_max(j);
-            for k in 0..self.nh {
-                let row = self.row_h + j * self.nh + k;
+            for k in 0..self.lay.nh {
+                let row = self.lay.row_h + j * self.lay.nh + k;
                 // At d = 0 the epigraph variable sits on the largest term.
-                res = res.max(z[row] * (self.qp.b[row] + top).max(0.0));
+                res = res.max(z[row] * (self.ws.qp.b[row] + top).max(0.0));
             }
         }
-        for row in 0..self.row_h {
-            let hard_row = row < self.row_g
-                || (row < self.row_x && self.g_price.is_hard((row - self.row_g) % self.ng))
-                || (row >= self.row_x
+        for row in 0..self.lay.row_h {
+            let hard_row = row < self.lay.row_g
+                || (row < self.lay.row_x
                     && self
+                        .lay
+                        .g_price
+                        .is_hard((row - self.lay.row_g) % self.lay.ng))
+                || (row >= self.lay.row_x
+                    && self
+                        .lay
                         .x_price
-                        .is_hard((row - self.row_x) % self.state_rows.len()));
-            let mut slack = self.qp.b[row];
+                        .is_hard((row - self.lay.row_x) % self.lay.state_rows.len()));
+            let mut slack = self.ws.qp.b[row];
             if !hard_row {
                 // The slack absorbs the violation: the row holds with equality.
                 slack = slack.max(0.0);
@@ -1505,7 +1531,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// (`d = 0`, each epigraph variable on its stage's largest term, each
     /// slack at its stage's largest violation), with the rows that pin those
     /// variables as the working set; on success the solution and
-    /// multipliers are in `self.solver`. False (Clarabel's turn) when the
+    /// multipliers are in `self.ws.solver`. False (Clarabel's turn) when the
     /// start is infeasible (a hard row violated) or the method cannot finish.
     fn solve_by_active_set(&mut self) -> bool {
         // Each of its iterations is a dense solve of order up to 2 * nvar and
@@ -1514,25 +1540,25 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // arm at Np = Nc = 10, 60 variables: 2.5x slower than Clarabel, ~40
         // iterations a QP; on the cart-pole at Np = 50 it was 4.6x faster,
         // so the limit is a compromise).
-        if self.nvar > ACTIVE_SET_MAX_VARIABLES {
+        if self.lay.nvar > ACTIVE_SET_MAX_VARIABLES {
             return false;
         }
-        if self.active_pause > 0 {
+        if self.st.active_pause > 0 {
             // It failed recently on this problem: Clarabel's turn for a while.
-            self.active_pause -= 1;
+            self.st.active_pause -= 1;
             return false;
         }
-        if !self.qp.is_finite() {
+        if !self.ws.qp.is_finite() {
             return false;
         }
-        let (nuf, np, nh) = (self.nuf, self.np, self.nh);
-        self.start_x.fill(0.0);
-        self.start_w.clear();
+        let (nuf, np, nh) = (self.lay.nuf, self.lay.np, self.lay.nh);
+        self.ws.start_x.fill(0.0);
+        self.ws.start_w.clear();
         // Each soft class's slack at its stage's largest violation (the QP's
         // slack is penalty-scaled: its column holds -1/penalty).
         let groups = [
-            (self.g_slack, &self.g_price, self.row_g),
-            (self.x_slack, &self.x_price, self.row_x),
+            (self.lay.g_slack, &self.lay.g_price, self.lay.row_g),
+            (self.lay.x_slack, &self.lay.x_price, self.lay.row_x),
         ];
         for (slack, price, first_row) in groups {
             let Some(s0) = slack else { continue };
@@ -1543,68 +1569,72 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                     let (worst_row, worst) = (0..rows)
                         .filter(|&r| price.class(r) == Some(c))
                         .map(|r| first_row + j * rows + r)
-                        .map(|r| (r, -self.qp.b[r]))
+                        .map(|r| (r, -self.ws.qp.b[r]))
                         .fold((usize::MAX, 0.0), |b, c| if c.1 > b.1 { c } else { b });
                     if worst_row == usize::MAX {
                         // No violation: the slack sits on its lower bound.
-                        self.start_w.push(self.row_s + (col - nuf));
+                        self.ws.start_w.push(self.lay.row_s + (col - nuf));
                     } else {
                         // a d - s / penalty <= b at d = 0.
-                        self.start_x[col] = worst * price.penalty(c);
-                        self.start_w.push(worst_row);
+                        self.ws.start_x[col] = worst * price.penalty(c);
+                        self.ws.start_w.push(worst_row);
                     }
                 }
             }
         }
-        if let Some(t0) = self.tau {
+        if let Some(t0) = self.lay.tau {
             for j in 0..np {
                 let top = self.stage_top(j);
-                self.start_x[t0 + j] = self.h_val[j * nh + top];
-                self.start_w.push(self.row_h + j * nh + top);
+                self.ws.start_x[t0 + j] = self.ws.h_val[j * nh + top];
+                self.ws.start_w.push(self.lay.row_h + j * nh + top);
             }
         }
-        let cap = 3 * self.nvar + 10;
-        let pinned = self.start_w.len();
+        let cap = 3 * self.lay.nvar + 10;
+        let pinned = self.ws.start_w.len();
         // Warm start: the rows of the last solution that are active here too
         // (an input left on its bound, a state row on its limit).
-        let m = self.qp.m;
-        for &r in &self.last_w {
-            if self.start_w.len() == self.nvar || self.start_w.contains(&r) {
+        let m = self.ws.qp.m;
+        for &r in &self.st.last_w {
+            if self.ws.start_w.len() == self.lay.nvar || self.ws.start_w.contains(&r) {
                 continue;
             }
-            let ax: f64 = (0..self.nvar)
-                .map(|c| self.qp.a[c * m + r] * self.start_x[c])
+            let ax: f64 = (0..self.lay.nvar)
+                .map(|c| self.ws.qp.a[c * m + r] * self.ws.start_x[c])
                 .sum();
-            if (self.qp.b[r] - ax).abs() <= 1e-12 * (1.0 + self.qp.b[r].abs()) {
-                self.start_w.push(r);
+            if (self.ws.qp.b[r] - ax).abs() <= 1e-12 * (1.0 + self.ws.qp.b[r].abs()) {
+                self.ws.start_w.push(r);
             }
         }
         let mut solved = self
+            .ws
             .active
-            .solve(&self.qp, &self.start_x, &self.start_w, cap);
-        if !solved && self.start_w.len() > pinned {
+            .solve(&self.ws.qp, &self.ws.start_x, &self.ws.start_w, cap);
+        if !solved && self.ws.start_w.len() > pinned {
             // The warm rows may be dependent: once more without them.
-            self.start_w.truncate(pinned);
+            self.ws.start_w.truncate(pinned);
             solved = self
+                .ws
                 .active
-                .solve(&self.qp, &self.start_x, &self.start_w, cap);
+                .solve(&self.ws.qp, &self.ws.start_x, &self.ws.start_w, cap);
         }
-        self.last_w.clear();
+        self.st.last_w.clear();
         if !solved {
-            if self.nvar > ACTIVE_SET_NO_PAUSE_VARIABLES {
-                self.active_pause = ACTIVE_SET_PAUSE;
+            if self.lay.nvar > ACTIVE_SET_NO_PAUSE_VARIABLES {
+                self.st.active_pause = ACTIVE_SET_PAUSE;
             }
             return false;
         }
-        self.last_w.extend_from_slice(self.active.working_set());
-        self.solver.x.copy_from_slice(&self.active.x);
-        self.solver.z.copy_from_slice(&self.active.z);
+        self.st
+            .last_w
+            .extend_from_slice(self.ws.active.working_set());
+        self.ws.solver.x.copy_from_slice(&self.ws.active.x);
+        self.ws.solver.z.copy_from_slice(&self.ws.active.z);
         true
     }
 
     /// The index of stage `j + 1`'s largest term at the linearisation point.
     fn stage_top(&self, j: usize) -> usize {
-        let terms = &self.h_val[j * self.nh..(j + 1) * self.nh];
+        let terms = &self.ws.h_val[j * self.lay.nh..(j + 1) * self.lay.nh];
         let mut top = 0;
         for (k, v) in terms.iter().enumerate() {
             if *v > terms[top] {
@@ -1616,7 +1646,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
 
     /// The largest term of stage `j + 1`'s max part at the linearisation point.
     fn stage_max(&self, j: usize) -> f64 {
-        self.h_val[j * self.nh..(j + 1) * self.nh]
+        self.ws.h_val[j * self.lay.nh..(j + 1) * self.lay.nh]
             .iter()
             .copied()
             .fold(f64::NEG_INFINITY, f64::max)
@@ -1625,16 +1655,16 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// The change of the max part predicted by its linearisation along the
     /// QP's step: `sum_j max_k (h_jk + G_jk d) - max_k h_jk`.
     fn linearised_max_change(&self) -> f64 {
-        let (nuf, nh) = (self.nuf, self.nh);
-        let d = &self.solver.x;
+        let (nuf, nh) = (self.lay.nuf, self.lay.nh);
+        let d = &self.ws.solver.x;
         let mut total = 0.0;
-        for j in 0..self.np {
+        for j in 0..self.lay.np {
             let mut top = f64::NEG_INFINITY;
             for k in 0..nh {
                 let src = j * nh + k;
-                let mut v = self.h_val[src];
+                let mut v = self.ws.h_val[src];
                 for c in 0..nuf {
-                    v += self.h_jac[src * nuf + c] * d[c];
+                    v += self.ws.h_jac[src * nuf + c] * d[c];
                 }
                 top = top.max(v);
             }
@@ -1649,20 +1679,20 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
     /// merit penalties `g_pen`, `x_pen`, and the soft rows' price) for the
     /// rows linearised at the QP's step (input increments only, no slack).
     fn linearised_violation(&self, g_pen: f64, x_pen: f64) -> f64 {
-        let (nuf, m) = (self.nuf, self.qp.m);
-        let d = &self.solver.x;
+        let (nuf, m) = (self.lay.nuf, self.ws.qp.m);
+        let d = &self.ws.solver.x;
         let row_value = |row: usize| {
-            let mut v = -self.qp.b[row];
+            let mut v = -self.ws.qp.b[row];
             for c in 0..nuf {
-                v += self.qp.a[c * m + row] * d[c];
+                v += self.ws.qp.a[c * m + row] * d[c];
             }
             v
         };
         let mut total = 0.0;
-        for j in 0..self.np {
+        for j in 0..self.lay.np {
             for (price, first_row, pen) in [
-                (&self.g_price, self.row_g, g_pen),
-                (&self.x_price, self.row_x, x_pen),
+                (&self.lay.g_price, self.lay.row_g, g_pen),
+                (&self.lay.x_price, self.lay.row_x, x_pen),
             ] {
                 let rows = price.rows();
                 if rows > 0 {
@@ -1697,184 +1727,54 @@ const ACTIVE_SET_PAUSE: usize = 16;
 /// 0.9 ms).
 const ACTIVE_SET_NO_PAUSE_VARIABLES: usize = 32;
 
-/// The input-dependent part of a stage's second-order model.
-pub(crate) struct InputTerms<const NX: usize, const NU: usize> {
-    pub gu: SVector<f64, NU>,
-    pub huu: SMatrix<f64, NU, NU>,
-    pub hxu: SMatrix<f64, NX, NU>,
+/// The dual numbers the few-inputs pass evaluates the constraints, the
+/// residuals and the max part on, over `N` input directions.
+struct DirectBuffers<const N: usize> {
+    g: Vec<Fwd64<N>>,
+    r: Vec<Fwd64<N>>,
+    h: Vec<Fwd64<N>>,
+    h2: Vec<Dual2SVec64<N>>,
 }
 
-/// Value, gradient and Hessian of stage `j` in `x` (second-order duals).
-pub(crate) fn stage_second_order_x<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
-    cost: &C,
-    j: usize,
-    t: f64,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    up: &SVector<f64, NU>,
-    w: &C::Weights,
-) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
-    let xd = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
-        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
-    });
-    let ud = u.map(Dual2SVec64::<NX>::from_re);
-    let upd = up.map(Dual2SVec64::<NX>::from_re);
-    let v = cost.stage(&Stage::new(j, t, &xd, &ud, &upd), w);
-    dual2_parts(&v)
-}
-
-pub(crate) fn terminal_second_order<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
-    cost: &C,
-    t: f64,
-    x: &SVector<f64, NX>,
-    w: &C::Weights,
-) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
-    let xd = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
-        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
-    });
-    let v = cost.terminal(t, &xd, w);
-    dual2_parts(&v)
-}
-
-/// Second-order duals with the first-order parts of `x` and no second-order
-/// part: a point moving linearly along the seeded directions.
-fn to_second_order<const N: usize, const R: usize>(
-    x: &SVector<Fwd64<N>, R>,
-) -> SVector<Dual2SVec64<N>, R> {
-    x.map(|v| {
-        Dual2SVec64::<N>::new(
-            v.re,
-            Derivative::some(v.eps.0.transpose()),
-            Derivative::none(),
-        )
-    })
-}
-
-/// Typed scratch of the few-inputs path.
-struct DirectBuffers<'a, const N: usize> {
-    g: &'a mut [Fwd64<N>],
-    r: &'a mut [Fwd64<N>],
-    h: &'a mut [Fwd64<N>],
-    h2: &'a mut [Dual2SVec64<N>],
-}
-
-/// Takes a typed buffer of `len` values out of an untyped slot (allocating
-/// only the first time, or if the slot held another type), to be put back
-/// with [`put_buffer`]. Each controller uses one direction count `N`, so after
-/// its first step no allocation happens.
-// The slot holds `Box<dyn Any>`; downcasting it yields `Box<Vec<T>>`, moved
-// in and out without allocating.
-#[expect(clippy::box_collection)]
-fn take_buffer<T: Copy + 'static>(
-    slot: &mut Option<Box<dyn Any + Send>>,
-    len: usize,
-    zero: T,
-) -> Box<Vec<T>> {
-    match slot.take().map(|b| b.downcast::<Vec<T>>()) {
-        Some(Ok(v)) if v.len() == len => v,
-        _ => Box::new(vec![zero; len]),
+impl<const N: usize> DirectBuffers<N> {
+    fn new(ng: usize, nr: usize, nh: usize) -> Self {
+        let zero = Fwd64::<N>::from(0.0);
+        Self {
+            g: vec![zero; ng],
+            r: vec![zero; nr],
+            h: vec![zero; nh],
+            h2: vec![Dual2SVec64::<N>::from(0.0); nh],
+        }
     }
 }
 
-#[expect(clippy::box_collection)]
-fn put_buffer<T: Send + 'static>(slot: &mut Option<Box<dyn Any + Send>>, buffer: Box<Vec<T>>) {
-    *slot = Some(buffer);
+/// The few-inputs path's buffers at the direction count that `Nc * nu`
+/// free inputs need (exactly up to 4, [`DIRECT_INPUTS`] above), or the
+/// general path when there are more.
+enum Direct {
+    W1(DirectBuffers<1>),
+    W2(DirectBuffers<2>),
+    W3(DirectBuffers<3>),
+    W4(DirectBuffers<4>),
+    W8(DirectBuffers<DIRECT_INPUTS>),
+    General,
 }
 
-fn dual2_parts<const N: usize>(v: &Dual2SVec64<N>) -> (f64, SVector<f64, N>, SMatrix<f64, N, N>) {
-    let g = v.v1.0.map(|g| g.transpose()).unwrap_or_else(SVector::zeros);
-    let h = v.v2.0.unwrap_or_else(SMatrix::zeros);
-    (v.re, g, h)
-}
+impl Direct {
+    fn new(nuf: usize, ng: usize, nr: usize, nh: usize) -> Self {
+        match nuf {
+            1 => Self::W1(DirectBuffers::new(ng, nr, nh)),
+            2 => Self::W2(DirectBuffers::new(ng, nr, nh)),
+            3 => Self::W3(DirectBuffers::new(ng, nr, nh)),
+            4 => Self::W4(DirectBuffers::new(ng, nr, nh)),
+            5..=DIRECT_INPUTS => Self::W8(DirectBuffers::new(ng, nr, nh)),
+            _ => Self::General,
+        }
+    }
 
-/// The stage's gradient in `u` and Hessian blocks `Huu`, `Hxu`, or `None`
-/// when the stage does not depend on `u` at all (detected structurally: the
-/// dual part stays empty).
-pub(crate) fn stage_input_terms<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
-    cost: &C,
-    j: usize,
-    t: f64,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    up: &SVector<f64, NU>,
-    w: &C::Weights,
-) -> Option<InputTerms<NX, NU>> {
-    let upc = up.map(DualSVec64::<NU>::from);
-    let probe = cost.stage(
-        &Stage::new(j, t, &x.map(DualSVec64::<NU>::from), &seed_vector(u), &upc),
-        w,
-    );
-    probe.eps.0?;
-    let ud = seed_second::<NU>(u);
-    let x2 = x.map(Dual2SVec64::<NU>::from_re);
-    let up2 = up.map(Dual2SVec64::<NU>::from_re);
-    let (_, gu, huu) = dual2_parts(&cost.stage(&Stage::new(j, t, &x2, &ud, &up2), w));
-    let xh = seed_hyper_first::<NX, NU, NX>(x);
-    let uh = seed_hyper_second::<NX, NU, NU>(u);
-    let uph = up.map(HyperDualSVec64::<NX, NU>::from_re);
-    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
-    let hxu = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
-    Some(InputTerms { gu, huu, hxu })
-}
-
-/// The terms of a stage's second-order model that involve its previous
-/// input `p = u_{j-2}`: gradient `gp`, Hessian `Hpp` and the cross blocks
-/// `Hxp` (rows x) and `Hup` (rows u), or `None` when the stage does not
-/// depend on `p` (detected structurally, as for the input).
-pub(crate) struct PreviousInputTerms<const NX: usize, const NU: usize> {
-    pub gp: SVector<f64, NU>,
-    pub hpp: SMatrix<f64, NU, NU>,
-    pub hxp: SMatrix<f64, NX, NU>,
-    pub hup: SMatrix<f64, NU, NU>,
-}
-
-pub(crate) fn stage_previous_input_terms<C: Objective<NX, NU>, const NX: usize, const NU: usize>(
-    cost: &C,
-    j: usize,
-    t: f64,
-    x: &SVector<f64, NX>,
-    u: &SVector<f64, NU>,
-    up: &SVector<f64, NU>,
-    w: &C::Weights,
-) -> Option<PreviousInputTerms<NX, NU>> {
-    let x1 = x.map(DualSVec64::<NU>::from);
-    let u1 = u.map(DualSVec64::<NU>::from);
-    let probe = cost.stage(&Stage::new(j, t, &x1, &u1, &seed_vector(up)), w);
-    probe.eps.0?;
-    let x2 = x.map(Dual2SVec64::<NU>::from_re);
-    let u2 = u.map(Dual2SVec64::<NU>::from_re);
-    let (_, gp, hpp) =
-        dual2_parts(&cost.stage(&Stage::new(j, t, &x2, &u2, &seed_second::<NU>(up)), w));
-    let xh = seed_hyper_first::<NX, NU, NX>(x);
-    let uh = u.map(HyperDualSVec64::<NX, NU>::from_re);
-    let uph = seed_hyper_second::<NX, NU, NU>(up);
-    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
-    let hxp = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
-    let xh = x.map(HyperDualSVec64::<NU, NU>::from_re);
-    let uh = seed_hyper_first::<NU, NU, NU>(u);
-    let uph = seed_hyper_second::<NU, NU, NU>(up);
-    let cross = cost.stage(&Stage::new(j, t, &xh, &uh, &uph), w);
-    let hup = cross.eps1eps2.0.unwrap_or_else(SMatrix::zeros);
-    Some(PreviousInputTerms { gp, hpp, hxp, hup })
-}
-
-/// `v` as second-order duals seeded in its own directions.
-fn seed_second<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual2SVec64<N>, N> {
-    SVector::from_fn(|i, _| Dual2SVec64::<N>::from_re(v[i]).derivative(i))
-}
-
-/// `v` as hyper-duals seeded in the first set of directions.
-fn seed_hyper_first<const A: usize, const B: usize, const R: usize>(
-    v: &SVector<f64, R>,
-) -> SVector<HyperDualSVec64<A, B>, R> {
-    SVector::from_fn(|i, _| HyperDualSVec64::<A, B>::from_re(v[i]).derivative1(i))
-}
-
-/// `v` as hyper-duals seeded in the second set of directions.
-fn seed_hyper_second<const A: usize, const B: usize, const R: usize>(
-    v: &SVector<f64, R>,
-) -> SVector<HyperDualSVec64<A, B>, R> {
-    SVector::from_fn(|i, _| HyperDualSVec64::<A, B>::from_re(v[i]).derivative2(i))
+    fn is_general(&self) -> bool {
+        matches!(self, Self::General)
+    }
 }
 
 #[cfg(test)]
@@ -1883,7 +1783,7 @@ mod tests {
     //! quantities by different routes (dual numbers through the horizon
     //! versus per-stage Jacobians chained by matrix products); they must agree.
     use super::*;
-    use crate::cost::Parted;
+    use crate::problem::cost::Parted;
     use crate::{
         Cost, Discretized, Dynamics, Integrator, MaxTerms, NoConstraints, Number, Plain, Softening,
         WithMaxTerms,
@@ -2033,19 +1933,22 @@ mod tests {
                 }
                 v
             };
-            let mine = ss.solver.x.clone();
-            let mine_objective = objective(&ss.qp, &mine);
-            ss.solver.solve(&ss.qp).expect("Clarabel solves the QP");
-            let reference = objective(&ss.qp, &ss.solver.x);
+            let mine = ss.ws.solver.x.clone();
+            let mine_objective = objective(&ss.ws.qp, &mine);
+            ss.ws
+                .solver
+                .solve(&ss.ws.qp)
+                .expect("Clarabel solves the QP");
+            let reference = objective(&ss.ws.qp, &ss.ws.solver.x);
             assert!(
                 (mine_objective - reference).abs() <= 1e-7 * (1.0 + reference.abs()),
                 "{umax} {xmax}: {mine_objective} vs {reference}"
             );
-            for (a, b) in mine[..ss.nuf].iter().zip(&ss.solver.x) {
+            for (a, b) in mine[..ss.lay.nuf].iter().zip(&ss.ws.solver.x) {
                 assert!(
                     (a - b).abs() <= 1e-5 * (1.0 + a.abs()),
                     "{umax} {xmax}: {mine:?} vs {:?}",
-                    ss.solver.x
+                    ss.ws.solver.x
                 );
             }
         }
@@ -2087,7 +1990,7 @@ mod tests {
                         state_bounds: Pricing::new([]),
                     },
                 );
-                ss.speculate = speculate;
+                ss.st.speculate = speculate;
                 let mut x = SVector::from([0.9, -0.4]);
                 let mut trace = Vec::new();
                 for k in 0..6 {
@@ -2108,7 +2011,7 @@ mod tests {
                     trace.push((r.sqp_iterations, u));
                     x = model.predict(&x, &u);
                 }
-                (trace, ss.speculated)
+                (trace, ss.st.speculated)
             };
             let (on, used) = run(true);
             let (off, unused) = run(false);
@@ -2146,7 +2049,7 @@ mod tests {
                     state_bounds: Pricing::new([]),
                 },
             );
-            for (k, v) in ss.u.iter_mut().enumerate() {
+            for (k, v) in ss.st.u.iter_mut().enumerate() {
                 *v = 0.3 - 0.17 * k as f64;
             }
             let x0 = SVector::from([0.4, -0.3]);
@@ -2166,19 +2069,19 @@ mod tests {
             };
             assert!(ss.linearize(&problem));
             let general = (
-                ss.grad.clone(),
-                ss.hess.clone(),
-                ss.sens.clone(),
-                ss.g_jac.clone(),
-                ss.g_val.clone(),
+                ss.ws.grad.clone(),
+                ss.ws.hess.clone(),
+                ss.ws.sens.clone(),
+                ss.ws.g_jac.clone(),
+                ss.ws.g_val.clone(),
             );
-            assert!(ss.linearize_direct::<4, _, _, _>(&problem));
+            assert!(ss.linearize_direct(&problem, &mut DirectBuffers::<4>::new(ss.lay.ng, 0, 0)));
             let direct = (
-                ss.grad.clone(),
-                ss.hess.clone(),
-                ss.sens.clone(),
-                ss.g_jac.clone(),
-                ss.g_val.clone(),
+                ss.ws.grad.clone(),
+                ss.ws.hess.clone(),
+                ss.ws.sens.clone(),
+                ss.ws.g_jac.clone(),
+                ss.ws.g_val.clone(),
             );
             let close = |a: &[f64], b: &[f64], what: &str| {
                 assert_eq!(a.len(), b.len());
@@ -2201,16 +2104,16 @@ mod tests {
             // stage's is the constant last input). The condensed Hessian
             // leaves out the dynamics' curvature: it is checked on a linear
             // model below.
-            let nuf = ss.nuf;
+            let nuf = ss.lay.nuf;
             let h = 1e-6;
-            let base = ss.u.clone();
+            let base = ss.st.u.clone();
             let at = |ss: &mut SingleShooting<2, 2>, c: usize, d: f64| {
-                ss.u.copy_from_slice(&base);
-                ss.u[c] += d;
+                ss.st.u.copy_from_slice(&base);
+                ss.st.u[c] += d;
                 assert!(ss.rollout(&model, &x0, false));
                 let objective = ss.merit(&problem).objective;
                 assert!(ss.linearize(&problem));
-                (objective, ss.grad.clone(), ss.g_val.clone())
+                (objective, ss.ws.grad.clone(), ss.ws.g_val.clone())
             };
             for c in 0..nuf {
                 let (fp, _, vp) = at(&mut ss, c, h);
@@ -2284,22 +2187,24 @@ mod tests {
                 dt: 0.2,
                 last_input: &last_input,
             };
-            let nuf = ss.nuf;
+            let nuf = ss.lay.nuf;
             let base: Vec<f64> = (0..nuf).map(|k| 0.3 - 0.17 * k as f64).collect();
             let h = 1e-5;
             for direct in [false, true] {
                 let at = |ss: &mut SingleShooting<2, 2>, c: Option<usize>, d: f64| {
-                    ss.u.copy_from_slice(&base);
+                    ss.st.u.copy_from_slice(&base);
                     if let Some(c) = c {
-                        ss.u[c] += d;
+                        ss.st.u[c] += d;
                     }
                     assert!(ss.rollout(&LinearPair, &x0, false));
                     if direct {
-                        assert!(ss.linearize_direct::<8, _, _, _>(&problem));
+                        assert!(
+                            ss.linearize_direct(&problem, &mut DirectBuffers::<8>::new(0, 0, 0))
+                        );
                     } else {
                         assert!(ss.linearize(&problem));
                     }
-                    (ss.grad.clone(), ss.hess.clone())
+                    (ss.ws.grad.clone(), ss.ws.hess.clone())
                 };
                 let (_, hess) = at(&mut ss, None, 0.0);
                 for c in 0..nuf {

@@ -4,7 +4,7 @@ use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, DualSVec64};
 
 use crate::Number;
-use crate::fwd::{self, Fwd64};
+use crate::ad::fwd::{self, Fwd64};
 
 /// A discrete-time predictor `x(k+1) = F(x(k), u(k))` over one sampling period.
 ///
