@@ -9,6 +9,7 @@ use crate::problem::cost::{Objective, Parted};
 use crate::problem::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::problem::scheduler::SchedulerContext;
 use crate::report::Report;
+use crate::sqp::driver::{self, Plan};
 use crate::sqp::{Problem, RowPrices};
 use crate::transcription::Prediction;
 use crate::transcription::multiple::MultipleShooting;
@@ -25,36 +26,33 @@ enum Shooting<const NX: usize, const NU: usize> {
     Multiple(Box<MultipleShooting<NX, NU>>),
 }
 
-/// Calls the same method on whichever formulation is in use.
-macro_rules! each {
-    ($s:expr, $f:ident ( $($a:expr),* )) => {
-        match $s {
-            Shooting::Single(s) => s.$f($($a),*),
-            Shooting::Multiple(s) => s.$f($($a),*),
-        }
-    };
-}
-
 impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
-    fn prediction(&self) -> &Prediction<NX, NU> {
-        each!(self, prediction())
+    /// The transcription's plan between steps.
+    fn plan(&self) -> &dyn Plan<NX, NU> {
+        match self {
+            Shooting::Single(s) => s.as_ref(),
+            Shooting::Multiple(s) => s.as_ref(),
+        }
     }
-    fn first_input(&self) -> SVector<f64, NU> {
-        each!(self, first_input())
+
+    fn plan_mut(&mut self) -> &mut dyn Plan<NX, NU> {
+        match self {
+            Shooting::Single(s) => s.as_mut(),
+            Shooting::Multiple(s) => s.as_mut(),
+        }
     }
-    fn reset(&mut self, input: SVector<f64, NU>) {
-        each!(self, reset(input))
-    }
-    fn qp_pattern_sizes(&self) -> (usize, usize) {
-        each!(self, qp_pattern_sizes())
-    }
+
+    /// One step's SQP, by the driver over the transcription in use.
     fn solve<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
     ) -> Report {
-        each!(self, solve(p, x0, start))
+        match self {
+            Shooting::Single(s) => driver::solve(s.as_mut(), p, x0, start),
+            Shooting::Multiple(s) => driver::solve(s.as_mut(), p, x0, start),
+        }
     }
 }
 
@@ -645,7 +643,7 @@ where
             Some(weights) => weights,
             None => {
                 let last_prediction = user_prediction(
-                    self.shooting.prediction(),
+                    self.shooting.plan().prediction(),
                     self.scaling.is_some(),
                     &self.user_states,
                 );
@@ -695,14 +693,14 @@ where
             }
             shooting => shooting.solve(&problem, x, start),
         };
-        let first = self.shooting.first_input();
+        let first = self.shooting.plan().first_input();
         let input = self
             .input_bounds
             .clamp(&scale.map_or(first, |s| s.u_to_user(&first)));
         self.step_count += 1;
         self.last_input = Some(input);
         self.previous_input = input;
-        let prediction = self.shooting.prediction();
+        let prediction = self.shooting.plan().prediction();
         let (predicted_states, predicted_inputs) = match scale {
             Some(s) => {
                 for (user, solver) in self.user_states.iter_mut().zip(&prediction.states) {
@@ -823,7 +821,7 @@ where
     /// the horizon (clamped to the bounds).
     pub fn reset(&mut self, input: SVector<f64, NU>) {
         let input = self.input_bounds.clamp(&input);
-        self.shooting.reset(
+        self.shooting.plan_mut().reset(
             self.scaling
                 .as_ref()
                 .map_or(input, |s| s.u_to_solver(&input)),
@@ -883,6 +881,6 @@ where
     /// The number of structural non-zeros of the QP's Hessian and constraint
     /// matrices: fixed when the controller is built, whatever the steps do.
     pub fn qp_pattern_sizes(&self) -> (usize, usize) {
-        self.shooting.qp_pattern_sizes()
+        self.shooting.plan().qp_pattern_sizes()
     }
 }

@@ -1,11 +1,13 @@
-//! The parts of an SQP iteration that do not depend on the formulation:
-//! penalties, limits, the line search's acceptance test and the statuses.
+//! The parts of an SQP iteration that do not depend on the transcription:
+//! the driver that owns the iteration ([`driver`]), the merit's row pricing,
+//! limits, termination tests and the statuses.
 
 use std::time::Instant;
 
 use crate::report::{Report, Status};
 use crate::{IterationMode, Settings};
 
+pub(crate) mod driver;
 mod merit;
 
 pub(crate) use crate::problem::Problem;
@@ -89,42 +91,6 @@ pub(crate) fn out_of_time(settings: &Settings, iter: usize, start: Instant) -> b
         && settings
             .time_budget
             .is_some_and(|budget| start.elapsed() >= budget)
-}
-
-/// The Armijo test on the merit function, with a rounding allowance (near a
-/// solution the promised decrease falls below the merit's own rounding); in
-/// real-time iteration any step that does not increase the merit is taken.
-pub(crate) fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slope: f64) -> bool {
-    let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
-    phi.is_finite()
-        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
-            || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
-}
-
-/// The next line-search step after `alpha` was refused with merit `phi`.
-/// SQP halves (robust on the kinks of the L1 merit, where an interpolant
-/// shrinks the steps too far: with it, the soft disc-projection test of
-/// `tests/box.rs` stops at its 50-iteration cap). Real-time iteration takes only one step per
-/// sample, so it picks the minimiser of the quadratic through `phi0`, the
-/// slope and `phi` (Nocedal & Wright, section 3.5), kept within
-/// `[0.1, 0.5] * alpha`: measured on the arm's eight shipped loops, the RMS
-/// tracking error falls in six (obstacles-near, fixed weights: 17.3 mm
-/// against 19.4 mm with halving) and rises by a few per cent in two.
-pub(crate) fn next_step(settings: &Settings, alpha: f64, phi0: f64, phi: f64, slope: f64) -> f64 {
-    let half = 0.5 * alpha;
-    if settings.mode != IterationMode::RealTimeIteration || !phi.is_finite() {
-        return half;
-    }
-    let curvature = phi - phi0 - slope * alpha;
-    if !(curvature > 0.0 && slope < 0.0) {
-        return half;
-    }
-    let t = -slope * alpha * alpha / (2.0 * curvature);
-    if t.is_finite() {
-        t.clamp(0.1 * alpha, half)
-    } else {
-        half
-    }
 }
 
 /// Whether a decrease of the merit from `phi0` by `decrease` is negligible

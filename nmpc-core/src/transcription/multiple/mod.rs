@@ -1,12 +1,14 @@
 //! Multiple shooting: the states `x_1..x_Np` are decision variables beside
 //! the `Nc * nu` free inputs, the dynamics are equality constraints, and each
 //! SQP iteration solves one sparse QP whose size, and whose factorisation's
-//! cost, grow linearly with the horizon.
+//! cost, grow linearly with the horizon. The SQP driver
+//! ([`crate::sqp::driver`]) runs the iterations over the roles in [`roles`];
+//! real-time iteration's preparation and feedback phases are here.
 
 // Dense blocks over several parallel arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
@@ -19,8 +21,11 @@ use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
+use crate::sqp::driver::{self, LineSearch, Transcription};
 use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
+
+mod roles;
 use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
 
 /// The largest diagonal damping the SQP's adaptive regularisation adds.
@@ -106,6 +111,14 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     has_states: bool,
     shift_pending: bool,
     eq_pen: f64,
+    /// The hard rows' merit penalties within a step, grown with their
+    /// multipliers.
+    g_merit: f64,
+    x_merit: f64,
+    /// The merit at the current point.
+    current: Merit,
+    /// The step's adaptive regularisation.
+    reg: f64,
     lag: Vec<f64>,
     act: Vec<f64>,
     /// A real-time iteration's preparation phase, waiting for its feedback.
@@ -135,6 +148,18 @@ struct Merit {
     /// The soft rows' price.
     soft: f64,
     max_violation: f64,
+}
+
+impl Merit {
+    /// Not evaluated yet.
+    const NONE: Self = Self {
+        objective: f64::NAN,
+        defect: f64::NAN,
+        g_violation: f64::NAN,
+        x_violation: f64::NAN,
+        soft: f64::NAN,
+        max_violation: f64::NAN,
+    };
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
@@ -246,6 +271,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             has_states: false,
             shift_pending: false,
             eq_pen: 0.0,
+            g_merit: 0.0,
+            x_merit: 0.0,
+            current: Merit::NONE,
+            reg: settings.regularization,
             lag: vec![0.0; nuf + np * NX],
             act: vec![0.0; m],
             prepared: None,
@@ -260,28 +289,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         me.a_asm.finish_recording();
         me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
         me
-    }
-
-    pub fn qp_pattern_sizes(&self) -> (usize, usize) {
-        self.solver.pattern_sizes()
-    }
-
-    pub fn prediction(&self) -> &Prediction<NX, NU> {
-        &self.pred
-    }
-
-    pub fn first_input(&self) -> SVector<f64, NU> {
-        SVector::from_column_slice(&self.u[..NU])
-    }
-
-    pub fn reset(&mut self, input: SVector<f64, NU>) {
-        for blk in 0..self.lay.nc {
-            self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
-        }
-        self.pred.valid = false;
-        self.has_states = false;
-        self.shift_pending = false;
-        self.prepared = None;
     }
 
     #[inline]
@@ -857,116 +864,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         res
     }
 
-    /// One control step's optimisation; the same contract as single
-    /// shooting's.
-    pub fn solve<M, C, G>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        x0: &SVector<f64, NX>,
-        start: Instant,
-    ) -> Report
-    where
-        M: Model<NX, NU>,
-        C: Objective<NX, NU>,
-        G: Constraint<NX, NU>,
-    {
-        let Problem {
-            model,
-            settings,
-            input_bounds,
-            state_bounds,
-            ..
-        } = *p;
-        self.shift_warm_start(model, input_bounds, x0);
-
-        // The hard rows' merit penalties, grown with their multipliers.
-        let (mut g_merit, mut x_merit) = (0.0f64, 0.0f64);
-        let g_hard = self.lay.ng > 0 && self.g_price.any_hard();
-        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
-        let mut report = sqp::initial_report();
-        let mut merit = self.merit(p, false);
-        if !(merit.objective.is_finite() && merit.defect.is_finite()) {
-            report.status = self.non_finite(p, x0);
-            self.has_states = false;
-            return self.finish(p, x0, report);
-        }
-        let mut reg = settings.regularization;
-        self.log.clear();
-        let mut kkt = sqp::KktHistory::new();
-        for iter in 0..sqp::iteration_cap(settings) {
-            if sqp::out_of_time(settings, iter, start) {
-                report.status = Status::MaxTime;
-                break;
-            }
-            report.sqp_iterations += 1;
-            let begin = Instant::now();
-            if !self.linearize(p) {
-                report.status = self.non_finite(p, x0);
-                break;
-            }
-            self.assemble_p(reg);
-            self.assemble_a();
-            self.fill_qp_vectors(input_bounds, state_bounds);
-            let linearized = Instant::now();
-            if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
-                report.status = Status::QpFailed(why);
-                break;
-            }
-            report.qp_iterations += self.solver.iterations as usize;
-            report.kkt_residual = self.kkt_residual(&merit);
-            kkt.record(report.kkt_residual);
-            let solved = Instant::now();
-            let search = self.line_search(
-                p,
-                x0,
-                &merit,
-                (g_hard, x_hard),
-                (&mut g_merit, &mut x_merit),
-            );
-            let times = [linearized - begin, solved - linearized, solved.elapsed()];
-            self.record_iteration(iter, &merit, &search, report.kkt_residual, times);
-            let LineSearch {
-                alpha,
-                phi0,
-                slope,
-                accepted,
-                ..
-            } = search;
-            // A shortened step says the model overshoots (the arm's flat
-            // self-motion, the dynamics' curvature the stage Hessians omit):
-            // damp the next step, and undamp after full ones.
-            reg = adapted_regularization(
-                reg,
-                settings.regularization,
-                MAX_REGULARIZATION,
-                accepted.is_some() && alpha == 1.0,
-            );
-            let Some(phi) = accepted else {
-                // A step that promises next to nothing may fail the line search
-                // on rounding alone.
-                let negligible = sqp::decrease_negligible(settings, phi0, -slope);
-                sqp::end_without_step(&mut report, settings, negligible);
-                break;
-            };
-            std::mem::swap(&mut self.u, &mut self.u_trial);
-            std::mem::swap(&mut self.xs, &mut self.xs_trial);
-            // Refresh the stored defects and stage inputs at the new point.
-            let refresh = Instant::now();
-            merit = self.merit(p, false);
-            if let Some(last) = self.log.last_mut() {
-                last.line_search_time += refresh.elapsed();
-            }
-            // With the dynamics met: a flat merit with defects left is not a solution.
-            let negligible = merit.defect <= settings.kkt_tolerance
-                && sqp::full_step_negligible(settings, alpha, phi0, phi);
-            if sqp::after_step(&mut report, settings, negligible) {
-                break;
-            }
-        }
-        sqp::mark_stall(&mut report, &kkt);
-        self.finish(p, x0, report)
-    }
-
     /// The merit's directional derivative along the QP's step: the cost's
     /// gradient, the max part's and the soft groups' linearised changes, and
     /// minus the defects (the step closes them).
@@ -1037,101 +934,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 }
 
-/// What a line search along the QP's step found.
-struct LineSearch {
-    /// The last step length tried (the accepted one, if any).
-    alpha: f64,
-    /// The merit at the current point.
-    phi0: f64,
-    /// The merit's directional derivative along the step.
-    slope: f64,
-    /// The merit at the accepted trial point; the trial is in `u_trial`,
-    /// `xs_trial`.
-    accepted: Option<f64>,
-    /// Merit evaluations.
-    trials: usize,
-    /// Whether a merit penalty was raised.
-    raised: bool,
-}
-
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
-    /// Raises the exact penalties above the QP's multipliers of each hard
-    /// group, then backtracks along the QP's step from the current point
-    /// (`merit` there) until the merit decreases enough.
-    fn line_search<M, C, G>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        x0: &SVector<f64, NX>,
-        merit: &Merit,
-        (g_hard, x_hard): (bool, bool),
-        (g_merit, x_merit): (&mut f64, &mut f64),
-    ) -> LineSearch
-    where
-        M: Model<NX, NU>,
-        C: Objective<NX, NU>,
-        G: Constraint<NX, NU>,
-    {
-        let Problem {
-            settings,
-            input_bounds,
-            ..
-        } = *p;
-        let lay = self.lay;
-        let before = (self.eq_pen, *g_merit, *x_merit);
-        let z = &self.solver.z;
-        let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
-        if g_hard {
-            let sum = self
-                .g_price
-                .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
-            *g_merit = g_merit.max(1.1 * sum + 1e-6);
-        }
-        if x_hard {
-            let sum = self
-                .x_price
-                .hard_multiplier_sum(&z[self.row_x..self.row_h], lay.np);
-            *x_merit = x_merit.max(1.1 * sum + 1e-6);
-        }
-        let (g_merit, x_merit) = (*g_merit, *x_merit);
-        let raised = before != (self.eq_pen, g_merit, x_merit);
-        self.row_activities();
-        let slope = self.slope(merit, g_merit, x_merit);
-        let phi0 = merit_value(merit, self.eq_pen, g_merit, x_merit);
-        let mut alpha = 1.0;
-        let mut accepted = None;
-        let mut trials = 0;
-        while alpha >= settings.min_step {
-            trials += 1;
-            let d = &self.solver.x;
-            for k in 0..lay.nuf {
-                let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
-                self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
-            }
-            self.xs_trial[0] = *x0;
-            for j in 1..=lay.np {
-                let xc = lay.x_col::<NX>(j);
-                self.xs_trial[j] =
-                    self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
-            }
-            let m = self.merit(p, true);
-            let phi = merit_value(&m, self.eq_pen, g_merit, x_merit);
-            if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                accepted = Some(phi);
-                break;
-            }
-            alpha = sqp::next_step(settings, alpha, phi0, phi, slope);
-        }
-        LineSearch {
-            alpha,
-            phi0,
-            slope,
-            accepted,
-            trials,
-            raised,
-        }
-    }
-
     /// Appends the iteration `iter` (its linearisation point's `merit` and
     /// KKT residual, its line search) to the step's log, and remembers its
     /// largest max-terms and active rows for the next one's comparison;
@@ -1227,38 +1030,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             Some(&self.xs),
             (self.lay.nh, 0),
         ))
-    }
-
-    /// The prediction and report for the returned plan: the plan simulated
-    /// from the measured state (at a solution it coincides with the states
-    /// the QP carried).
-    fn finish<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        x0: &SVector<f64, NX>,
-        mut report: Report,
-    ) -> Report {
-        let model = p.model;
-        let lay = self.lay;
-        self.xs_trial[0] = *x0;
-        self.u_trial.copy_from_slice(&self.u);
-        let mut finite = true;
-        for i in 0..lay.np {
-            let ui = Self::stage_input(&self.u, self.block(i) * NU);
-            self.pred.inputs[i] = ui;
-            self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
-            finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
-        }
-        let m = self.merit(p, true);
-        report.objective = if finite { m.objective } else { f64::NAN };
-        report.constraint_violation = m.max_violation;
-        if finite {
-            self.pred.states.copy_from_slice(&self.xs_trial[1..]);
-        } else {
-            self.pred.states.fill(SVector::repeat(f64::NAN));
-        }
-        self.pred.valid = finite;
-        report
     }
 }
 
@@ -1387,22 +1158,20 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.defect[1] = first;
         self.solver.b[..NX].copy_from_slice(first.as_slice());
         self.xs[0] = *x0;
-        if let Err(why) = self.solver.solve(self.p_asm.values(), self.a_asm.values()) {
-            report.status = Status::QpFailed(why);
-            return self.finish(p, x0, report);
+        self.current = merit;
+        match self.solve_qp() {
+            Ok(iterations) => report.qp_iterations += iterations,
+            Err(status) => {
+                report.status = status;
+                return self.finish(p, x0, report);
+            }
         }
-        report.qp_iterations += self.solver.iterations as usize;
-        report.kkt_residual = self.kkt_residual(&merit);
-        let g_hard = self.lay.ng > 0 && self.g_price.any_hard();
-        let x_hard = !self.state_rows.is_empty() && self.x_price.any_hard();
-        let (mut g_merit, mut x_merit) = (0.0f64, 0.0f64);
-        let search = self.line_search(
-            p,
-            x0,
-            &merit,
-            (g_hard, x_hard),
-            (&mut g_merit, &mut x_merit),
-        );
+        report.kkt_residual = self.residual();
+        // The hard rows' penalties start afresh at every step.
+        self.g_merit = 0.0;
+        self.x_merit = 0.0;
+        let direction = self.direction(settings);
+        let search = driver::line_search(self, p, x0, &direction, false);
         if search.accepted.is_some() {
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);

@@ -2,13 +2,12 @@
 //! inputs, the states follow from the model, and each SQP iteration solves one
 //! dense QP in the input increments.
 //!
-//! A multiple-shooting formulation would sit beside this type with the same
-//! `solve` contract, keeping states as variables and the QP sparse.
+//! The SQP iteration itself is the driver's ([`crate::sqp::driver`]); this
+//! module supplies its roles ([`roles`]): the linearisation and the condensed
+//! QP, the merit and its directional derivative, the trial steps.
 
 // Dense numerics over several parallel arrays read best with indices.
 #![allow(clippy::needless_range_loop)]
-
-use std::time::Instant;
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::Dual2SVec64;
@@ -23,9 +22,11 @@ use crate::problem::cost::Objective;
 use crate::qp::ActiveSet;
 use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{DenseQp, QpSolver};
-use crate::report::{Report, Status};
-use crate::sqp::{self, Pricing, Problem, RowPrices};
+use crate::report::Status;
+use crate::sqp::{Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
+
+mod roles;
 use crate::{Bounds, Constraint, HessianApproximation, Model, Settings, Stage};
 
 /// Which side of a bound a QP row encodes.
@@ -129,6 +130,19 @@ struct State<const NX: usize, const NU: usize> {
     speculate: bool,
     /// Accepted full steps whose dual pass served the next iteration.
     speculated: usize,
+    /// The hard rows' merit penalties within a step, grown with their
+    /// multipliers.
+    g_pen: f64,
+    x_pen: f64,
+    /// The merit at the current point, and at the last trial.
+    merit: Merit,
+    trial_merit: Merit,
+    /// Whether the last trial went through the dual pass.
+    trial_speculated: bool,
+    /// Whether the accepted step's dual pass is the next linearisation.
+    linearized: bool,
+    /// Whether the last accepted step was the full step.
+    last_full: bool,
 }
 
 pub(crate) struct SingleShooting<const NX: usize, const NU: usize> {
@@ -301,29 +315,15 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
                 xs_current: false,
                 speculate: true,
                 speculated: 0,
+                g_pen: 0.0,
+                x_pen: 0.0,
+                merit: Merit::NONE,
+                trial_merit: Merit::NONE,
+                trial_speculated: false,
+                linearized: false,
+                last_full: false,
             },
         }
-    }
-
-    pub fn qp_pattern_sizes(&self) -> (usize, usize) {
-        self.ws.solver.pattern_sizes()
-    }
-
-    pub fn prediction(&self) -> &Prediction<NX, NU> {
-        &self.st.pred
-    }
-
-    pub fn first_input(&self) -> SVector<f64, NU> {
-        SVector::from_column_slice(&self.st.u[..NU])
-    }
-
-    pub fn reset(&mut self, input: SVector<f64, NU>) {
-        for blk in 0..self.lay.nc {
-            self.st.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
-        }
-        self.st.pred.valid = false;
-        self.st.shift_pending = false;
-        self.st.last_w.clear();
     }
 
     #[inline]
@@ -480,200 +480,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         m.objective + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
     }
 
-    pub fn solve<M, C, G>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        x0: &SVector<f64, NX>,
-        start: Instant,
-    ) -> Report
-    where
-        M: Model<NX, NU>,
-        C: Objective<NX, NU>,
-        G: Constraint<NX, NU>,
-    {
-        let Problem {
-            model,
-            settings,
-            input_bounds,
-            state_bounds,
-            ..
-        } = *p;
-        // Warm start: the last plan shifted by one sample, clamped.
-        if self.st.shift_pending && self.lay.nc > 1 {
-            self.st.u.copy_within(NU.., 0);
-        }
-        self.st.shift_pending = true;
-        for blk in 0..self.lay.nc {
-            for i in 0..NU {
-                let k = blk * NU + i;
-                self.st.u[k] = self.st.u[k].clamp(input_bounds.lower()[i], input_bounds.upper()[i]);
-            }
-        }
-
-        // The hard rows' merit penalties, grown with their multipliers.
-        let (mut g_pen, mut x_pen) = (0.0f64, 0.0f64);
-        let g_hard = self.lay.ng > 0 && self.lay.g_price.any_hard();
-        let x_hard = !self.lay.state_rows.is_empty() && self.lay.x_price.any_hard();
-        let mut report = sqp::initial_report();
-
-        // The few-inputs path rolls the plan out inside its first dual pass
-        // (the real parts), so the start needs no separate rollout there.
-        let direct = !self.ws.direct.is_general();
-        let mut merit = Merit::NONE;
-        if direct {
-            self.set_stage_inputs(x0, false);
-        } else {
-            if self.rollout(model, x0, false) {
-                merit = self.merit(p);
-            }
-            if !merit.objective.is_finite() {
-                report.status = self.non_finite(p, x0);
-                return self.finish(p, x0, report);
-            }
-        }
-
-        let cap = sqp::iteration_cap(settings);
-        let mut kkt = sqp::KktHistory::new();
-        let mut linearized = false;
-        let mut last_full = false;
-        for iter in 0..cap {
-            if sqp::out_of_time(settings, iter, start) {
-                report.status = Status::MaxTime;
-                break;
-            }
-            report.sqp_iterations += 1;
-            // A full step taken through the dual pass left its linearisation.
-            let ok = std::mem::take(&mut linearized) || self.linearize_any(p);
-            if !ok {
-                report.status = self.non_finite(p, x0);
-                break;
-            }
-            if iter == 0 && direct {
-                // The first pass left the plan's rollout in `xs`.
-                self.st.xs_current = true;
-                merit = self.merit(p);
-                if !merit.objective.is_finite() {
-                    report.status = self.non_finite(p, x0);
-                    break;
-                }
-            }
-            // The QP's rows first: the BFGS update needs the new constraint
-            // Jacobian with the old multipliers.
-            self.build_qp(input_bounds, state_bounds);
-            self.hessian_model(settings, iter);
-            self.fill_qp_hessian();
-            if self.solve_by_active_set() {
-                // The active-set method reached the QP's KKT point: the
-                // interior-point solve is not needed.
-            } else if let Err(why) = self.ws.solver.solve(&self.ws.qp) {
-                report.status = Status::QpFailed(why);
-                break;
-            } else {
-                report.qp_iterations += self.ws.solver.iterations as usize;
-            }
-            report.kkt_residual = self.kkt_residual();
-            kkt.record(report.kkt_residual);
-            if settings.hessian == HessianApproximation::DampedBfgs {
-                self.store_lagrangian_gradient();
-            }
-            // Exact penalties for hard constraints: above the multipliers' sums.
-            let z = &self.ws.solver.z;
-            if g_hard {
-                let sum = self
-                    .lay
-                    .g_price
-                    .hard_multiplier_sum(&z[self.lay.row_g..self.lay.row_x], self.lay.np);
-                g_pen = g_pen.max(1.1 * sum + 1e-6);
-            }
-            if x_hard {
-                let sum = self
-                    .lay
-                    .x_price
-                    .hard_multiplier_sum(&z[self.lay.row_x..self.lay.row_h], self.lay.np);
-                x_pen = x_pen.max(1.1 * sum + 1e-6);
-            }
-
-            // Directional derivative of the L1 merit along the QP step.
-            // The violation terms use the linearised constraints at the step
-            // (not the QP's slack variables, which an interior-point method
-            // leaves slightly positive and would spoil the slope near a
-            // solution).
-            let slope = self
-                .ws
-                .grad
-                .iter()
-                .zip(&self.ws.solver.x)
-                .map(|(g, d)| g * d)
-                .sum::<f64>()
-                + self.linearised_max_change()
-                + self.linearised_violation(g_pen, x_pen)
-                - (Self::merit_value(&merit, g_pen, x_pen) - merit.objective);
-            let phi0 = Self::merit_value(&merit, g_pen, x_pen);
-
-            let mut alpha = 1.0;
-            let mut accepted = None;
-            while alpha >= settings.min_step {
-                for k in 0..self.lay.nuf {
-                    let lo = input_bounds.lower()[k % NU];
-                    let hi = input_bounds.upper()[k % NU];
-                    self.st.u_trial[k] = (self.st.u[k] + alpha * self.ws.solver.x[k]).clamp(lo, hi);
-                }
-                let mut next = 0.5 * alpha;
-                // The full step of an iteration that has a successor is tried
-                // through the few-inputs dual pass when the last full step was
-                // accepted (then most are: on the arm's paper loop, 626 of
-                // the 656 so tried): its real parts are the trial's rollout,
-                // and when the step is accepted its derivatives are the next
-                // iteration's linearisation, so that iteration needs no pass
-                // of its own. A refused trial costs a dual pass instead of a
-                // rollout (about four times as much), which is why the first
-                // iteration, whose full steps are refused more often, does not
-                // speculate.
-                let speculate =
-                    self.st.speculate && direct && alpha == 1.0 && iter + 1 < cap && last_full;
-                let rolled = if speculate {
-                    self.set_stage_inputs(x0, true);
-                    self.linearize_any(p)
-                } else {
-                    self.rollout(model, x0, true)
-                };
-                if rolled {
-                    let m = self.merit(p);
-                    let phi = Self::merit_value(&m, g_pen, x_pen);
-                    if sqp::accepts(settings, phi, phi0, alpha, slope) {
-                        accepted = Some((m, phi));
-                        linearized = speculate;
-                        self.st.speculated += usize::from(speculate);
-                        break;
-                    }
-                    next = sqp::next_step(settings, alpha, phi0, phi, slope);
-                }
-                alpha = next;
-            }
-            let Some((m, phi)) = accepted else {
-                // A step that promises next to nothing may fail the line search
-                // on rounding alone.
-                let negligible = sqp::decrease_negligible(settings, phi0, -slope);
-                sqp::end_without_step(&mut report, settings, negligible);
-                break;
-            };
-            if settings.hessian == HessianApproximation::DampedBfgs {
-                self.st.u_prev.copy_from_slice(&self.st.u);
-            }
-            last_full = alpha == 1.0;
-            std::mem::swap(&mut self.st.u, &mut self.st.u_trial);
-            // The accepted trial's rollout is the plan's now.
-            self.st.xs_current = true;
-            merit = m;
-            let negligible = sqp::full_step_negligible(settings, alpha, phi0, phi);
-            if sqp::after_step(&mut report, settings, negligible) {
-                break;
-            }
-        }
-        sqp::mark_stall(&mut report, &kkt);
-        self.finish(p, x0, report)
-    }
-
     /// The status naming where the plan's prediction went non-finite.
     fn non_finite<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &self,
@@ -691,36 +497,6 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             None,
             (self.lay.nh, self.lay.nr),
         ))
-    }
-
-    /// Rolls out the returned plan for the prediction and the report.
-    fn finish<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        x0: &SVector<f64, NX>,
-        mut report: Report,
-    ) -> Report {
-        // The states of the plan are at hand unless a rejected trial
-        // overwrote them or no rollout of the plan succeeded.
-        let finite = self.st.xs_current || self.rollout(p.model, x0, false);
-        let m = self.merit(p);
-        report.objective = if finite { m.objective } else { f64::NAN };
-        report.constraint_violation = m.max_violation;
-        if finite {
-            self.st.pred.states.copy_from_slice(&self.st.xs[1..]);
-        } else {
-            // No prediction: the rollout stopped where it went non-finite.
-            self.st.pred.states.fill(SVector::repeat(f64::NAN));
-        }
-        // From the plan itself: a rollout that stopped early left later
-        // stage inputs of an earlier trial.
-        for i in 0..self.lay.np {
-            let off = self.block(i) * NU;
-            self.st.pred.inputs[i] =
-                SVector::<f64, NU>::from_column_slice(&self.st.u[off..off + NU]);
-        }
-        self.st.pred.valid = finite;
-        report
     }
 
     /// Jacobians of the dynamics along the rollout, the sensitivities, and
@@ -1784,10 +1560,12 @@ mod tests {
     //! versus per-stage Jacobians chained by matrix products); they must agree.
     use super::*;
     use crate::problem::cost::Parted;
+    use crate::sqp::driver::Plan;
     use crate::{
         Cost, Discretized, Dynamics, Integrator, MaxTerms, NoConstraints, Number, Plain, Softening,
         WithMaxTerms,
     };
+    use std::time::Instant;
 
     #[derive(Clone, Copy)]
     struct Pendulum;
@@ -2006,7 +1784,7 @@ mod tests {
                         dt: 0.2,
                         last_input: &SVector::zeros(),
                     };
-                    let r = ss.solve(&problem, &x, Instant::now());
+                    let r = crate::sqp::driver::solve(&mut ss, &problem, &x, Instant::now());
                     let u = ss.first_input();
                     trace.push((r.sqp_iterations, u));
                     x = model.predict(&x, &u);

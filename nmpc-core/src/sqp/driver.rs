@@ -1,0 +1,295 @@
+//! The SQP iteration, written once for every transcription: the warm start,
+//! then per iteration the linearisation and the QP, the KKT residual, the
+//! merit's penalties and directional derivative, the Armijo backtracking
+//! along the QP's step, and the termination tests. A transcription supplies
+//! each of these roles ([`Transcription`]); the driver owns their order.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+
+use super::{KktHistory, Problem};
+use crate::problem::cost::Objective;
+use crate::report::{Report, Status};
+use crate::transcription::Prediction;
+use crate::{Constraint, IterationMode, Model, Settings};
+
+/// The accessors a controller needs from its transcription between steps,
+/// whichever transcription it is.
+pub(crate) trait Plan<const NX: usize, const NU: usize> {
+    /// The plan returned by the last step.
+    fn prediction(&self) -> &Prediction<NX, NU>;
+    /// The plan's first input.
+    fn first_input(&self) -> SVector<f64, NU>;
+    /// Forgets the warm start: `input` held over the horizon.
+    fn reset(&mut self, input: SVector<f64, NU>);
+    /// The structural non-zeros of the QP's Hessian and constraint matrix.
+    fn qp_pattern_sizes(&self) -> (usize, usize);
+}
+
+/// The merit at the linearisation point and its directional derivative
+/// along the QP's step, under penalties raised for this step.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Direction {
+    /// The merit at the current point.
+    pub phi0: f64,
+    /// The merit's directional derivative along the step.
+    pub slope: f64,
+    /// Whether a merit penalty was raised.
+    pub raised: bool,
+}
+
+/// What a line search along the QP's step found.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LineSearch {
+    /// The last step length tried (the accepted one, if any).
+    pub alpha: f64,
+    /// The merit at the current point.
+    pub phi0: f64,
+    /// The merit's directional derivative along the step.
+    pub slope: f64,
+    /// The merit at the accepted trial point.
+    pub accepted: Option<f64>,
+    /// Merit evaluations.
+    pub trials: usize,
+    /// Whether a merit penalty was raised.
+    pub raised: bool,
+}
+
+/// One transcription of the optimal-control problem into QPs, in the roles
+/// the driver calls in order.
+pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
+    /// The warm start from the last plan and the merit at it; the status
+    /// when its prediction is not finite.
+    fn start<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Result<(), Status>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// Iteration `iter`'s linearisation at the current point and the QP
+    /// built from it; the status when the linearisation is not finite.
+    fn linearize_qp<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        iter: usize,
+    ) -> Result<(), Status>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// Solves the QP; its iterations, or [`Status::QpFailed`].
+    fn solve_qp(&mut self) -> Result<usize, Status>;
+
+    /// The KKT residual of the current point with the QP's multipliers.
+    fn residual(&mut self) -> f64;
+
+    /// Raises the hard rows' merit penalties above the QP's multipliers and
+    /// returns the merit and its directional derivative along the step.
+    fn direction(&mut self, settings: &Settings) -> Direction;
+
+    /// The merit at the trial point `alpha` along the step (kept as the
+    /// candidate for [`Self::accept`]), or `None` when the trial's
+    /// prediction is not finite; `successor`: whether another iteration
+    /// may follow this one.
+    fn trial<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        alpha: f64,
+        successor: bool,
+    ) -> Option<f64>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// Called after each line search with the iteration's KKT residual and
+    /// times (linearisation with the QP's assembly, QP, line search).
+    fn searched(
+        &mut self,
+        settings: &Settings,
+        iter: usize,
+        search: &LineSearch,
+        kkt: f64,
+        times: [Duration; 3],
+    );
+
+    /// Makes the accepted trial the current point; true when the point
+    /// meets the dynamics, so that a negligible decrease may end the step.
+    fn accept<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, search: &LineSearch) -> bool
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// The prediction of the returned plan, and the report's objective and
+    /// violation.
+    fn finish<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        report: Report,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+}
+
+/// One control step's optimisation from the measured state `x0`, started at
+/// `start` (the time budget counts from it).
+pub(crate) fn solve<const NX: usize, const NU: usize, T, M, C, G>(
+    t: &mut T,
+    p: &Problem<'_, NX, NU, M, C, G>,
+    x0: &SVector<f64, NX>,
+    start: Instant,
+) -> Report
+where
+    T: Transcription<NX, NU>,
+    M: Model<NX, NU>,
+    C: Objective<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    let settings = p.settings;
+    let mut report = super::initial_report();
+    if let Err(status) = t.start(p, x0) {
+        report.status = status;
+        return t.finish(p, x0, report);
+    }
+    let cap = super::iteration_cap(settings);
+    let mut kkt = KktHistory::new();
+    for iter in 0..cap {
+        if super::out_of_time(settings, iter, start) {
+            report.status = Status::MaxTime;
+            break;
+        }
+        report.sqp_iterations += 1;
+        let begin = Instant::now();
+        if let Err(status) = t.linearize_qp(p, x0, iter) {
+            report.status = status;
+            break;
+        }
+        let linearized = Instant::now();
+        match t.solve_qp() {
+            Ok(iterations) => report.qp_iterations += iterations,
+            Err(status) => {
+                report.status = status;
+                break;
+            }
+        }
+        report.kkt_residual = t.residual();
+        kkt.record(report.kkt_residual);
+        let solved = Instant::now();
+        let direction = t.direction(settings);
+        let search = line_search(t, p, x0, &direction, iter + 1 < cap);
+        let times = [linearized - begin, solved - linearized, solved.elapsed()];
+        t.searched(settings, iter, &search, report.kkt_residual, times);
+        let Some(phi) = search.accepted else {
+            // A step that promises next to nothing may fail the line search
+            // on rounding alone.
+            let negligible = super::decrease_negligible(settings, search.phi0, -search.slope);
+            super::end_without_step(&mut report, settings, negligible);
+            break;
+        };
+        let settled = t.accept(p, &search);
+        let negligible =
+            settled && super::full_step_negligible(settings, search.alpha, search.phi0, phi);
+        if super::after_step(&mut report, settings, negligible) {
+            break;
+        }
+    }
+    super::mark_stall(&mut report, &kkt);
+    t.finish(p, x0, report)
+}
+
+/// Backtracks along the QP's step from the current point until the merit
+/// decreases enough ([`accepts`]), down to the settings' smallest step;
+/// `successor` as for [`Transcription::trial`].
+pub(crate) fn line_search<const NX: usize, const NU: usize, T, M, C, G>(
+    t: &mut T,
+    p: &Problem<'_, NX, NU, M, C, G>,
+    x0: &SVector<f64, NX>,
+    direction: &Direction,
+    successor: bool,
+) -> LineSearch
+where
+    T: Transcription<NX, NU>,
+    M: Model<NX, NU>,
+    C: Objective<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    let settings = p.settings;
+    let Direction {
+        phi0,
+        slope,
+        raised,
+    } = *direction;
+    let mut alpha = 1.0;
+    let mut accepted = None;
+    let mut trials = 0;
+    while alpha >= settings.min_step {
+        trials += 1;
+        alpha = match t.trial(p, x0, alpha, successor) {
+            Some(phi) => {
+                if accepts(settings, phi, phi0, alpha, slope) {
+                    accepted = Some(phi);
+                    break;
+                }
+                next_step(settings, alpha, phi0, phi, slope)
+            }
+            // Not even a prediction: halve.
+            None => 0.5 * alpha,
+        };
+    }
+    LineSearch {
+        alpha,
+        phi0,
+        slope,
+        accepted,
+        trials,
+        raised,
+    }
+}
+
+/// The Armijo test on the merit function, with a rounding allowance (near a
+/// solution the promised decrease falls below the merit's own rounding); in
+/// real-time iteration any step that does not increase the merit is taken.
+fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slope: f64) -> bool {
+    let rounding = 8.0 * f64::EPSILON * phi0.abs().max(1.0);
+    phi.is_finite()
+        && (phi <= phi0 + settings.armijo * alpha * slope.min(0.0) + rounding
+            || settings.mode == IterationMode::RealTimeIteration && phi <= phi0)
+}
+
+/// The next line-search step after `alpha` was refused with merit `phi`.
+/// SQP halves (robust on the kinks of the L1 merit, where an interpolant
+/// shrinks the steps too far: with it, the soft disc-projection test of
+/// `tests/box.rs` stops at its 50-iteration cap). Real-time iteration takes only one step per
+/// sample, so it picks the minimiser of the quadratic through `phi0`, the
+/// slope and `phi` (Nocedal & Wright, section 3.5), kept within
+/// `[0.1, 0.5] * alpha`: measured on the arm's eight shipped loops, the RMS
+/// tracking error falls in six (obstacles-near, fixed weights: 17.3 mm
+/// against 19.4 mm with halving) and rises by a few per cent in two.
+fn next_step(settings: &Settings, alpha: f64, phi0: f64, phi: f64, slope: f64) -> f64 {
+    let half = 0.5 * alpha;
+    if settings.mode != IterationMode::RealTimeIteration || !phi.is_finite() {
+        return half;
+    }
+    let curvature = phi - phi0 - slope * alpha;
+    if !(curvature > 0.0 && slope < 0.0) {
+        return half;
+    }
+    let t = -slope * alpha * alpha / (2.0 * curvature);
+    if t.is_finite() {
+        t.clamp(0.1 * alpha, half)
+    } else {
+        half
+    }
+}

@@ -1,0 +1,236 @@
+//! Multiple shooting's roles in the SQP driver.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+
+use super::{MAX_REGULARIZATION, MultipleShooting, adapted_regularization, merit_value};
+use crate::problem::cost::Objective;
+use crate::report::{Report, Status};
+use crate::sqp::Problem;
+use crate::sqp::driver::{Direction, LineSearch, Plan, Transcription};
+use crate::transcription::Prediction;
+use crate::{Constraint, Model, Settings};
+
+impl<const NX: usize, const NU: usize> Plan<NX, NU> for MultipleShooting<NX, NU> {
+    fn prediction(&self) -> &Prediction<NX, NU> {
+        &self.pred
+    }
+
+    fn first_input(&self) -> SVector<f64, NU> {
+        SVector::from_column_slice(&self.u[..NU])
+    }
+
+    fn reset(&mut self, input: SVector<f64, NU>) {
+        for blk in 0..self.lay.nc {
+            self.u[blk * NU..(blk + 1) * NU].copy_from_slice(input.as_slice());
+        }
+        self.pred.valid = false;
+        self.has_states = false;
+        self.shift_pending = false;
+        self.prepared = None;
+    }
+
+    fn qp_pattern_sizes(&self) -> (usize, usize) {
+        self.solver.pattern_sizes()
+    }
+}
+
+impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShooting<NX, NU> {
+    fn start<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> Result<(), Status>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        self.shift_warm_start(p.model, p.input_bounds, x0);
+        // The hard rows' merit penalties, grown with their multipliers.
+        self.g_merit = 0.0;
+        self.x_merit = 0.0;
+        self.current = self.merit(p, false);
+        if !(self.current.objective.is_finite() && self.current.defect.is_finite()) {
+            let status = self.non_finite(p, x0);
+            self.has_states = false;
+            return Err(status);
+        }
+        self.reg = p.settings.regularization;
+        self.log.clear();
+        Ok(())
+    }
+
+    fn linearize_qp<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        _iter: usize,
+    ) -> Result<(), Status>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        if !self.linearize(p) {
+            return Err(self.non_finite(p, x0));
+        }
+        self.assemble_p(self.reg);
+        self.assemble_a();
+        self.fill_qp_vectors(p.input_bounds, p.state_bounds);
+        Ok(())
+    }
+
+    /// The one place the QP is solved, for the SQP iterations and for
+    /// real-time iteration's feedback phase.
+    fn solve_qp(&mut self) -> Result<usize, Status> {
+        self.solver
+            .solve(self.p_asm.values(), self.a_asm.values())
+            .map_err(Status::QpFailed)?;
+        Ok(self.solver.iterations as usize)
+    }
+
+    fn residual(&mut self) -> f64 {
+        let merit = self.current;
+        self.kkt_residual(&merit)
+    }
+
+    fn direction(&mut self, _settings: &Settings) -> Direction {
+        let lay = self.lay;
+        let before = (self.eq_pen, self.g_merit, self.x_merit);
+        let z = &self.solver.z;
+        let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
+        if lay.ng > 0 && self.g_price.any_hard() {
+            let sum = self
+                .g_price
+                .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
+            self.g_merit = self.g_merit.max(1.1 * sum + 1e-6);
+        }
+        if !self.state_rows.is_empty() && self.x_price.any_hard() {
+            let sum = self
+                .x_price
+                .hard_multiplier_sum(&z[self.row_x..self.row_h], lay.np);
+            self.x_merit = self.x_merit.max(1.1 * sum + 1e-6);
+        }
+        let (g_merit, x_merit) = (self.g_merit, self.x_merit);
+        let raised = before != (self.eq_pen, g_merit, x_merit);
+        self.row_activities();
+        let merit = self.current;
+        let slope = self.slope(&merit, g_merit, x_merit);
+        let phi0 = merit_value(&merit, self.eq_pen, g_merit, x_merit);
+        Direction {
+            phi0,
+            slope,
+            raised,
+        }
+    }
+
+    fn trial<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        alpha: f64,
+        _successor: bool,
+    ) -> Option<f64>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        let lay = self.lay;
+        let input_bounds = p.input_bounds;
+        let d = &self.solver.x;
+        for k in 0..lay.nuf {
+            let (lo, hi) = (input_bounds.lower()[k % NU], input_bounds.upper()[k % NU]);
+            self.u_trial[k] = (self.u[k] + alpha * d[k]).clamp(lo, hi);
+        }
+        self.xs_trial[0] = *x0;
+        for j in 1..=lay.np {
+            let xc = lay.x_col::<NX>(j);
+            self.xs_trial[j] =
+                self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
+        }
+        let m = self.merit(p, true);
+        // A non-finite trial is refused by the acceptance test.
+        Some(merit_value(&m, self.eq_pen, self.g_merit, self.x_merit))
+    }
+
+    fn searched(
+        &mut self,
+        settings: &Settings,
+        iter: usize,
+        search: &LineSearch,
+        kkt: f64,
+        times: [Duration; 3],
+    ) {
+        let merit = self.current;
+        self.record_iteration(iter, &merit, search, kkt, times);
+        // A shortened step says the model overshoots (the arm's flat
+        // self-motion, the dynamics' curvature the stage Hessians omit):
+        // damp the next step, and undamp after full ones.
+        self.reg = adapted_regularization(
+            self.reg,
+            settings.regularization,
+            MAX_REGULARIZATION,
+            search.accepted.is_some() && search.alpha == 1.0,
+        );
+    }
+
+    fn accept<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, _search: &LineSearch) -> bool
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        std::mem::swap(&mut self.u, &mut self.u_trial);
+        std::mem::swap(&mut self.xs, &mut self.xs_trial);
+        // Refresh the stored defects and stage inputs at the new point.
+        let refresh = Instant::now();
+        self.current = self.merit(p, false);
+        if let Some(last) = self.log.last_mut() {
+            last.line_search_time += refresh.elapsed();
+        }
+        // With the dynamics met: a flat merit with defects left is not a
+        // solution.
+        self.current.defect <= p.settings.kkt_tolerance
+    }
+
+    /// The prediction and report for the returned plan: the plan simulated
+    /// from the measured state (at a solution it coincides with the states
+    /// the QP carried).
+    fn finish<M, C, G>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        mut report: Report,
+    ) -> Report
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        let model = p.model;
+        let lay = self.lay;
+        self.xs_trial[0] = *x0;
+        self.u_trial.copy_from_slice(&self.u);
+        let mut finite = true;
+        for i in 0..lay.np {
+            let ui = Self::stage_input(&self.u, self.block(i) * NU);
+            self.pred.inputs[i] = ui;
+            self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
+            finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
+        }
+        let m = self.merit(p, true);
+        report.objective = if finite { m.objective } else { f64::NAN };
+        report.constraint_violation = m.max_violation;
+        if finite {
+            self.pred.states.copy_from_slice(&self.xs_trial[1..]);
+        } else {
+            self.pred.states.fill(SVector::repeat(f64::NAN));
+        }
+        self.pred.valid = finite;
+        report
+    }
+}
