@@ -293,3 +293,230 @@ fn next_step(settings: &Settings, alpha: f64, phi0: f64, phi: f64, slope: f64) -
         half
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The driver over a scalar transcription whose merit is `u^2` and whose
+    //! "QP step" is `-k u`: the iteration's order, the backtracking and the
+    //! termination follow from hand-computed merits.
+    use super::*;
+    use crate::problem::cost::Parted;
+    use crate::{Bounds, Cost, NoConstraints, Number, Plain, Stage};
+
+    struct Still;
+
+    impl Model<1, 1> for Still {
+        fn sample_time(&self) -> f64 {
+            0.1
+        }
+        fn predict<D: Number>(&self, x: &SVector<D, 1>, _u: &SVector<D, 1>) -> SVector<D, 1> {
+            *x
+        }
+    }
+
+    struct Nothing;
+
+    impl Cost<1, 1> for Nothing {
+        type Weights = ();
+        fn stage<D: Number>(&self, s: &Stage<'_, D, 1, 1>, _w: &()) -> D {
+            s.u[0] * 0.0
+        }
+    }
+
+    /// Merit `u^2`, step `-overshoot * u`; `refuse`: every trial's merit is
+    /// above the current one.
+    struct Scalar {
+        u: f64,
+        d: f64,
+        trial_u: f64,
+        overshoot: f64,
+        refuse: bool,
+        pred: Prediction<1, 1>,
+        trials: Vec<usize>,
+        alphas: Vec<f64>,
+    }
+
+    impl Scalar {
+        fn new(u: f64, overshoot: f64, refuse: bool) -> Self {
+            Self {
+                u,
+                d: f64::NAN,
+                trial_u: f64::NAN,
+                overshoot,
+                refuse,
+                pred: Prediction::new(1),
+                trials: Vec::new(),
+                alphas: Vec::new(),
+            }
+        }
+    }
+
+    impl Plan<1, 1> for Scalar {
+        fn prediction(&self) -> &Prediction<1, 1> {
+            &self.pred
+        }
+        fn first_input(&self) -> SVector<f64, 1> {
+            SVector::from([self.u])
+        }
+        fn reset(&mut self, input: SVector<f64, 1>) {
+            self.u = input[0];
+        }
+        fn qp_pattern_sizes(&self) -> (usize, usize) {
+            (1, 0)
+        }
+    }
+
+    impl Transcription<1, 1> for Scalar {
+        fn start<M, C, G>(
+            &mut self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+        ) -> Result<(), Status>
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            Ok(())
+        }
+        fn linearize_qp<M, C, G>(
+            &mut self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+            _: usize,
+        ) -> Result<(), Status>
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            self.d = -self.overshoot * self.u;
+            Ok(())
+        }
+        fn solve_qp(&mut self) -> Result<usize, Status> {
+            Ok(1)
+        }
+        fn residual(&mut self) -> f64 {
+            (2.0 * self.u).abs()
+        }
+        fn direction(&mut self, _: &Settings) -> Direction {
+            Direction {
+                phi0: self.u * self.u,
+                slope: 2.0 * self.u * self.d,
+                raised: false,
+            }
+        }
+        fn trial<M, C, G>(
+            &mut self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+            alpha: f64,
+            _: bool,
+        ) -> Option<f64>
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            self.trial_u = self.u + alpha * self.d;
+            Some(if self.refuse {
+                self.u * self.u + 1.0
+            } else {
+                self.trial_u * self.trial_u
+            })
+        }
+        fn searched(
+            &mut self,
+            _: &Settings,
+            _: usize,
+            search: &LineSearch,
+            _: f64,
+            _: [Duration; 3],
+        ) {
+            self.trials.push(search.trials);
+            self.alphas.push(search.alpha);
+        }
+        fn accept<M, C, G>(&mut self, _: &Problem<'_, 1, 1, M, C, G>, _: &LineSearch) -> bool
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            self.u = self.trial_u;
+            true
+        }
+        fn finish<M, C, G>(
+            &mut self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+            mut report: Report,
+        ) -> Report
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            report.objective = self.u * self.u;
+            report
+        }
+    }
+
+    fn run(t: &mut Scalar, settings: &Settings) -> Report {
+        let bounds = Bounds::<1>::unbounded();
+        let problem = Problem {
+            model: &Still,
+            cost: &Parted::<_, Plain>::new(&Nothing),
+            constraints: &NoConstraints,
+            w: &(),
+            settings,
+            input_bounds: &bounds,
+            state_bounds: &bounds,
+            t0: 0.0,
+            dt: 0.1,
+            last_input: &SVector::zeros(),
+        };
+        solve(t, &problem, &SVector::zeros(), Instant::now())
+    }
+
+    #[test]
+    fn backtracks_to_the_armijo_step_then_converges() {
+        let settings = Settings::with_horizons(1, 1);
+        let mut t = Scalar::new(1.0, 4.0, false);
+        let report = run(&mut t, &settings);
+        // From u = 1 along d = -4 (slope -8): alpha 1 gives u = -3 (merit 9),
+        // alpha 1/2 gives u = -1 (merit 1, not below 1 - 1e-4 * 4), alpha
+        // 1/4 gives u = 0. The second iteration sits at the solution: its
+        // zero step is accepted and the zero residual ends the step.
+        assert_eq!(t.trials, [3, 1]);
+        assert_eq!(t.alphas, [0.25, 1.0]);
+        assert_eq!(report.status, Status::Converged);
+        assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 2));
+        assert!(!report.fallback);
+        assert_eq!(report.objective, 0.0);
+    }
+
+    #[test]
+    fn a_merit_that_never_decreases_fails_the_line_search() {
+        let settings = Settings::with_horizons(1, 1);
+        let mut t = Scalar::new(1.0, 1.0, true);
+        let report = run(&mut t, &settings);
+        // Halving from 1 down to the smallest step 1e-3: 1, 1/2, ..., 1/512.
+        let tries = (1.0 / settings.min_step).log2().floor() as usize + 1;
+        assert_eq!(t.trials, [tries]);
+        assert_eq!(report.status, Status::LineSearchFailed);
+        assert_eq!(report.sqp_iterations, 1);
+        assert!(report.fallback);
+        assert_eq!(t.u, 1.0);
+    }
+
+    #[test]
+    fn a_spent_budget_stops_after_the_first_iteration() {
+        let mut settings = Settings::with_horizons(1, 1);
+        settings.time_budget = Some(Duration::ZERO);
+        let mut t = Scalar::new(1.0, 4.0, false);
+        let report = run(&mut t, &settings);
+        assert_eq!(report.status, Status::MaxTime);
+        assert_eq!(report.sqp_iterations, 1);
+        assert_eq!(t.u, 0.0);
+    }
+}
