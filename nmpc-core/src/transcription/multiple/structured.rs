@@ -25,6 +25,7 @@
 use nalgebra::{SMatrix, SVector};
 
 use super::{Layout, MultipleShooting};
+use crate::Bounds;
 use crate::ocp_qp::{IpmSettings, OcpQp, OcpQpError, OcpQpSolver, OcpQpStatus, StageDims};
 use crate::report::QpFailure;
 use crate::sqp::Pricing;
@@ -37,6 +38,8 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     /// Per state-bound side: its index among the soft sides (a general row
     /// with the class's slack), or `None` for a hard side (a box bound).
     soft_side: Vec<Option<usize>>,
+    /// The input box (in the solver's units).
+    input_bounds: Bounds<NU>,
 }
 
 /// Where a stage's rows and locals start: `(g rows, max-term rows, soft
@@ -72,6 +75,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
     /// costs and coefficients, the soft state rows' coefficients).
     pub fn new(
         lay: &Layout,
+        input_bounds: &Bounds<NU>,
         state_rows: &[(usize, bool)],
         g_price: &Pricing,
         x_price: &Pricing,
@@ -157,6 +161,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
             solver: OcpQpSolver::new(&qp, settings),
             qp,
             soft_side,
+            input_bounds: *input_bounds,
         }
     }
 }
@@ -166,15 +171,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// right-hand sides (as [`Self::fill_qp_vectors`] leaves them) describe,
     /// and writes its step and multipliers into the Clarabel layout
     /// (`solver.x`, `solver.z`).
-    pub(super) fn solve_structured(
-        &mut self,
-        reg: f64,
-        input_bounds: &crate::Bounds<NU>,
-    ) -> Result<(), QpFailure> {
+    pub(super) fn solve_structured(&mut self, reg: f64) -> Result<(), QpFailure> {
         let Some(mut st) = self.structured.take() else {
             return Err(QpFailure::Numerical);
         };
-        self.load_structured(&mut st, reg, input_bounds);
+        self.load_structured(&mut st, reg);
         let result = match st.solver.solve(&st.qp) {
             Ok(OcpQpStatus::Solved) => {
                 self.unload_structured(&st, reg);
@@ -209,12 +210,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         )
     }
 
-    fn load_structured(
-        &self,
-        st: &mut Structured<NX, NU>,
-        reg: f64,
-        input_bounds: &crate::Bounds<NU>,
-    ) {
+    fn load_structured(&self, st: &mut Structured<NX, NU>, reg: f64) {
+        let input_bounds = st.input_bounds;
         let lay = self.lay;
         let gc = self.g_price.classes();
         let b_rhs = &self.solver.b;
@@ -414,15 +411,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     /// Solves the QP with Clarabel, then with the Riccati QP, records the
     /// differences, and leaves Clarabel's solution (so that both runs of a
     /// comparison follow the reference's iterates).
-    pub(super) fn compare_qp_solvers(
-        &mut self,
-        reg: f64,
-        input_bounds: &crate::Bounds<NU>,
-    ) -> Result<(), QpFailure> {
+    pub(super) fn compare_qp_solvers(&mut self, reg: f64) -> Result<(), QpFailure> {
         self.assemble_p(reg);
         let reference = self.solver.solve(self.p_asm.values(), self.a_asm.values());
         let (x_ref, z_ref) = (self.solver.x.clone(), self.solver.z.clone());
-        let riccati = self.solve_structured(reg, input_bounds);
+        let riccati = self.solve_structured(reg);
         let rel = |a: &[f64], b: &[f64]| {
             let scale = b.iter().fold(1.0f64, |m, v| m.max(v.abs()));
             a.iter()

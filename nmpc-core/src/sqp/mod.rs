@@ -1,0 +1,203 @@
+//! The parts of an SQP iteration that do not depend on the transcription:
+//! the driver that owns the iteration ([`driver`]), the merit's row pricing,
+//! limits, termination tests and the statuses.
+
+use std::time::Instant;
+
+use crate::report::{Report, Status};
+use crate::{IterationMode, Settings};
+
+pub(crate) mod driver;
+mod merit;
+
+pub(crate) use crate::problem::Problem;
+pub(crate) use merit::{Pricing, RowPrices};
+
+/// The report before any iteration: no step taken yet.
+pub(crate) fn initial_report() -> Report {
+    Report {
+        status: Status::MaxIterations,
+        sqp_iterations: 0,
+        qp_iterations: 0,
+        objective: f64::NAN,
+        kkt_residual: f64::INFINITY,
+        constraint_violation: 0.0,
+        solve_time: Default::default(),
+        fallback: true,
+        feedback_time: Default::default(),
+    }
+}
+
+/// The iterations over which [`mark_stall`] judges the KKT residual's
+/// progress.
+pub(crate) const STALL_WINDOW: usize = 5;
+
+/// The factor by which the KKT residual must fall over [`STALL_WINDOW`]
+/// iterations for a step at the iteration cap not to count as stalled.
+pub(crate) const STALL_FACTOR: f64 = 0.5;
+
+/// The KKT residuals of a step's last iterations, newest last, in a fixed
+/// array (a step allocates nothing).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct KktHistory {
+    last: [f64; STALL_WINDOW + 1],
+    count: usize,
+}
+
+impl KktHistory {
+    pub fn new() -> Self {
+        Self {
+            last: [f64::NAN; STALL_WINDOW + 1],
+            count: 0,
+        }
+    }
+
+    /// Records one iteration's residual.
+    pub fn record(&mut self, kkt: f64) {
+        self.last.rotate_left(1);
+        self.last[STALL_WINDOW] = kkt;
+        self.count += 1;
+    }
+}
+
+/// Turns [`Status::MaxIterations`] into [`Status::Stalled`] when the KKT
+/// residual stopped decreasing: more than [`STALL_WINDOW`] iterations were
+/// recorded and none of the last [`STALL_WINDOW`] brought the residual
+/// below [`STALL_FACTOR`] times its value [`STALL_WINDOW`] iterations
+/// earlier (NaN residuals count as no progress).
+pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory) {
+    if report.status != Status::MaxIterations || history.count <= STALL_WINDOW {
+        return;
+    }
+    let before = history.last[0];
+    let progressed = history.last[1..].iter().any(|&r| r < STALL_FACTOR * before);
+    if !progressed {
+        report.status = Status::Stalled;
+    }
+}
+
+/// The iterations a step may take: the cap, or one in real-time iteration.
+pub(crate) fn iteration_cap(settings: &Settings) -> usize {
+    match settings.mode {
+        IterationMode::Sqp => settings.max_iterations,
+        IterationMode::RealTimeIteration => 1,
+    }
+}
+
+/// Whether the time budget is spent before iteration `iter` (the first
+/// iteration always runs).
+pub(crate) fn out_of_time(settings: &Settings, iter: usize, start: Instant) -> bool {
+    iter > 0
+        && settings
+            .time_budget
+            .is_some_and(|budget| start.elapsed() >= budget)
+}
+
+/// Whether a decrease of the merit from `phi0` by `decrease` is negligible
+/// under the objective tolerance (relative to `max(1, |phi0|)`).
+pub(crate) fn decrease_negligible(settings: &Settings, phi0: f64, decrease: f64) -> bool {
+    settings.objective_tolerance > 0.0
+        && decrease <= settings.objective_tolerance * phi0.abs().max(1.0)
+}
+
+/// Whether an accepted step from merit `phi0` to `phi` was the full QP step
+/// (`alpha = 1`, so the model is trusted) and decreased the merit negligibly.
+pub(crate) fn full_step_negligible(settings: &Settings, alpha: f64, phi0: f64, phi: f64) -> bool {
+    alpha == 1.0 && decrease_negligible(settings, phi0, phi0 - phi)
+}
+
+/// The outcome when the line search found no step: converged if the KKT
+/// residual already meets the tolerance or the step promised a negligible
+/// decrease (then the current plan is a solution, not a fallback), a failed
+/// line search otherwise.
+pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, negligible: bool) {
+    if report.kkt_residual <= settings.kkt_tolerance || negligible {
+        report.status = Status::Converged;
+        report.fallback = false;
+    } else {
+        report.status = Status::LineSearchFailed;
+    }
+}
+
+/// Records an accepted step; true when the iteration should stop here
+/// (`negligible`: the objective test of [`full_step_negligible`] holds).
+pub(crate) fn after_step(report: &mut Report, settings: &Settings, negligible: bool) -> bool {
+    report.fallback = false;
+    if report.kkt_residual <= settings.kkt_tolerance || negligible {
+        report.status = Status::Converged;
+        return true;
+    }
+    report.status = match settings.mode {
+        IterationMode::Sqp => Status::MaxIterations,
+        IterationMode::RealTimeIteration => Status::RealTimeIteration,
+    };
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at_cap() -> Report {
+        Report {
+            status: Status::MaxIterations,
+            fallback: false,
+            ..initial_report()
+        }
+    }
+
+    fn judged(residuals: &[f64]) -> Status {
+        let mut history = KktHistory::new();
+        for &r in residuals {
+            history.record(r);
+        }
+        let mut report = at_cap();
+        mark_stall(&mut report, &history);
+        report.status
+    }
+
+    #[test]
+    fn a_residual_that_stopped_decreasing_is_a_stall() {
+        // Flat over the last five iterations.
+        assert_eq!(
+            judged(&[1.0, 0.1, 2e-5, 2e-5, 1.9e-5, 2.1e-5, 2e-5, 1.5e-5]),
+            Status::Stalled
+        );
+        // Decreasing by 0.9 an iteration: 0.9^5 = 0.59 is not a halving.
+        let slow: Vec<f64> = (0..12).map(|k| 0.9f64.powi(k)).collect();
+        assert_eq!(judged(&slow), Status::Stalled);
+        // NaN residuals make no progress.
+        assert_eq!(judged(&[f64::NAN; 8]), Status::Stalled);
+    }
+
+    #[test]
+    fn a_residual_still_decreasing_stays_at_the_cap() {
+        // 0.8 an iteration: 0.8^4 = 0.41 < 0.5 within the window.
+        let steady: Vec<f64> = (0..12).map(|k| 0.8f64.powi(k)).collect();
+        assert_eq!(judged(&steady), Status::MaxIterations);
+        // One big drop at the last iteration counts.
+        assert_eq!(
+            judged(&[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.4]),
+            Status::MaxIterations
+        );
+        // Too few iterations to judge.
+        assert_eq!(judged(&[1.0; 5]), Status::MaxIterations);
+    }
+
+    #[test]
+    fn only_the_iteration_cap_is_refined() {
+        let mut history = KktHistory::new();
+        for _ in 0..10 {
+            history.record(1.0);
+        }
+        for status in [
+            Status::MaxTime,
+            Status::RealTimeIteration,
+            Status::Converged,
+        ] {
+            let mut report = Report { status, ..at_cap() };
+            mark_stall(&mut report, &history);
+            assert_eq!(report.status, status);
+        }
+    }
+}
