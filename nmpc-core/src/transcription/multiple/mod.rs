@@ -85,6 +85,12 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     xs: Vec<SVector<f64, NX>>,
     xs_trial: Vec<SVector<f64, NX>>,
     us: Vec<SVector<f64, NU>>,
+    /// The defects and stage inputs of the last trial point, and its
+    /// merit: an accepted trial becomes the current point without being
+    /// evaluated again.
+    us_trial: Vec<SVector<f64, NU>>,
+    defect_trial: Vec<SVector<f64, NX>>,
+    trial_merit: Option<Merit>,
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
     defect: Vec<SVector<f64, NX>>,
@@ -254,6 +260,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             xs: vec![SVector::zeros(); np + 1],
             xs_trial: vec![SVector::zeros(); np + 1],
             us: vec![SVector::zeros(); np],
+            us_trial: vec![SVector::zeros(); np],
+            defect_trial: vec![SVector::zeros(); np + 1],
+            trial_merit: None,
             a: vec![SMatrix::zeros(); np],
             b: vec![SMatrix::zeros(); np],
             defect: vec![SVector::zeros(); np + 1],
@@ -573,7 +582,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             let (xp, xj) = (xs[j - 1], xs[j]);
             let f = model.predict(&xp, &ui);
             let d = f - xj;
-            if !trial {
+            if trial {
+                self.defect_trial[j] = d;
+                self.us_trial[j - 1] = ui;
+            } else {
                 self.defect[j] = d;
                 self.us[j - 1] = ui;
             }
@@ -1258,6 +1270,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         if search.accepted.is_some() {
             std::mem::swap(&mut self.u, &mut self.u_trial);
             std::mem::swap(&mut self.xs, &mut self.xs_trial);
+            std::mem::swap(&mut self.defect, &mut self.defect_trial);
+            std::mem::swap(&mut self.us, &mut self.us_trial);
+            self.trial_merit = None;
             sqp::after_step(&mut report, settings, false);
         } else {
             let negligible = sqp::decrease_negligible(settings, search.phi0, -search.slope);

@@ -58,6 +58,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             return Err(status);
         }
         self.reg = p.settings.regularization;
+        self.trial_merit = None;
         self.log.clear();
         Ok(())
     }
@@ -149,6 +150,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
                 self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
         }
         let m = self.merit(p, true);
+        self.trial_merit = Some(m);
         // A non-finite trial is refused by the acceptance test.
         Some(merit_value(&m, self.eq_pen, self.g_merit, self.x_merit))
     }
@@ -182,11 +184,21 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
     {
         std::mem::swap(&mut self.u, &mut self.u_trial);
         std::mem::swap(&mut self.xs, &mut self.xs_trial);
-        // Refresh the stored defects and stage inputs at the new point.
-        let refresh = Instant::now();
-        self.current = self.merit(p, false);
-        if let Some(last) = self.log.last_mut() {
-            last.line_search_time += refresh.elapsed();
+        // The accepted trial was the last one evaluated: its merit,
+        // defects and stage inputs are the new point's.
+        match self.trial_merit.take() {
+            Some(m) => {
+                std::mem::swap(&mut self.defect, &mut self.defect_trial);
+                std::mem::swap(&mut self.us, &mut self.us_trial);
+                self.current = m;
+            }
+            None => {
+                let refresh = Instant::now();
+                self.current = self.merit(p, false);
+                if let Some(last) = self.log.last_mut() {
+                    last.line_search_time += refresh.elapsed();
+                }
+            }
         }
         // With the dynamics met: a flat merit with defects left is not a
         // solution.
