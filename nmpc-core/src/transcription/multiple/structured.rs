@@ -16,7 +16,9 @@
 //! multipliers whichever solver ran.
 //!
 //! Soft rows keep multiple shooting's pricing: the rows of one class share a
-//! stage-local slack (cost: the class's penalty), the max terms share a
+//! stage-local slack, scaled as in the Clarabel layout (cost 1, coefficient
+//! `-1 / penalty` in each row: with the penalty as its cost the interior
+//! point's first steps are cut to nothing), and the max terms share a
 //! stage-local epigraph variable.
 
 // Stage blocks over several parallel arrays read best with indices.
@@ -278,10 +280,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             let xc0 = lay.x_col::<NX>(j);
             x[xc0..xc0 + NX].copy_from_slice(sol.stages[j].x.as_slice());
         }
-        // Slacks in the Clarabel layout are the class's price times the
-        // local (their cost is 1, their coefficient `-1 / penalty`); the
-        // sign rows' multipliers are the locals' bound multipliers divided
-        // by the same price.
+        // The slack locals are the Clarabel layout's slack columns, and
+        // their bound multipliers the sign rows' multipliers.
         let mut sign_row = self.row_s;
         if let Some(s0) = lay.g_slack {
             for j in 1..=lay.np {
