@@ -145,6 +145,22 @@ fn epigraph_locals() {
 }
 
 #[test]
+fn rows_on_one_state_component() {
+    // Rows on one state alone (as softened state bounds become) take a
+    // scalar path through the interior point; some share locals.
+    // No state boxes: a row that duplicates a box makes the QP degenerate.
+    let o = Options {
+        input_boxes: true,
+        rows: 3,
+        epigraph: true,
+        unit_rows: true,
+        ..Options::default()
+    };
+    cases::<3, 2>(21, 8, o, 4);
+    cases::<8, 4>(22, 30, o, 3);
+}
+
+#[test]
 fn soft_sides() {
     let o = Options {
         input_boxes: true,

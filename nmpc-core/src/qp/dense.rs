@@ -5,7 +5,10 @@
 ///
 /// `work` must hold `2 n^2 + n` values. Cyclic Jacobi for small matrices
 /// (allocation-free, accurate to rounding); nalgebra's symmetric eigensolver
-/// above [`JACOBI_LIMIT`].
+/// above [`JACOBI_LIMIT`]. Below that limit a matrix that decouples (a stage
+/// Hessian whose inputs do not meet its states, or states without curvature)
+/// is clipped block by block: the eigenvalues of a block-diagonal matrix are
+/// its blocks', and a block of one is a scalar.
 pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [f64]) {
     if n == 0 {
         return;
@@ -19,21 +22,64 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
         h.copy_from_slice(r.as_slice());
         return;
     }
-    let (a, rest) = work.split_at_mut(n * n);
-    let (v, lam) = rest.split_at_mut(n * n);
-    a.copy_from_slice(h);
-    jacobi_eigen(a, v, n);
-    for i in 0..n {
-        lam[i] = a[i * n + i].max(floor);
+    // Connected components of the sparsity pattern, by union-find.
+    let mut parent = [0usize; JACOBI_LIMIT];
+    for (i, p) in parent.iter_mut().enumerate().take(n) {
+        *p = i;
     }
+    let root = |parent: &[usize; JACOBI_LIMIT], mut i: usize| {
+        while parent[i] != i {
+            i = parent[i];
+        }
+        i
+    };
     for j in 0..n {
-        for i in j..n {
-            let mut s = 0.0;
-            for k in 0..n {
-                s += v[k * n + i] * lam[k] * v[k * n + j];
+        for i in 0..j {
+            if h[j * n + i] != 0.0 || h[i * n + j] != 0.0 {
+                let (ri, rj) = (root(&parent, i), root(&parent, j));
+                parent[ri.max(rj)] = ri.min(rj);
             }
-            h[j * n + i] = s;
-            h[i * n + j] = s;
+        }
+    }
+    let mut members = [0usize; JACOBI_LIMIT];
+    for r in 0..n {
+        if parent[r] != r {
+            continue;
+        }
+        let mut m = 0;
+        for i in r..n {
+            if root(&parent, i) == r {
+                members[m] = i;
+                m += 1;
+            }
+        }
+        let idx = &members[..m];
+        if m == 1 {
+            h[r * n + r] = h[r * n + r].max(floor);
+            continue;
+        }
+        let (a, rest) = work.split_at_mut(m * m);
+        let (v, rest) = rest.split_at_mut(m * m);
+        let lam = &mut rest[..m];
+        for (bj, &j) in idx.iter().enumerate() {
+            for (bi, &i) in idx.iter().enumerate() {
+                a[bj * m + bi] = h[j * n + i];
+            }
+        }
+        jacobi_eigen(a, v, m);
+        for i in 0..m {
+            lam[i] = a[i * m + i].max(floor);
+        }
+        for bj in 0..m {
+            for bi in bj..m {
+                let mut s = 0.0;
+                for k in 0..m {
+                    s += v[k * m + bi] * lam[k] * v[k * m + bj];
+                }
+                let (i, j) = (idx[bi], idx[bj]);
+                h[j * n + i] = s;
+                h[i * n + j] = s;
+            }
         }
     }
 }
@@ -147,5 +193,39 @@ mod tests {
         for (x, y) in big.iter().zip(&small) {
             assert!((x - y).abs() < 1e-9, "{x} vs {y}");
         }
+    }
+
+    #[test]
+    fn a_decoupled_matrix_is_clipped_as_nalgebra_clips_it_whole() {
+        // Blocks {0, 3, 5} (indefinite), {1, 6}, {2} (negative) and {4}
+        // (zero), interleaved.
+        let n = 7;
+        let mut h = vec![0.0; n * n];
+        let mut set = |i: usize, j: usize, v: f64| {
+            h[j * n + i] = v;
+            h[i * n + j] = v;
+        };
+        set(0, 0, 1.0);
+        set(3, 3, -2.0);
+        set(5, 5, 0.5);
+        set(0, 3, 1.5);
+        set(3, 5, -0.7);
+        set(1, 1, 2.0);
+        set(6, 6, 1.0);
+        set(1, 6, 3.0);
+        set(2, 2, -4.0);
+        let full = nalgebra::DMatrix::from_column_slice(n, n, &h);
+        let eig = nalgebra::SymmetricEigen::new(full);
+        let lam = eig.eigenvalues.map(|l| l.max(0.25));
+        let v = &eig.eigenvectors;
+        let expected = v * nalgebra::DMatrix::from_diagonal(&lam) * v.transpose();
+        let mut work = vec![0.0; 2 * n * n + n];
+        clip_eigenvalues(&mut h, n, 0.25, &mut work);
+        for (x, y) in h.iter().zip(expected.iter()) {
+            assert!((x - y).abs() < 1e-12, "{x} vs {y}");
+        }
+        // The blocks stay decoupled.
+        assert_eq!(h[n + 2], 0.0);
+        assert_eq!(h[4 * n + 4], 0.25);
     }
 }

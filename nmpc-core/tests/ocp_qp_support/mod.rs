@@ -57,6 +57,9 @@ pub struct Options {
     pub epigraph: bool,
     /// Make some sides soft.
     pub soft: bool,
+    /// Make some general rows read one state component alone (row `r` reads
+    /// component `r mod NX`).
+    pub unit_rows: bool,
 }
 
 /// A random QP with strictly convex stage costs.
@@ -162,6 +165,19 @@ pub fn random_qp<const NX: usize, const NU: usize>(
         for r in 0..d.rows {
             st.rows_x[r] = SVector::from_fn(|_, _| rng.sym());
             st.rows_u[r] = SVector::from_fn(|_, _| rng.sym());
+            // Distinct components within a stage (parallel rows would make
+            // the QP degenerate).
+            if o.unit_rows && rng.chance(0.6) {
+                let i = r % NX;
+                let c = if rng.chance(0.5) {
+                    1.0
+                } else {
+                    -0.5 - rng.unit()
+                };
+                st.rows_x[r] = SVector::zeros();
+                st.rows_x[r][i] = c;
+                st.rows_u[r] = SVector::zeros();
+            }
             if r < plain {
                 let lo = -0.5 - rng.unit();
                 let hi = 0.5 + rng.unit();

@@ -55,6 +55,77 @@ impl Side {
     }
 }
 
+/// A general row's pattern in `(x, u)`, read from each QP: a row on one
+/// state alone (a softened state bound, say) costs a scalar per use rather
+/// than a pass over the stage's vectors.
+#[derive(Clone, Copy, Debug)]
+enum RowShape {
+    /// `c x_i`.
+    Unit(usize, f64),
+    Dense,
+}
+
+impl RowShape {
+    /// The row's shape at a stage with (`inputs`) or without its inputs.
+    fn of<const NX: usize, const NU: usize>(
+        cx: &SVector<f64, NX>,
+        cu: &SVector<f64, NU>,
+        inputs: bool,
+    ) -> Self {
+        if inputs && cu.iter().any(|v| *v != 0.0) {
+            return Self::Dense;
+        }
+        let mut nonzero = cx.iter().enumerate().filter(|(_, v)| **v != 0.0);
+        match (nonzero.next(), nonzero.next()) {
+            (Some((i, &c)), None) => Self::Unit(i, c),
+            _ => Self::Dense,
+        }
+    }
+
+    /// `c' x + d' u` (`u` only where the stage has inputs).
+    #[inline]
+    fn dot<const NX: usize, const NU: usize>(
+        self,
+        cx: &SVector<f64, NX>,
+        cu: &SVector<f64, NU>,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        inputs: bool,
+    ) -> f64 {
+        match self {
+            Self::Unit(i, c) => c * x[i],
+            Self::Dense if inputs => cx.dot(x) + cu.dot(u),
+            Self::Dense => cx.dot(x),
+        }
+    }
+
+    /// `gx += a c`, `gu += a d`.
+    #[inline]
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "a row's two parts and their two targets"
+    )]
+    fn axpy<const NX: usize, const NU: usize>(
+        self,
+        a: f64,
+        cx: &SVector<f64, NX>,
+        cu: &SVector<f64, NU>,
+        gx: &mut SVector<f64, NX>,
+        gu: &mut SVector<f64, NU>,
+        inputs: bool,
+    ) {
+        match self {
+            Self::Unit(i, c) => gx[i] += a * c,
+            Self::Dense => {
+                gx.axpy(a, cx, 1.0);
+                if inputs {
+                    gu.axpy(a, cu, 1.0);
+                }
+            }
+        }
+    }
+}
+
 /// Solves [`OcpQp`]s of one shape; allocates only at construction.
 pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     settings: IpmSettings,
@@ -72,6 +143,7 @@ pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     /// Per general row (flat over stages): `a'z` or `a'dz`, the summed
     /// barrier weight and the summed right-hand side coefficient.
     row_off: Vec<usize>,
+    row_shape: Vec<RowShape>,
     row_val: Vec<f64>,
     row_w: Vec<f64>,
     row_g: Vec<f64>,
@@ -142,6 +214,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             rzu: vec![SVector::zeros(); stages],
             rze: vec![0.0; nloc],
             row_off,
+            row_shape: vec![RowShape::Dense; rows],
             row_val: vec![0.0; rows],
             row_w: vec![0.0; rows],
             row_g: vec![0.0; rows],
@@ -375,6 +448,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             }
         };
         for (k, st) in qp.stages.iter().enumerate() {
+            let ro = self.row_off[k];
+            for r in 0..self.dims[k].rows {
+                self.row_shape[ro + r] = RowShape::of(&st.rows_x[r], &st.rows_u[r], k < n);
+            }
             self.side_off[k] = self.sides.len();
             let bx = &st.x_bounds;
             for i in 0..NX {
@@ -465,10 +542,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let st = &qp.stages[k];
             let ro = self.row_off[k];
             for r in 0..self.dims[k].rows {
-                let mut v = st.rows_x[r].dot(&x);
-                if k < n {
-                    v += st.rows_u[r].dot(&u);
-                }
+                let mut v = self.row_shape[ro + r].dot(&st.rows_x[r], &st.rows_u[r], &x, &u, k < n);
                 for j in 0..ne {
                     v += st.rows_e[r * ne + j] * e[j];
                 }
@@ -536,10 +610,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             for r in 0..self.dims[k].rows {
                 let c = self.row_g[ro + r];
                 if c != 0.0 {
-                    gx -= st.rows_x[r] * c;
-                    if k < n {
-                        gu -= st.rows_u[r] * c;
-                    }
+                    self.row_shape[ro + r].axpy(
+                        -c,
+                        &st.rows_x[r],
+                        &st.rows_u[r],
+                        &mut gx,
+                        &mut gu,
+                        k < n,
+                    );
                     for j in 0..ne {
                         ge[j] -= st.rows_e[r * ne + j] * c;
                     }
@@ -609,25 +687,36 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     continue;
                 }
                 let cx = st.rows_x[j];
-                let wcx = cx * w;
-                q += wcx * cx.transpose();
                 let cu = if k < n {
                     st.rows_u[j]
                 } else {
                     SVector::zeros()
                 };
-                if k < n {
-                    let wcu = cu * w;
-                    s += wcu * cx.transpose();
-                    r += wcu * cu.transpose();
+                match self.row_shape[ro + j] {
+                    RowShape::Unit(i, c) => q[(i, i)] += w * c * c,
+                    RowShape::Dense => {
+                        let wcx = cx * w;
+                        q += wcx * cx.transpose();
+                        if k < n {
+                            let wcu = cu * w;
+                            s += wcu * cx.transpose();
+                            r += wcu * cu.transpose();
+                        }
+                    }
                 }
                 for a in 0..ne {
                     let ca = st.rows_e[j * ne + a] * w;
                     if ca == 0.0 {
                         continue;
                     }
-                    ric.hex[lo + a] += cx * ca;
-                    ric.heu[lo + a] += cu * ca;
+                    self.row_shape[ro + j].axpy(
+                        ca,
+                        &cx,
+                        &cu,
+                        &mut ric.hex[lo + a],
+                        &mut ric.heu[lo + a],
+                        k < n,
+                    );
                     for b in 0..ne {
                         hee[b * ne + a] += ca * st.rows_e[j * ne + b];
                     }
@@ -668,10 +757,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 if c == 0.0 {
                     continue;
                 }
-                gx -= st.rows_x[j] * c;
-                if k < n {
-                    gu -= st.rows_u[j] * c;
-                }
+                self.row_shape[ro + j].axpy(
+                    -c,
+                    &st.rows_x[j],
+                    &st.rows_u[j],
+                    &mut gx,
+                    &mut gu,
+                    k < n,
+                );
                 for a in 0..ne {
                     ge[a] -= st.rows_e[j * ne + a] * c;
                 }
@@ -752,10 +845,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 if c == 0.0 {
                     continue;
                 }
-                rx += st.rows_x[j] * c;
-                if k < n {
-                    ru += st.rows_u[j] * c;
-                }
+                self.row_shape[ro + j].axpy(
+                    c,
+                    &st.rows_x[j],
+                    &st.rows_u[j],
+                    &mut rx,
+                    &mut ru,
+                    k < n,
+                );
                 for a in 0..ne {
                     ric.ge[lo + a] += st.rows_e[j * ne + a] * c;
                 }
