@@ -419,14 +419,16 @@ where
         } else {
             0
         };
-        let g_prev = self.constraints.uses_previous_input()
-            || Constraint::<NX, NU>::uses_previous_input(&rate);
+        // Whether constraint rows exist that read the previous input.
+        let g_prev = (self.constraints.uses_previous_input()
+            || Constraint::<NX, NU>::uses_previous_input(&rate))
+            && self.constraints.count() + Constraint::<NX, NU>::count(&rate) > 0;
         let cost_prev = self.cost.uses_previous_input();
         let structure = crate::transcription::multiple::riccati_structure(
             self.settings.prediction_horizon,
             self.settings.control_horizon,
             cost_prev,
-            g_prev && self.constraints.count() + Constraint::<NX, NU>::count(&rate) > 0,
+            g_prev,
         );
         let riccati = match self.settings.qp_method {
             QpMethod::Clarabel => false,

@@ -111,7 +111,9 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
         G: Constraint<NX, NU>;
 
     /// Called after each line search with the iteration's KKT residual and
-    /// times (linearisation with the QP's assembly, QP, line search).
+    /// times (linearisation with the QP's assembly, QP, line search), for a
+    /// transcription that logs iterations or adapts to the step; by default
+    /// nothing.
     fn searched(
         &mut self,
         settings: &Settings,
@@ -119,7 +121,9 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
         search: &LineSearch,
         kkt: f64,
         times: [Duration; 3],
-    );
+    ) {
+        let _ = (settings, iter, search, kkt, times);
+    }
 
     /// Makes the accepted trial the current point; true when the point
     /// meets the dynamics, so that a negligible decrease may end the step.

@@ -194,7 +194,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             state_bounds: x_price,
         } = prices;
         let ng = g_price.rows();
-        let g_prev = g_prev && ng > 0;
         let kh = NX + NU + if cost_prev { NU } else { 0 };
         let np = settings.prediction_horizon;
         let nc = settings.control_horizon;
@@ -1169,6 +1168,24 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         self.has_states = true;
     }
 
+    /// Makes the last trial the current point. When the trial was the
+    /// last point evaluated, its merit, defects and stage inputs become the
+    /// current ones and this returns true; otherwise the caller evaluates
+    /// the new point.
+    fn take_trial(&mut self) -> bool {
+        std::mem::swap(&mut self.u, &mut self.u_trial);
+        std::mem::swap(&mut self.xs, &mut self.xs_trial);
+        match self.trial_merit.take() {
+            Some(m) => {
+                std::mem::swap(&mut self.defect, &mut self.defect_trial);
+                std::mem::swap(&mut self.us, &mut self.us_trial);
+                self.current = m;
+                true
+            }
+            None => false,
+        }
+    }
+
     /// The state the returned plan predicts at the next sample (`x_1` of the
     /// prediction simulated from the last measurement), if there is a plan.
     pub fn predicted_next_state(&self) -> Option<SVector<f64, NX>> {
@@ -1268,11 +1285,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let direction = self.direction(settings);
         let search = driver::line_search(self, p, x0, &direction, false);
         if search.accepted.is_some() {
-            std::mem::swap(&mut self.u, &mut self.u_trial);
-            std::mem::swap(&mut self.xs, &mut self.xs_trial);
-            std::mem::swap(&mut self.defect, &mut self.defect_trial);
-            std::mem::swap(&mut self.us, &mut self.us_trial);
-            self.trial_merit = None;
+            if !self.take_trial() {
+                self.current = self.merit(p, false);
+            }
             sqp::after_step(&mut report, settings, false);
         } else {
             let negligible = sqp::decrease_negligible(settings, search.phi0, -search.slope);

@@ -182,22 +182,11 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
-        std::mem::swap(&mut self.u, &mut self.u_trial);
-        std::mem::swap(&mut self.xs, &mut self.xs_trial);
-        // The accepted trial was the last one evaluated: its merit,
-        // defects and stage inputs are the new point's.
-        match self.trial_merit.take() {
-            Some(m) => {
-                std::mem::swap(&mut self.defect, &mut self.defect_trial);
-                std::mem::swap(&mut self.us, &mut self.us_trial);
-                self.current = m;
-            }
-            None => {
-                let refresh = Instant::now();
-                self.current = self.merit(p, false);
-                if let Some(last) = self.log.last_mut() {
-                    last.line_search_time += refresh.elapsed();
-                }
+        if !self.take_trial() {
+            let refresh = Instant::now();
+            self.current = self.merit(p, false);
+            if let Some(last) = self.log.last_mut() {
+                last.line_search_time += refresh.elapsed();
             }
         }
         // With the dynamics met: a flat merit with defects left is not a

@@ -1,7 +1,5 @@
 //! Single shooting's roles in the SQP driver.
 
-use std::time::Duration;
-
 use nalgebra::SVector;
 
 use super::{Merit, SingleShooting};
@@ -219,16 +217,6 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for SingleShooting<
         let m = self.merit(p);
         self.st.trial_merit = m;
         Some(Self::merit_value(&m, self.st.g_pen, self.st.x_pen))
-    }
-
-    fn searched(
-        &mut self,
-        _settings: &Settings,
-        _iter: usize,
-        _search: &LineSearch,
-        _kkt: f64,
-        _times: [Duration; 3],
-    ) {
     }
 
     fn accept<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, search: &LineSearch) -> bool
