@@ -183,6 +183,51 @@ fn soft_sides() {
     );
 }
 
+/// Cut short by the iteration limit, a solve that ends within ten times the
+/// tolerances reports `AlmostSolved` and returns that iterate: a solution
+/// to reduced accuracy, checked against Clarabel's.
+#[test]
+fn iterates_cut_short_near_the_tolerances_are_almost_solved() {
+    let o = Options {
+        input_boxes: true,
+        state_boxes: true,
+        rows: 2,
+        epigraph: true,
+        ..Options::default()
+    };
+    let mut rng = Rng::new(31);
+    let mut almost = 0;
+    for case in 0..6 {
+        let qp = random_qp::<4, 2>(&mut rng, 12, o);
+        let mut full = OcpQpSolver::new(&qp, IpmSettings::default());
+        if full.solve(&qp) != Ok(OcpQpStatus::Solved) {
+            continue;
+        }
+        let (_, reference) = clarabel_solve(&qp, full.solution());
+        for limit in 1..full.solution().iterations {
+            let settings = IpmSettings {
+                max_iterations: limit,
+                ..IpmSettings::default()
+            };
+            let mut short = OcpQpSolver::new(&qp, settings);
+            let status = short.solve(&qp).expect("valid data");
+            match status {
+                OcpQpStatus::AlmostSolved => {
+                    almost += 1;
+                    // Ten times a stationarity tolerance of 1e-9 over
+                    // curvatures of order one.
+                    let ep = primal_error(short.solution(), &reference);
+                    assert!(ep <= 1e-6, "case {case}, limit {limit}: primal {ep:e}");
+                }
+                OcpQpStatus::MaxIterations => {}
+                other => panic!("case {case}, limit {limit}: {other:?}"),
+            }
+        }
+    }
+    eprintln!("{almost} solves cut short ended near the tolerances");
+    assert!(almost >= 1, "no solve ended near the tolerances");
+}
+
 /// The unconstrained LQ problem against its KKT system solved densely by LU.
 #[test]
 fn unconstrained_lq_matches_dense_kkt() {

@@ -12,6 +12,9 @@ use nalgebra::{SMatrix, SVector};
 use super::riccati::Riccati;
 use super::{IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDims, VecBounds};
 
+/// How far [`OcpQpStatus::AlmostSolved`] widens every tolerance.
+pub(super) const NEAR: f64 = 10.0;
+
 /// What a side bounds.
 #[derive(Clone, Copy, Debug)]
 enum Target {
@@ -160,7 +163,19 @@ pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     keep_pi: Vec<SVector<f64, NX>>,
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
+    /// The best iterate near the tolerances.
+    best: Iterate<NX, NU>,
     solution: OcpQpSolution<NX, NU>,
+}
+
+/// A copy of an iterate: states, inputs, locals, dynamics' multipliers, and
+/// per side `(t, lam, s, mu)`.
+struct Iterate<const NX: usize, const NU: usize> {
+    x: Vec<SVector<f64, NX>>,
+    u: Vec<SVector<f64, NU>>,
+    e: Vec<f64>,
+    pi: Vec<SVector<f64, NX>>,
+    sides: Vec<[f64; 4]>,
 }
 
 impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
@@ -229,6 +244,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             keep_pi: vec![SVector::zeros(); stages],
             a: vec![SMatrix::zeros(); stages],
             b: vec![SMatrix::zeros(); stages],
+            best: Iterate {
+                x: vec![SVector::zeros(); stages],
+                u: vec![SVector::zeros(); stages],
+                e: vec![0.0; nloc],
+                pi: vec![SVector::zeros(); stages],
+                sides: Vec::with_capacity(capacity),
+            },
             solution: OcpQpSolution::new(qp),
             dims,
         }
@@ -254,18 +276,32 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         let tol = self.settings;
         let mut status = OcpQpStatus::MaxIterations;
         let mut iterations = 0;
+        // The best iterate within every tolerance widened by `NEAR`, by its
+        // largest residual relative to its tolerance.
+        let mut near: Option<f64> = None;
         loop {
             let (stat, feas, mu) = self.residuals(qp);
             if !(stat.is_finite() && feas.is_finite() && mu.is_finite()) {
                 status = OcpQpStatus::NumericalError;
                 break;
             }
-            if stat <= tol.tol_stationarity * scale_d
-                && feas <= tol.tol_feasibility * scale_p
-                && mu <= tol.tol_complementarity * scale_d
-            {
+            let within = |widen: f64| {
+                stat <= widen * tol.tol_stationarity * scale_d
+                    && feas <= widen * tol.tol_feasibility * scale_p
+                    && mu <= widen * tol.tol_complementarity * scale_d
+            };
+            if within(1.0) {
                 status = OcpQpStatus::Solved;
                 break;
+            }
+            if within(NEAR) {
+                let worst = (stat / tol.tol_stationarity)
+                    .max(feas / tol.tol_feasibility)
+                    .max(mu / tol.tol_complementarity);
+                if near.is_none_or(|best| worst < best) {
+                    near = Some(worst);
+                    self.keep_iterate();
+                }
             }
             if self.infeasibility_certificate(qp, scale_d, scale_p) {
                 status = OcpQpStatus::Infeasible;
@@ -319,8 +355,45 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let alpha = (tol.step_fraction * self.max_step()).min(1.0);
             self.update(alpha);
         }
+        // Near the solution the barrier weights span so many orders that
+        // the stationarity may rise again as the complementarity falls; an
+        // iterate that stops there within the widened tolerances is the
+        // solution to reduced accuracy.
+        if near.is_some()
+            && matches!(
+                status,
+                OcpQpStatus::MaxIterations | OcpQpStatus::NumericalError
+            )
+        {
+            self.restore_iterate();
+            status = OcpQpStatus::AlmostSolved;
+        }
         self.write_solution(qp, status, iterations);
         Ok(status)
+    }
+
+    /// Keeps the iterate (states, inputs, locals, dynamics' multipliers,
+    /// every side's slacks and multipliers) for [`Self::restore_iterate`].
+    fn keep_iterate(&mut self) {
+        let best = &mut self.best;
+        best.x.copy_from_slice(&self.x);
+        best.u.copy_from_slice(&self.u);
+        best.e.copy_from_slice(&self.e);
+        best.pi.copy_from_slice(&self.pi);
+        best.sides.clear();
+        best.sides
+            .extend(self.sides.iter().map(|s| [s.t, s.lam, s.s, s.mu]));
+    }
+
+    fn restore_iterate(&mut self) {
+        let best = &self.best;
+        self.x.copy_from_slice(&best.x);
+        self.u.copy_from_slice(&best.u);
+        self.e.copy_from_slice(&best.e);
+        self.pi.copy_from_slice(&best.pi);
+        for (s, &[t, lam, sl, mu]) in self.sides.iter_mut().zip(&best.sides) {
+            (s.t, s.lam, s.s, s.mu) = (t, lam, sl, mu);
+        }
     }
 
     fn validate(&self, qp: &OcpQp<NX, NU>) -> Result<(), OcpQpError> {

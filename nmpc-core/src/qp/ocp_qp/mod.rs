@@ -318,6 +318,10 @@ pub enum OcpQpStatus {
     /// The hard constraints admit no point: the multipliers approximate a
     /// certificate of infeasibility (soften some sides to get a solution).
     Infeasible,
+    /// Stopped short of the tolerances, by the iteration limit or a failed
+    /// factorisation, at an iterate within ten times each of them: the
+    /// solution to reduced accuracy (as Clarabel's `AlmostSolved`).
+    AlmostSolved,
     /// The iteration limit was reached first.
     MaxIterations,
     /// A factorisation failed (for example a Hessian that is not positive

@@ -179,7 +179,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         };
         self.load_structured(&mut st, reg);
         let result = match st.solver.solve(&st.qp) {
-            Ok(OcpQpStatus::Solved) => {
+            Ok(OcpQpStatus::Solved | OcpQpStatus::AlmostSolved) => {
                 self.unload_structured(&st, reg);
                 Ok(())
             }
