@@ -1,5 +1,5 @@
 //! The bodies of the fuzz targets in `fuzz/fuzz_targets/`, also run by the
-//! property tests (`tests/fuzz_props.rs`), so that both check the same
+//! property tests (`tests/suite/fuzz_props.rs`), so that both check the same
 //! things. Not part of the API.
 //!
 //! Each body takes any bytes and panics only when the crate breaks a

@@ -271,7 +271,7 @@ fn accepts(settings: &Settings, phi: f64, phi0: f64, alpha: f64, slope: f64) -> 
 /// The next line-search step after `alpha` was refused with merit `phi`.
 /// SQP halves (robust on the kinks of the L1 merit, where an interpolant
 /// shrinks the steps too far: with it, the soft disc-projection test of
-/// `tests/box.rs` stops at its 50-iteration cap). Real-time iteration takes only one step per
+/// `tests/suite/box_bounds.rs` stops at its 50-iteration cap). Real-time iteration takes only one step per
 /// sample, so it picks the minimiser of the quadratic through `phi0`, the
 /// slope and `phi` (Nocedal & Wright, section 3.5), kept within
 /// `[0.1, 0.5] * alpha`: measured on the arm's eight shipped loops, the RMS

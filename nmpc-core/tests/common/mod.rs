@@ -1,14 +1,13 @@
 //! Plants and costs shared by the integration tests (and the benchmark).
 //!
-//! Each test crate uses a different subset of these items.
+//! The test suite (`tests/suite/`) and the benchmark each use a different
+//! subset of these items.
 #![allow(dead_code)]
 
 use nmpc_core::nalgebra::{SMatrix, SVector};
 use nmpc_core::{Model, Number};
 
 mod cart_pole;
-// Not every test crate uses the cart-pole.
-#[allow(unused_imports)]
 pub use cart_pole::{CartPole, SwingUpCost};
 
 /// A linear discrete-time predictor `x+ = A x + B u`, written by hand.

@@ -5,12 +5,10 @@
 //! bookkeeping: the scheduler is called once per step, the QP's sparsity
 //! pattern never changes.
 
-mod common;
-
 use std::cell::Cell;
 use std::rc::Rc;
 
-use common::quadratic_form;
+use crate::common::quadratic_form;
 use nmpc_core::nalgebra::{Matrix2, SVector, Vector1, Vector2};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, HessianApproximation,
@@ -79,7 +77,7 @@ impl LeastSquares<2, 1> for Swing {
     fn residuals<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &(), out: &mut [D]) {
         let (x, u) = (s.x, s.u);
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
-        let r = common::transpose_times(&self.l, &e);
+        let r = crate::common::transpose_times(&self.l, &e);
         out[0] = r[0] * std::f64::consts::SQRT_2;
         out[1] = r[1] * std::f64::consts::SQRT_2;
         out[2] = u[0] * (2.0 * self.rho).sqrt();

@@ -2,9 +2,7 @@
 //! solved to a tight tolerance from the same state they reach the same
 //! optimum (first input, whole plan, objective).
 
-mod common;
-
-use common::{CartPole, SwingUpCost};
+use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::{
     Bounds, Controller, Discretized, Fixed, Formulation, Integrator, Settings, Status,

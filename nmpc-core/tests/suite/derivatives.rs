@@ -21,9 +21,7 @@
 //! - RK4 is fourth order and Euler first order, and both reproduce their
 //!   stability polynomials exactly on `x' = -x`.
 
-mod common;
-
-use common::{CartPole, SwingUpCost};
+use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector1, Vector2, Vector4};
 use nmpc_core::num_dual::{Dual2SVec64, DualSVec64, HyperDualSVec64};
 use nmpc_core::{
@@ -337,12 +335,12 @@ impl Cost<2, 1> for PendulumCost {
     fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
         let (x, u) = (s.x, s.u);
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
-        common::quadratic_form(&self.q, &e) + u[0] * u[0] * self.rho
+        crate::common::quadratic_form(&self.q, &e) + u[0] * u[0] * self.rho
     }
 
     fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 2>, _w: &()) -> D {
         let e = SVector::<D, 2>::from_fn(|i, _| x[i] - self.target[i]);
-        common::quadratic_form(&self.p, &e)
+        crate::common::quadratic_form(&self.p, &e)
     }
 }
 

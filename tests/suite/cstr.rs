@@ -4,14 +4,14 @@
 //! Quality only; the step time is the benchmark's (`cstr_np20` in
 //! `examples/bench.rs`).
 
-#[path = "../examples/support/cstr.rs"]
-mod cstr;
+#[path = "../../examples/support/cstr.rs"]
+mod example;
 
 use nmpc_core::Status;
 
 #[test]
 fn the_scaled_cstr_tracks_the_set_point_within_the_soft_limit() {
-    let run = cstr::run(true, cstr::STEPS).expect("the loop runs");
+    let run = example::run(true, example::STEPS).expect("the loop runs");
     assert_eq!(run.steps(), 50);
     assert!(
         run.converged_fraction() >= 0.95,
@@ -20,18 +20,18 @@ fn the_scaled_cstr_tracks_the_set_point_within_the_soft_limit() {
         run.reports.iter().map(|r| r.status).collect::<Vec<_>>()
     );
     assert!(
-        (run.cb_final() - cstr::CB_SET_POINT).abs() <= 2e-3,
+        (run.cb_final() - example::CB_SET_POINT).abs() <= 2e-3,
         "final C_b {}",
         run.cb_final()
     );
     assert!(run.tr_max() <= 140.5, "highest T_R {}", run.tr_max());
     assert!(run.reports.iter().all(|r| !r.fallback));
     // do-mpc's hard bounds hold on the plant; inputs within theirs.
-    let bounds = cstr::state_bounds();
+    let bounds = example::state_bounds();
     for x in &run.states {
         assert!(bounds.contains(x), "{x}");
     }
-    let inputs = cstr::input_bounds();
+    let inputs = example::input_bounds();
     assert!(run.inputs.iter().all(|u| inputs.contains(u)));
     let json = run.json();
     for key in [
@@ -48,9 +48,9 @@ fn the_scaled_cstr_tracks_the_set_point_within_the_soft_limit() {
 
 #[test]
 fn without_scaling_the_solver_stalls_and_scaling_fixes_it() {
-    let unscaled = cstr::run(false, cstr::STEPS).expect("the loop runs");
-    let scaled = cstr::run(true, cstr::STEPS).expect("the loop runs");
-    let stalled = |run: &cstr::CstrRun| {
+    let unscaled = example::run(false, example::STEPS).expect("the loop runs");
+    let scaled = example::run(true, example::STEPS).expect("the loop runs");
+    let stalled = |run: &example::CstrRun| {
         run.reports
             .iter()
             .filter(|r| r.status == Status::Stalled)
@@ -71,7 +71,7 @@ fn without_scaling_the_solver_stalls_and_scaling_fixes_it() {
         stalled(&unscaled)
     );
     assert!(
-        (unscaled.cb_final() - cstr::CB_SET_POINT).abs() > 2e-3,
+        (unscaled.cb_final() - example::CB_SET_POINT).abs() > 2e-3,
         "unscaled final C_b {}",
         unscaled.cb_final()
     );

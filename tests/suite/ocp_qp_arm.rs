@@ -5,7 +5,7 @@
 //! state bounds, one linearised clearance-like row per stage with a shared
 //! soft slack, and an epigraph variable over three max terms per stage.
 
-#[path = "../nmpc-core/tests/ocp_qp_support/mod.rs"]
+#[path = "../../nmpc-core/tests/ocp_qp_support/mod.rs"]
 mod ocp_qp_support;
 
 use std::path::Path;

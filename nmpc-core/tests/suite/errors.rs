@@ -1,11 +1,9 @@
 //! Each invalid setting and bad measurement gives its error, and the error's
 //! message names the offending setting and value.
 
-mod common;
-
 use std::time::Duration;
 
-use common::Linear;
+use crate::common::Linear;
 use nmpc_core::nalgebra::{Matrix2, SMatrix, SVector, Vector1, Vector2};
 use nmpc_core::simulate::IntegratedPlant;
 use nmpc_core::{

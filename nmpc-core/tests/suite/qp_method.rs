@@ -2,9 +2,7 @@
 //! applies, settings and controllers that demand it elsewhere are refused
 //! by name, and the automatic choice falls back to Clarabel.
 
-mod common;
-
-use common::{CartPole, SwingUpCost};
+use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::{
     Bounds, Controller, Cost, Fixed, Formulation, Number, QpMethod, Settings, Softening, Stage,

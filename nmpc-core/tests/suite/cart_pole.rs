@@ -9,9 +9,7 @@
 //! (Np = Nc = 20 instead of 30, at most 15 SQP iterations per step): about
 //! 3 s on one core of the development machine.
 
-mod common;
-
-use common::{CartPole, SwingUpCost};
+use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{SVector, Vector1};
 use nmpc_core::simulate::{ClosedLoop, IntegratedPlant, run_closed_loop};
 use nmpc_core::{Bounds, Controller, Discretized, Fixed, Integrator, Settings};

@@ -9,7 +9,7 @@ use fuzzy::{
 
 /// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
 /// tuning) used as a realistic fixture.
-const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+const ARM_FCL: &str = include_str!("../../../robot-arm/systems/arm_weights.fcl");
 
 fn term(name: &str, s: Shape) -> Term {
     Term::new(name, s).unwrap()

@@ -1,9 +1,7 @@
 //! Resource limits and closed loops that give up: each refusal names its
 //! setting and the limit, each failure the step where it began.
 
-mod common;
-
-use common::Linear;
+use crate::common::Linear;
 use nmpc_core::nalgebra::{Matrix2, SMatrix, SVector};
 use nmpc_core::simulate::{LoopLimits, Plant, run_closed_loop, run_closed_loop_with};
 use nmpc_core::{

@@ -3,11 +3,9 @@
 //! time budget of a nanosecond, real-time iteration, infeasible hard state
 //! bounds, and models or costs that return NaN.
 
-mod common;
-
 use std::time::Duration;
 
-use common::{CartPole, SwingUpCost};
+use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{Matrix2, SVector, Vector1, Vector2, Vector4};
 use nmpc_core::{
     Bounds, Controller, Cost, Discretized, Fixed, HessianApproximation, Integrator, IterationMode,
@@ -237,7 +235,7 @@ proptest! {
         initial in -10.0..10.0f64,
     ) {
         let bounds = Bounds::symmetric("input", Vector1::new(2.0)).expect("bounds");
-        let double_integrator = common::Linear {
+        let double_integrator = crate::common::Linear {
             a: Matrix2::new(1.0, 0.1, 0.0, 1.0),
             b: Vector2::new(0.0, 0.1),
             sample_time: 0.1,

@@ -8,7 +8,7 @@ use std::path::Path;
 
 /// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
 /// tuning) used as a realistic fixture.
-const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+const ARM_FCL: &str = include_str!("../../../robot-arm/systems/arm_weights.fcl");
 
 fn err_at(src: &str) -> (usize, usize, String) {
     match fcl::load(src) {

@@ -8,9 +8,7 @@
 //! and `x_0` carries no cost (a constant, so the optimal inputs are those of
 //! the textbook problem with the state cost on `x_0..x_{Np-1}` shifted by one).
 
-mod common;
-
-use common::{Linear, quadratic_form, transpose_times};
+use crate::common::{Linear, quadratic_form, transpose_times};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use nmpc_core::{
     Controller, Cost, Fixed, HessianApproximation, IterationMode, LeastSquares, NoConstraints,

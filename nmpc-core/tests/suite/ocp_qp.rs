@@ -1,12 +1,10 @@
 //! The Riccati interior-point OCP QP solver against Clarabel on the same QPs
 //! written as one sparse problem, and against a dense KKT solve.
 
-mod ocp_qp_support;
-
+use crate::ocp_qp_support::{Options, Rng, clarabel_solve, dual_error, primal_error, random_qp};
 use clarabel::solver::SolverStatus;
 use nmpc_core::nalgebra::{DMatrix, DVector, SVector};
 use nmpc_core::ocp_qp::{IpmSettings, OcpQp, OcpQpSolver, OcpQpStatus};
-use ocp_qp_support::{Options, Rng, clarabel_solve, dual_error, primal_error, random_qp};
 
 /// Solves `qp` with both solvers; checks primal and objective to `tol`
 /// (relative) and duals to `dual_tol`; returns our iteration count.

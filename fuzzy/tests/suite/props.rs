@@ -6,7 +6,7 @@ use proptest::prelude::*;
 
 /// A 15-rule, two-input, two-output Mamdani system (the robot arm's weight
 /// tuning) used as a realistic fixture.
-const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+const ARM_FCL: &str = include_str!("../../../robot-arm/systems/arm_weights.fcl");
 
 fn sorted<const N: usize>(mut v: [f64; N]) -> [f64; N] {
     v.sort_by(f64::total_cmp);

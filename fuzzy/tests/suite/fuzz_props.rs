@@ -12,7 +12,7 @@ use fuzzy::fuzz::{expression_text, fcl_text, rule_text};
 use proptest::prelude::*;
 use std::path::Path;
 
-const ARM: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
+const ARM: &str = include_str!("../../../robot-arm/systems/arm_weights.fcl");
 
 /// Small systems that together use every construct of the reader.
 const SMALL: [&str; 2] = [

@@ -7,10 +7,10 @@
 use proptest::prelude::*;
 
 const SHIPPED: [&str; 4] = [
-    include_str!("../../scenarios/obstacles-near-path.toml"),
-    include_str!("../../scenarios/obstacle-on-path.toml"),
-    include_str!("../../scenarios/moving-obstacle.toml"),
-    include_str!("../../scenarios/circle.toml"),
+    include_str!("../../../scenarios/obstacles-near-path.toml"),
+    include_str!("../../../scenarios/obstacle-on-path.toml"),
+    include_str!("../../../scenarios/moving-obstacle.toml"),
+    include_str!("../../../scenarios/circle.toml"),
 ];
 
 const EXTREMES: [&str; 16] = [

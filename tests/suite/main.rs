@@ -1,0 +1,10 @@
+//! The workspace's cross-crate tests, one module per topic, built as one test
+//! binary (each binary links its own copy of the controller and of
+//! Clarabel). `no_allocation.rs` stays a binary of its own: it installs a
+//! counting global allocator.
+
+mod browser;
+mod cstr;
+mod ocp_qp_arm;
+mod paper_claims;
+mod real_time;
