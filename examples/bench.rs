@@ -160,6 +160,7 @@ fn empty_report() -> Report {
         status: nmpc_core::Status::Converged,
         sqp_iterations: 0,
         qp_iterations: 0,
+        qp_rescues: 0,
         objective: f64::NAN,
         kkt_residual: f64::NAN,
         constraint_violation: 0.0,

@@ -158,8 +158,12 @@ pub struct Report {
     pub status: Status,
     /// SQP iterations taken (QPs solved successfully or not).
     pub sqp_iterations: usize,
-    /// Interior-point iterations of Clarabel, summed over the step's QPs.
+    /// Interior-point iterations of the QP solver (Clarabel, or multiple
+    /// shooting's Riccati interior point), summed over the step's QPs.
     pub qp_iterations: usize,
+    /// QPs on which multiple shooting's Riccati interior point failed and
+    /// that Clarabel solved again ([`crate::QpMethod`]); zero elsewhere.
+    pub qp_rescues: usize,
     /// The objective at the returned plan (without constraint penalties).
     pub objective: f64,
     /// The KKT residual at the last linearisation point: the infinity norm of

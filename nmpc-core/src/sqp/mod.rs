@@ -19,6 +19,7 @@ pub(crate) fn initial_report() -> Report {
         status: Status::MaxIterations,
         sqp_iterations: 0,
         qp_iterations: 0,
+        qp_rescues: 0,
         objective: f64::NAN,
         kkt_residual: f64::INFINITY,
         constraint_violation: 0.0,

@@ -104,3 +104,34 @@ fn automatic_choice_falls_back_to_clarabel() {
     };
     assert_eq!(run(QpMethod::Auto), run(QpMethod::Clarabel));
 }
+
+/// A QP the Riccati interior point gives up on is solved again by Clarabel,
+/// and the report counts it: hard cart bounds of +-0.2 m that a start at
+/// 1 m cannot meet within the horizon make every QP infeasible.
+#[test]
+fn riccati_qps_rescued_by_clarabel_are_reported() {
+    let inf = f64::INFINITY;
+    let run = |qp: QpMethod| {
+        let mut hard = settings(20, qp);
+        hard.state_bound_softening = Softening::Hard;
+        let mut c = Controller::builder(CartPole::EXAMPLE, SwingUpCost, Fixed(()))
+            .settings(hard)
+            .input_bounds(Bounds::symmetric("input", SVector::from([8.0])).expect("bounds"))
+            .state_bounds(
+                Bounds::symmetric("state", SVector::from([0.2, inf, inf, inf])).expect("bounds"),
+            )
+            .build()
+            .expect("a controller");
+        let step = c
+            .step(0.0, &SVector::from([1.0, 0.0, 0.0, 0.0]))
+            .expect("a finite state is never an error");
+        step.report
+    };
+    let riccati = run(QpMethod::Riccati);
+    assert!(riccati.qp_rescues >= 1, "{riccati:?}");
+    assert!(riccati.qp_rescues <= riccati.sqp_iterations, "{riccati:?}");
+    let clarabel = run(QpMethod::Clarabel);
+    assert_eq!(clarabel.qp_rescues, 0, "{clarabel:?}");
+    // Clarabel confirms the verdict: both end the same way.
+    assert_eq!(riccati.status, clarabel.status);
+}

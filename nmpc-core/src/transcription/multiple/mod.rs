@@ -91,6 +91,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     us_trial: Vec<SVector<f64, NU>>,
     defect_trial: Vec<SVector<f64, NX>>,
     trial_merit: Option<Merit>,
+    /// This step's QPs that the Riccati path failed on and Clarabel solved.
+    rescues: usize,
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
     defect: Vec<SVector<f64, NX>>,
@@ -262,6 +264,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             us_trial: vec![SVector::zeros(); np],
             defect_trial: vec![SVector::zeros(); np + 1],
             trial_merit: None,
+            rescues: 0,
             a: vec![SMatrix::zeros(); np],
             b: vec![SMatrix::zeros(); np],
             defect: vec![SVector::zeros(); np + 1],
@@ -543,8 +546,9 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     fn merit<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
-        trial: bool,
+        at: Point,
     ) -> Merit {
+        let trial = at != Point::Current;
         let Problem {
             model,
             cost,
@@ -579,8 +583,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             };
             let stage = Stage::new(j, t0 + j as f64 * dt, &xs[j], &ui, &up);
             let (xp, xj) = (xs[j - 1], xs[j]);
-            let f = model.predict(&xp, &ui);
-            let d = f - xj;
+            let d = if at == Point::Simulated {
+                SVector::zeros()
+            } else {
+                model.predict(&xp, &ui) - xj
+            };
             if trial {
                 self.defect_trial[j] = d;
                 self.us_trial[j - 1] = ui;
@@ -877,8 +884,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         if self.structured.is_some() && structured::comparing() {
             return self.compare_qp_solvers(reg);
         }
-        if self.structured.is_some() && self.solve_structured(reg).is_ok() {
-            return Ok(());
+        if self.structured.is_some() {
+            if self.solve_structured(reg).is_ok() {
+                return Ok(());
+            }
+            self.rescues += 1;
         }
         // Clarabel is the general path, and the rescue of a Riccati QP
         // that failed (on rounding near the end, or on an infeasible QP,
@@ -1105,6 +1115,18 @@ fn adapted_regularization(reg: f64, floor: f64, cap: f64, full_step: bool) -> f6
     }
 }
 
+/// Which point [`MultipleShooting::merit`] evaluates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Point {
+    /// The iterate (`u`, `xs`).
+    Current,
+    /// The line search's trial (`u_trial`, `xs_trial`).
+    Trial,
+    /// The trial buffers holding the inputs' simulation from the measured
+    /// state: its defects are zero by construction, and not computed.
+    Simulated,
+}
+
 fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
     m.objective + eq_pen * m.defect + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
 }
@@ -1216,7 +1238,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         G: Constraint<NX, NU>,
     {
         self.shift_warm_start(p.model, p.input_bounds, x0);
-        let merit = self.merit(p, false);
+        self.rescues = 0;
+        let merit = self.merit(p, Point::Current);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
             self.has_states = false;
             self.prepared = Some(Err(self.non_finite(p, x0)));
@@ -1286,7 +1309,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let search = driver::line_search(self, p, x0, &direction, false);
         if search.accepted.is_some() {
             if !self.take_trial() {
-                self.current = self.merit(p, false);
+                self.current = self.merit(p, Point::Current);
             }
             sqp::after_step(&mut report, settings, false);
         } else {

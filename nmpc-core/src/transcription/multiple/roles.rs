@@ -4,7 +4,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 
-use super::{MAX_REGULARIZATION, MultipleShooting, adapted_regularization, merit_value};
+use super::{MAX_REGULARIZATION, MultipleShooting, Point, adapted_regularization, merit_value};
 use crate::problem::cost::Objective;
 use crate::report::{Report, Status};
 use crate::sqp::Problem;
@@ -48,10 +48,11 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         G: Constraint<NX, NU>,
     {
         self.shift_warm_start(p.model, p.input_bounds, x0);
+        self.rescues = 0;
         // The hard rows' merit penalties, grown with their multipliers.
         self.g_merit = 0.0;
         self.x_merit = 0.0;
-        self.current = self.merit(p, false);
+        self.current = self.merit(p, Point::Current);
         if !(self.current.objective.is_finite() && self.current.defect.is_finite()) {
             let status = self.non_finite(p, x0);
             self.has_states = false;
@@ -149,7 +150,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             self.xs_trial[j] =
                 self.xs[j] + SVector::<f64, NX>::from_column_slice(&d[xc..xc + NX]) * alpha;
         }
-        let m = self.merit(p, true);
+        let m = self.merit(p, Point::Trial);
         self.trial_merit = Some(m);
         // A non-finite trial is refused by the acceptance test.
         Some(merit_value(&m, self.eq_pen, self.g_merit, self.x_merit))
@@ -184,7 +185,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
     {
         if !self.take_trial() {
             let refresh = Instant::now();
-            self.current = self.merit(p, false);
+            self.current = self.merit(p, Point::Current);
             if let Some(last) = self.log.last_mut() {
                 last.line_search_time += refresh.elapsed();
             }
@@ -219,8 +220,9 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             self.xs_trial[i + 1] = model.predict(&self.xs_trial[i], &ui);
             finite &= self.xs_trial[i + 1].iter().all(|v| v.is_finite());
         }
-        let m = self.merit(p, true);
+        let m = self.merit(p, Point::Simulated);
         report.objective = if finite { m.objective } else { f64::NAN };
+        report.qp_rescues = self.rescues;
         report.constraint_violation = m.max_violation;
         if finite {
             self.pred.states.copy_from_slice(&self.xs_trial[1..]);
