@@ -104,10 +104,6 @@ impl RowShape {
 
     /// `gx += a c`, `gu += a d`.
     #[inline]
-    #[expect(
-        clippy::too_many_arguments,
-        reason = "a row's two parts and their two targets"
-    )]
     fn axpy<const NX: usize, const NU: usize>(
         self,
         a: f64,
