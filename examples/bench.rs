@@ -89,6 +89,7 @@ impl Row {
             "p95_step_us": s.solve_time_p95.as_secs_f64() * 1e6,
             "sqp_iterations_mean": s.sqp_iterations_mean,
             "objective_mean": self.objective_mean,
+            "qp_rescues": self.reports.iter().map(|r| r.qp_rescues).sum::<usize>(),
         });
         let mut feedback: Vec<f64> = self
             .reports
