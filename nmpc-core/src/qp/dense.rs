@@ -89,6 +89,7 @@ pub(crate) const JACOBI_LIMIT: usize = 24;
 
 /// Cyclic Jacobi: on return `a` is diagonal (its eigenvalues) and the columns
 /// of `v` are the eigenvectors.
+#[inline(never)]
 fn jacobi_eigen(a: &mut [f64], v: &mut [f64], n: usize) {
     v.fill(0.0);
     for i in 0..n {
