@@ -95,6 +95,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     rescues: usize,
     a: Vec<SMatrix<f64, NX, NX>>,
     b: Vec<SMatrix<f64, NX, NU>>,
+    /// `F(x_i, u_i)` from the last linearisation of the dynamics.
+    next: Vec<SVector<f64, NX>>,
     defect: Vec<SVector<f64, NX>>,
     /// Per stage: gradient and Hessian in `(x_j, u_{j-1}[, u_{j-2}])`,
     /// `Layout::kh` square.
@@ -267,6 +269,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             rescues: 0,
             a: vec![SMatrix::zeros(); np],
             b: vec![SMatrix::zeros(); np],
+            next: vec![SVector::zeros(); np],
             defect: vec![SVector::zeros(); np + 1],
             grad_x: vec![SVector::zeros(); np + 1],
             grad_u: vec![0.0; nuf],
@@ -548,7 +551,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         p: &Problem<'_, NX, NU, M, C, G>,
         at: Point,
     ) -> Merit {
-        let trial = at != Point::Current;
+        let trial = matches!(at, Point::Trial | Point::Simulated);
         let Problem {
             model,
             cost,
@@ -583,10 +586,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             };
             let stage = Stage::new(j, t0 + j as f64 * dt, &xs[j], &ui, &up);
             let (xp, xj) = (xs[j - 1], xs[j]);
-            let d = if at == Point::Simulated {
-                SVector::zeros()
-            } else {
-                model.predict(&xp, &ui) - xj
+            let d = match at {
+                Point::Simulated => SVector::zeros(),
+                Point::Linearized => self.next[j - 1] - xj,
+                _ => model.predict(&xp, &ui) - xj,
             };
             if trial {
                 self.defect_trial[j] = d;
@@ -638,8 +641,31 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
+        self.linearize_dynamics(p.model) && self.linearize_stages(p)
+    }
+
+    /// The dynamics' Jacobians at every stage, and the predictions
+    /// `F(x_i, u_i)` the same evaluation gives (in `next`). False when a
+    /// Jacobian is not finite.
+    fn linearize_dynamics<M: Model<NX, NU>>(&mut self, model: &M) -> bool {
+        for i in 0..self.lay.np {
+            let lin = model.linearize(&self.xs[i], &self.us[i]);
+            if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
+                return false;
+            }
+            self.a[i] = lin.a;
+            self.b[i] = lin.b;
+            self.next[i] = lin.next;
+        }
+        true
+    }
+
+    /// The stage-wise second-order cost models and the constraint rows.
+    fn linearize_stages<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+    ) -> bool {
         let Problem {
-            model,
             cost,
             constraints,
             w,
@@ -652,14 +678,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let k = lay.kh;
         let pr = NX + NU;
         self.grad_u.fill(0.0);
-        for i in 0..lay.np {
-            let lin = model.linearize(&self.xs[i], &self.us[i]);
-            if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
-                return false;
-            }
-            self.a[i] = lin.a;
-            self.b[i] = lin.b;
-        }
         for j in 1..=lay.np {
             let t = t0 + j as f64 * dt;
             let (x, u) = (self.xs[j], self.us[j - 1]);
@@ -1125,6 +1143,9 @@ pub(super) enum Point {
     /// The trial buffers holding the inputs' simulation from the measured
     /// state: its defects are zero by construction, and not computed.
     Simulated,
+    /// The iterate just after [`MultipleShooting::linearize_dynamics`]: its
+    /// defects come from the predictions the linearisation computed.
+    Linearized,
 }
 
 fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
@@ -1239,13 +1260,24 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     {
         self.shift_warm_start(p.model, p.input_bounds, x0);
         self.rescues = 0;
-        let merit = self.merit(p, Point::Current);
+        // The dynamics' linearisation first: its predictions give the
+        // merit's defects.
+        for i in 0..self.lay.np {
+            self.us[i] = Self::stage_input(&self.u, self.block(i) * NU);
+        }
+        let linearized = self.linearize_dynamics(p.model);
+        let at = if linearized {
+            Point::Linearized
+        } else {
+            Point::Current
+        };
+        let merit = self.merit(p, at);
         if !(merit.objective.is_finite() && merit.defect.is_finite()) {
             self.has_states = false;
             self.prepared = Some(Err(self.non_finite(p, x0)));
             return;
         }
-        if !self.linearize(p) {
+        if !(linearized && self.linearize_stages(p)) {
             self.prepared = Some(Err(self.non_finite(p, x0)));
             return;
         }
