@@ -13,7 +13,7 @@ use super::riccati::Riccati;
 use super::{IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDims, VecBounds};
 
 /// How far [`OcpQpStatus::AlmostSolved`] widens every tolerance.
-pub(super) const NEAR: f64 = 10.0;
+const NEAR: f64 = 10.0;
 
 /// What a side bounds.
 #[derive(Clone, Copy, Debug)]
