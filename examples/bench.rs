@@ -90,6 +90,7 @@ impl Row {
             "sqp_iterations_mean": s.sqp_iterations_mean,
             "objective_mean": self.objective_mean,
             "qp_rescues": self.reports.iter().map(|r| r.qp_rescues).sum::<usize>(),
+            "qp_iterations_mean": mean(self.reports.iter().map(|r| r.qp_iterations as f64)),
         });
         let mut feedback: Vec<f64> = self
             .reports

@@ -94,6 +94,13 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
     /// returns the merit and its directional derivative along the step.
     fn direction(&mut self, settings: &Settings) -> Direction;
 
+    /// Asks the following solves of this QP for full accuracy; true when the
+    /// last one was solved to less (so that solving again may change the
+    /// step). By default the QPs are always solved fully: false.
+    fn tighten_qp(&mut self) -> bool {
+        false
+    }
+
     /// The merit at the trial point `alpha` along the step (kept as the
     /// candidate for [`Self::accept`]), or `None` when the trial's
     /// prediction is not finite; `successor`: whether another iteration
@@ -189,16 +196,21 @@ where
             }
         }
         report.kkt_residual = t.residual();
-        kkt.record(report.kkt_residual);
         let solved = Instant::now();
-        let direction = t.direction(settings);
-        let search = line_search(t, p, x0, &direction, iter + 1 < cap);
+        let search = match search_step(t, p, x0, iter + 1 < cap, &mut report) {
+            Ok(search) => search,
+            Err(status) => {
+                report.status = status;
+                break;
+            }
+        };
+        kkt.record(report.kkt_residual);
         let times = [linearized - begin, solved - linearized, solved.elapsed()];
         t.searched(settings, iter, &search, report.kkt_residual, times);
         let Some(phi) = search.accepted else {
             // A step that promises next to nothing may fail the line search
             // on rounding alone.
-            let negligible = super::decrease_negligible(settings, search.phi0, -search.slope);
+            let negligible = super::promise_negligible(settings, search.phi0, search.slope);
             super::end_without_step(&mut report, settings, negligible);
             break;
         };
@@ -211,6 +223,38 @@ where
     }
     super::mark_stall(&mut report, &kkt);
     t.finish(p, x0, report)
+}
+
+/// The merit's penalties and directional derivative along the QP's step
+/// (after [`Transcription::residual`]), then the line search along it. A QP
+/// solved to reduced accuracy may return a step that does not descend the
+/// merit, or one the line search refuses: that QP is then solved again to
+/// full accuracy (its iterations and KKT residual go into `report`) and
+/// searched along once more.
+pub(crate) fn search_step<const NX: usize, const NU: usize, T, M, C, G>(
+    t: &mut T,
+    p: &Problem<'_, NX, NU, M, C, G>,
+    x0: &SVector<f64, NX>,
+    successor: bool,
+    report: &mut Report,
+) -> Result<LineSearch, Status>
+where
+    T: Transcription<NX, NU>,
+    M: Model<NX, NU>,
+    C: Objective<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    loop {
+        let direction = t.direction(p.settings);
+        if !(direction.slope >= 0.0 && t.tighten_qp()) {
+            let search = line_search(t, p, x0, &direction, successor);
+            if search.accepted.is_some() || !t.tighten_qp() {
+                return Ok(search);
+            }
+        }
+        report.qp_iterations += t.solve_qp()?;
+        report.kkt_residual = t.residual();
+    }
 }
 
 /// Backtracks along the QP's step from the current point until the merit
@@ -328,13 +372,16 @@ mod tests {
     }
 
     /// Merit `u^2`, step `-overshoot * u`; `refuse`: every trial's merit is
-    /// above the current one.
+    /// above the current one; the first `coarse` QPs are solved coarsely,
+    /// to the step `+overshoot * u`, until [`Transcription::tighten_qp`].
     struct Scalar {
         u: f64,
         d: f64,
         trial_u: f64,
         overshoot: f64,
         refuse: bool,
+        coarse: usize,
+        last_coarse: bool,
         pred: Prediction<1, 1>,
         trials: Vec<usize>,
         alphas: Vec<f64>,
@@ -348,6 +395,8 @@ mod tests {
                 trial_u: f64::NAN,
                 overshoot,
                 refuse,
+                coarse: 0,
+                last_coarse: false,
                 pred: Prediction::new(1),
                 trials: Vec::new(),
                 alphas: Vec::new(),
@@ -394,11 +443,18 @@ mod tests {
             C: Objective<1, 1>,
             G: Constraint<1, 1>,
         {
-            self.d = -self.overshoot * self.u;
             Ok(())
         }
         fn solve_qp(&mut self) -> Result<usize, Status> {
+            self.last_coarse = self.coarse > 0;
+            self.coarse = self.coarse.saturating_sub(1);
+            let sign = if self.last_coarse { 1.0 } else { -1.0 };
+            self.d = sign * self.overshoot * self.u;
             Ok(1)
+        }
+        fn tighten_qp(&mut self) -> bool {
+            self.coarse = 0;
+            std::mem::take(&mut self.last_coarse)
         }
         fn residual(&mut self) -> f64 {
             (2.0 * self.u).abs()
@@ -509,6 +565,34 @@ mod tests {
         assert_eq!(t.trials, [tries]);
         assert_eq!(report.status, Status::LineSearchFailed);
         assert_eq!(report.sqp_iterations, 1);
+        assert!(report.fallback);
+        assert_eq!(t.u, 1.0);
+    }
+
+    #[test]
+    fn a_coarse_step_that_does_not_descend_is_solved_again() {
+        let settings = Settings::with_horizons(1, 1);
+        let mut t = Scalar::new(1.0, 4.0, false);
+        t.coarse = 1;
+        let report = run(&mut t, &settings);
+        // The coarse step +4 has slope +8: no line search along it; solved
+        // again, the iteration is the one of the backtracking test above.
+        assert_eq!(t.trials, [3, 1]);
+        assert_eq!(report.status, Status::Converged);
+        assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 3));
+        assert_eq!(report.objective, 0.0);
+    }
+
+    #[test]
+    fn a_step_that_does_not_descend_is_no_convergence() {
+        // With the objective test on, a step that ascends (u = 1 along +1,
+        // slope +2) fails the line search; it promised no decrease at all,
+        // which is no sign of a solution.
+        let mut settings = Settings::with_horizons(1, 1);
+        settings.objective_tolerance = 1e-8;
+        let mut t = Scalar::new(1.0, -1.0, false);
+        let report = run(&mut t, &settings);
+        assert_eq!(report.status, Status::LineSearchFailed);
         assert!(report.fallback);
         assert_eq!(t.u, 1.0);
     }

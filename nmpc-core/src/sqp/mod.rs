@@ -101,6 +101,14 @@ pub(crate) fn decrease_negligible(settings: &Settings, phi0: f64, decrease: f64)
         && decrease <= settings.objective_tolerance * phi0.abs().max(1.0)
 }
 
+/// Whether a step along which the merit from `phi0` has directional
+/// derivative `slope` promised a negligible decrease: a descent direction
+/// ([`decrease_negligible`] of `-slope`). A step that does not descend
+/// promises nothing and is no sign of convergence.
+pub(crate) fn promise_negligible(settings: &Settings, phi0: f64, slope: f64) -> bool {
+    slope <= 0.0 && decrease_negligible(settings, phi0, -slope)
+}
+
 /// Whether an accepted step from merit `phi0` to `phi` was the full QP step
 /// (`alpha = 1`, so the model is trusted) and decreased the merit negligibly.
 pub(crate) fn full_step_negligible(settings: &Settings, alpha: f64, phi0: f64, phi: f64) -> bool {

@@ -492,3 +492,59 @@ fn bad_data_is_refused() {
         Err(nmpc_core::ocp_qp::OcpQpError::Shape { .. })
     ));
 }
+
+#[test]
+fn invalid_settings_are_refused_by_name() {
+    let mut rng = Rng::new(52);
+    let qp = random_qp::<2, 1>(&mut rng, 4, Options::default());
+    let mut solver = OcpQpSolver::new(&qp, IpmSettings::default());
+    let base = IpmSettings::default();
+    for (settings, field) in [
+        (
+            IpmSettings {
+                tol_stationarity: 0.0,
+                ..base
+            },
+            "tol_stationarity",
+        ),
+        (
+            IpmSettings {
+                tol_feasibility: f64::NAN,
+                ..base
+            },
+            "tol_feasibility",
+        ),
+        (
+            IpmSettings {
+                tol_complementarity: -1e-9,
+                ..base
+            },
+            "tol_complementarity",
+        ),
+        (
+            IpmSettings {
+                step_fraction: 1.0,
+                ..base
+            },
+            "step_fraction",
+        ),
+        (
+            IpmSettings {
+                regularization: f64::INFINITY,
+                ..base
+            },
+            "regularization",
+        ),
+    ] {
+        solver.set_settings(settings);
+        // By their text: a NaN setting is not equal to itself.
+        assert_eq!(format!("{:?}", solver.settings()), format!("{settings:?}"));
+        match solver.solve(&qp) {
+            Err(nmpc_core::ocp_qp::OcpQpError::Setting { name, .. }) => assert_eq!(name, field),
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+    // Valid settings again: the same solver solves.
+    solver.set_settings(base);
+    assert_eq!(solver.solve(&qp), Ok(OcpQpStatus::Solved));
+}

@@ -252,6 +252,18 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         }
     }
 
+    /// The tolerances and limits the next solve uses.
+    pub fn settings(&self) -> &IpmSettings {
+        &self.settings
+    }
+
+    /// Replaces the tolerances and limits for the following solves (an SQP
+    /// may ask for accuracy in step with its own progress); the next
+    /// [`Self::solve`] refuses invalid ones with [`OcpQpError::Setting`].
+    pub fn set_settings(&mut self, settings: IpmSettings) {
+        self.settings = settings;
+    }
+
     /// The last solve's result.
     pub fn solution(&self) -> &OcpQpSolution<NX, NU> {
         &self.solution
@@ -268,7 +280,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         }
         self.build_sides(qp);
         self.initialise(qp);
-        let (scale_d, scale_p) = scales(qp);
+        let (scale_d, scale_p) = qp.scales();
         let tol = self.settings;
         let mut status = OcpQpStatus::MaxIterations;
         let mut iterations = 0;
@@ -393,6 +405,34 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
     }
 
     fn validate(&self, qp: &OcpQp<NX, NU>) -> Result<(), OcpQpError> {
+        let set = &self.settings;
+        for (name, value) in [
+            ("tol_stationarity", set.tol_stationarity),
+            ("tol_feasibility", set.tol_feasibility),
+            ("tol_complementarity", set.tol_complementarity),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(OcpQpError::Setting {
+                    name,
+                    value,
+                    reason: "a tolerance is positive and finite",
+                });
+            }
+        }
+        if !(set.step_fraction > 0.0 && set.step_fraction < 1.0) {
+            return Err(OcpQpError::Setting {
+                name: "step_fraction",
+                value: set.step_fraction,
+                reason: "the fraction of the step to the boundary lies in (0, 1)",
+            });
+        }
+        if !(set.regularization.is_finite() && set.regularization >= 0.0) {
+            return Err(OcpQpError::Setting {
+                name: "regularization",
+                value: set.regularization,
+                reason: "the regularisation is non-negative and finite",
+            });
+        }
         let shape = |stage, what, expected: usize, actual: usize| {
             if expected == actual {
                 Ok(())
@@ -1167,48 +1207,6 @@ fn nu(sd: &Side) -> f64 {
         v += sd.s / sd.mu * sd.rs + sd.rm / sd.mu;
     }
     v
-}
-
-/// The largest linear cost and the largest constant of the constraints
-/// (each at least 1): the scales of the stationarity and feasibility
-/// tolerances.
-fn scales<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> (f64, f64) {
-    let n = qp.horizon();
-    let mut d: f64 = 1.0;
-    let mut p: f64 = qp.initial_state.amax().max(1.0);
-    let finite_max = |v: &[f64]| {
-        v.iter()
-            .filter(|v| v.is_finite())
-            .fold(0.0f64, |m, v| m.max(v.abs()))
-    };
-    for (k, st) in qp.stages.iter().enumerate() {
-        d = d
-            .max(st.q_x.amax())
-            .max(finite_max(&st.local_cost))
-            .max(finite_max(st.x_bounds.lower_penalty.as_slice()))
-            .max(finite_max(st.x_bounds.upper_penalty.as_slice()))
-            .max(finite_max(&st.row_bounds.lower_penalty))
-            .max(finite_max(&st.row_bounds.upper_penalty))
-            .max(finite_max(&st.local_bounds.lower_penalty))
-            .max(finite_max(&st.local_bounds.upper_penalty));
-        p = p
-            .max(finite_max(st.x_bounds.lower.as_slice()))
-            .max(finite_max(st.x_bounds.upper.as_slice()))
-            .max(finite_max(&st.row_bounds.lower))
-            .max(finite_max(&st.row_bounds.upper))
-            .max(finite_max(&st.local_bounds.lower))
-            .max(finite_max(&st.local_bounds.upper));
-        if k < n {
-            d = d.max(st.r_u.amax());
-            p = p
-                .max(st.b_offset.amax())
-                .max(finite_max(st.u_bounds.lower.as_slice()))
-                .max(finite_max(st.u_bounds.upper.as_slice()))
-                .max(finite_max(st.u_bounds.lower_penalty.as_slice()))
-                .max(finite_max(st.u_bounds.upper_penalty.as_slice()));
-        }
-    }
-    (d, p)
 }
 
 /// Bounds must be ordered, not NaN, and admit a finite value; penalties

@@ -209,6 +209,50 @@ impl<const NX: usize, const NU: usize> OcpQp<NX, NU> {
         self.stages.len().saturating_sub(1)
     }
 
+    /// The scales that the interior point's stationarity and feasibility
+    /// tolerances are relative to ([`IpmSettings`]): the largest linear
+    /// cost or penalty, and the largest bound, dynamics offset or initial
+    /// state component, each at least 1.
+    pub fn scales(&self) -> (f64, f64) {
+        let n = self.horizon();
+        let mut d: f64 = 1.0;
+        let mut p: f64 = self.initial_state.amax().max(1.0);
+        let finite_max = |v: &[f64]| {
+            v.iter()
+                .filter(|v| v.is_finite())
+                .fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        for (k, st) in self.stages.iter().enumerate() {
+            d = d
+                .max(st.q_x.amax())
+                .max(finite_max(&st.local_cost))
+                .max(finite_max(st.x_bounds.lower_penalty.as_slice()))
+                .max(finite_max(st.x_bounds.upper_penalty.as_slice()))
+                .max(finite_max(&st.row_bounds.lower_penalty))
+                .max(finite_max(&st.row_bounds.upper_penalty))
+                .max(finite_max(&st.local_bounds.lower_penalty))
+                .max(finite_max(&st.local_bounds.upper_penalty));
+            p = p
+                .max(finite_max(st.x_bounds.lower.as_slice()))
+                .max(finite_max(st.x_bounds.upper.as_slice()))
+                .max(finite_max(&st.row_bounds.lower))
+                .max(finite_max(&st.row_bounds.upper))
+                .max(finite_max(&st.local_bounds.lower))
+                .max(finite_max(&st.local_bounds.upper));
+            if k < n {
+                d = d
+                    .max(st.r_u.amax())
+                    .max(finite_max(st.u_bounds.lower_penalty.as_slice()))
+                    .max(finite_max(st.u_bounds.upper_penalty.as_slice()));
+                p = p
+                    .max(st.b_offset.amax())
+                    .max(finite_max(st.u_bounds.lower.as_slice()))
+                    .max(finite_max(st.u_bounds.upper.as_slice()));
+            }
+        }
+        (d, p)
+    }
+
     /// The objective at a point (with slacks: the soft sides' violations
     /// at that point, times their penalties).
     pub fn objective(&self, solution: &OcpQpSolution<NX, NU>) -> f64 {
@@ -476,5 +520,16 @@ pub enum OcpQpError {
         index: usize,
         /// The penalty.
         penalty: f64,
+    },
+    /// A tolerance is not positive and finite, the step fraction lies
+    /// outside `(0, 1)`, or the regularisation is negative or not finite.
+    #[error("the interior point's {name} is {value}; {reason}")]
+    Setting {
+        /// The [`IpmSettings`] field.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        reason: &'static str,
     },
 }

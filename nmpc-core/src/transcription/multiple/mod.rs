@@ -1337,15 +1337,20 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         // The hard rows' penalties start afresh at every step.
         self.g_merit = 0.0;
         self.x_merit = 0.0;
-        let direction = self.direction(settings);
-        let search = driver::line_search(self, p, x0, &direction, false);
+        let search = match driver::search_step(self, p, x0, false, &mut report) {
+            Ok(search) => search,
+            Err(status) => {
+                report.status = status;
+                return self.finish(p, x0, report);
+            }
+        };
         if search.accepted.is_some() {
             if !self.take_trial() {
                 self.current = self.merit(p, Point::Current);
             }
             sqp::after_step(&mut report, settings, false);
         } else {
-            let negligible = sqp::decrease_negligible(settings, search.phi0, -search.slope);
+            let negligible = sqp::promise_negligible(settings, search.phi0, search.slope);
             sqp::end_without_step(&mut report, settings, negligible);
         }
         self.finish(p, x0, report)

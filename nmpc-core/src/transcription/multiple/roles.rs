@@ -91,7 +91,15 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
 
     fn residual(&mut self) -> f64 {
         let merit = self.current;
-        self.kkt_residual(&merit)
+        let r = self.kkt_residual(&merit);
+        if let Some(st) = self.structured.as_mut() {
+            st.follow(r);
+        }
+        r
+    }
+
+    fn tighten_qp(&mut self) -> bool {
+        self.structured.as_mut().is_some_and(|st| st.tighten())
     }
 
     fn direction(&mut self, _settings: &Settings) -> Direction {

@@ -42,7 +42,24 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     soft_side: Vec<Option<usize>>,
     /// The input box (in the solver's units).
     input_bounds: Bounds<NU>,
+    /// The tightest tolerances, those a converging SQP needs.
+    finest: IpmSettings,
+    /// Whether the tolerances follow the SQP's KKT residual
+    /// ([`Self::follow`]); tests that compare steps with Clarabel's keep the
+    /// finest.
+    adaptive: bool,
+    /// The absolute accuracy asked of the next QP (0: the finest).
+    target: f64,
+    /// Whether the last solve succeeded at tolerances coarser than the
+    /// finest.
+    coarse: bool,
 }
+
+/// An SQP iterate with KKT residual `r` asks its next QP for an accuracy
+/// of `FORCING * r` (an inexact Newton method's forcing term)...
+const FORCING: f64 = 0.1;
+/// ... but never less than this, relative to the QP's scales.
+const LOOSEST: f64 = 1e-3;
 
 /// Where a stage's rows and locals start: `(g rows, max-term rows, soft
 /// state rows)` and `(g slacks, epigraph, state slacks)`.
@@ -137,15 +154,23 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
                 }
             }
         }
-        // The SQP's line search and KKT test read the step and multipliers
-        // to about the accuracy of its own tolerances; tighter ones cost
-        // iterations at a complementarity that rounding already limits.
+        // The finest accuracy: the SQP's line search and KKT test read the
+        // step and multipliers to about that of its own tolerances; tighter
+        // ones cost iterations at a complementarity that rounding already
+        // limits. [`Self::follow`] coarsens it while the SQP is far from a
+        // solution.
         let settings = IpmSettings {
             tol_stationarity: 1e-9,
             tol_feasibility: 1e-10,
             tol_complementarity: 1e-10,
             ..IpmSettings::default()
         };
+        #[cfg(not(test))]
+        let adaptive = true;
+        // Steps compared with Clarabel's come from QPs at the finest.
+        #[cfg(test)]
+        let adaptive =
+            !TIGHT.with(std::cell::Cell::get) && COMPARISON.with(|c| c.borrow().is_none());
         // A comparison of steps with Clarabel's (at 1e-10) asks for more
         // digits.
         #[cfg(test)]
@@ -164,6 +189,48 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
             qp,
             soft_side,
             input_bounds: *input_bounds,
+            finest: settings,
+            adaptive,
+            target: 0.0,
+            coarse: false,
+        }
+    }
+
+    /// Sets the following QPs' accuracy from the KKT residual `r` of the
+    /// SQP's latest iterate: far from a solution the step need not be exact
+    /// (its line search and the next linearisation correct it), and every
+    /// interior-point iteration saved there is a whole factorisation of the
+    /// horizon. Near the solution the tolerances return to the finest, so
+    /// the SQP's own convergence test is unaffected.
+    pub fn follow(&mut self, r: f64) {
+        if self.adaptive {
+            self.target = if r.is_finite() { FORCING * r } else { 0.0 };
+        }
+    }
+
+    /// Asks the next QP for the finest tolerances; true when the last one
+    /// was solved (by the interior point) to coarser ones.
+    pub fn tighten(&mut self) -> bool {
+        self.target = 0.0;
+        std::mem::take(&mut self.coarse)
+    }
+
+    /// The tolerances for `self.qp`: the absolute accuracy [`Self::follow`]
+    /// asks for, relative to the QP's scales, between the finest and
+    /// [`LOOSEST`].
+    fn tolerances(&self) -> IpmSettings {
+        let f = self.finest;
+        if self.target == 0.0 {
+            return f;
+        }
+        let (scale_d, scale_p) = self.qp.scales();
+        let d = (self.target / scale_d).min(LOOSEST);
+        let p = (self.target / scale_p).min(LOOSEST);
+        IpmSettings {
+            tol_stationarity: f.tol_stationarity.max(d),
+            tol_feasibility: f.tol_feasibility.max(p),
+            tol_complementarity: f.tol_complementarity.max(d),
+            ..f
         }
     }
 }
@@ -178,9 +245,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             return Err(QpFailure::Numerical);
         };
         self.load_structured(&mut st, reg);
+        let tolerances = st.tolerances();
+        st.solver.set_settings(tolerances);
+        st.coarse = false;
         let result = match st.solver.solve(&st.qp) {
             Ok(OcpQpStatus::Solved | OcpQpStatus::AlmostSolved) => {
                 self.unload_structured(&st, reg);
+                st.coarse = tolerances != st.finest;
                 Ok(())
             }
             Ok(OcpQpStatus::Infeasible) => Err(QpFailure::Infeasible),
@@ -496,7 +567,7 @@ mod tests {
     use super::{COMPARISON, Comparison, TIGHT};
     use crate::{
         Bounds, Constraint, Controller, Cost, Fixed, Formulation, MaxTerms, Model, Number,
-        QpMethod, Settings, Softening, Stage,
+        QpMethod, Settings, Softening, Stage, Status,
     };
 
     /// A unicycle (position, heading; speed and turn rate), explicit Euler
@@ -589,18 +660,20 @@ mod tests {
         }
     }
 
+    /// A closed loop's steps: the input and the step's status.
     fn controller(
         np: usize,
         qp: QpMethod,
         state: Bounds<3>,
         regularization: f64,
-    ) -> impl FnMut(&SVector<f64, 3>) -> SVector<f64, 2> {
+        cap: usize,
+    ) -> impl FnMut(&SVector<f64, 3>) -> (SVector<f64, 2>, Status) {
         let settings = Settings::builder()
             .prediction_horizon(np)
             .control_horizon(np)
             .formulation(Formulation::MultipleShooting)
             .qp_method(qp)
-            .max_iterations(8)
+            .max_iterations(cap)
             .regularization(regularization)
             .build()
             .expect("valid settings");
@@ -623,7 +696,7 @@ mod tests {
         move |x| {
             let step = c.step(k as f64 * 0.1, x).expect("a step");
             k += 1;
-            step.input
+            (step.input, step.report.status)
         }
     }
 
@@ -649,10 +722,10 @@ mod tests {
     ) -> Vec<Comparison> {
         COMPARISON.with(|c| *c.borrow_mut() = Some(Vec::new()));
         TIGHT.with(|t| t.set(tight));
-        let mut step = controller(np, QpMethod::Riccati, state, regularization);
+        let mut step = controller(np, QpMethod::Riccati, state, regularization, 8);
         let mut x = SVector::zeros();
         for _ in 0..steps {
-            let u = step(&x);
+            let (u, _) = step(&x);
             x = Unicycle.predict(&x, &u);
         }
         COMPARISON
@@ -733,11 +806,15 @@ mod tests {
 
     #[test]
     fn riccati_closed_loop_follows_clarabel() {
-        let mut a = controller(15, QpMethod::Riccati, state_bounds(), 1e-6);
-        let mut b = controller(15, QpMethod::Clarabel, state_bounds(), 1e-6);
+        // Solved to convergence: the Riccati path's QPs are solved only as
+        // accurately as the SQP's progress needs, so the iterates on the
+        // way differ from Clarabel's, but both converge to the same plans.
+        let mut a = controller(15, QpMethod::Riccati, state_bounds(), 1e-6, 40);
+        let mut b = controller(15, QpMethod::Clarabel, state_bounds(), 1e-6, 40);
         let (mut xa, mut xb) = (SVector::<f64, 3>::zeros(), SVector::<f64, 3>::zeros());
         for k in 0..15 {
-            let (ua, ub) = (a(&xa), b(&xb));
+            let ((ua, sa), (ub, sb)) = (a(&xa), b(&xb));
+            assert_eq!((sa, sb), (Status::Converged, Status::Converged), "step {k}");
             assert!((ua - ub).amax() <= 1e-6, "step {k}: {ua} against {ub}");
             xa = Unicycle.predict(&xa, &ua);
             xb = Unicycle.predict(&xb, &ub);
