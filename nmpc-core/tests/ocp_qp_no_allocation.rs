@@ -1,4 +1,4 @@
-//! A solve of the OCP QP solver allocates nothing once the solver is built,
+//! A solve of the OCP QP solver (cold or warm) allocates nothing once the solver is built,
 //! counted by a global allocator on the solving thread.
 
 mod ocp_qp_support;
@@ -62,12 +62,14 @@ fn solves_allocate_nothing() {
         .iter()
         .map(|qp| OcpQpSolver::new(qp, IpmSettings::default()))
         .collect();
-    let mut statuses = Vec::with_capacity(2 * qps.len());
+    let mut statuses = Vec::with_capacity(3 * qps.len());
     COUNTING.with(|c| c.set(true));
     for (qp, solver) in qps.iter().zip(&mut solvers) {
         for _ in 0..2 {
             statuses.push(solver.solve(qp));
         }
+        // A warm start keeps the last solution's multipliers in place.
+        statuses.push(solver.solve_warm(qp));
     }
     COUNTING.with(|c| c.set(false));
     let count = ALLOCATIONS.load(Ordering::Relaxed);

@@ -471,10 +471,13 @@ proptest! {
     ) {
         let (np, dt) = (12, 0.1);
         let x0 = Vector2::new(th, w);
+        // The cap is generous: from some starts (near the upright position)
+        // the clipped Hessian over-estimates the objective's curvature and
+        // the full steps converge linearly, by about 0.87 an iteration.
         let settings = Settings::builder()
             .prediction_horizon(np)
             .control_horizon(nc)
-            .max_iterations(100)
+            .max_iterations(400)
             .build()
 .expect("valid settings");
         let mut ctrl = Controller::builder(pendulum_model(), PENDULUM_COST, Fixed(()))

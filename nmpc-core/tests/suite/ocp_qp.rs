@@ -548,3 +548,86 @@ fn invalid_settings_are_refused_by_name() {
     solver.set_settings(base);
     assert_eq!(solver.solve(&qp), Ok(OcpQpStatus::Solved));
 }
+
+#[test]
+fn warm_starts_solve_nearby_qps_to_the_same_solutions_in_fewer_iterations() {
+    const NX: usize = 4;
+    const NU: usize = 2;
+    let o = Options {
+        input_boxes: true,
+        state_boxes: true,
+        rows: 2,
+        epigraph: true,
+        soft: true,
+        ..Options::default()
+    };
+    let mut rng = Rng::new(61);
+    let (mut cold_total, mut warm_total, mut solved) = (0, 0, 0);
+    for case in 0..20 {
+        let mut qp = random_qp::<NX, NU>(&mut rng, 15, o);
+        let mut warm = OcpQpSolver::new(&qp, IpmSettings::default());
+        // Hard boxes and rows at random may leave no feasible point.
+        if warm.solve(&qp) != Ok(OcpQpStatus::Solved) {
+            continue;
+        }
+        // The next QP of a sequence: its linear costs and offsets moved by
+        // about a percent.
+        for st in &mut qp.stages {
+            st.q_x.iter_mut().for_each(|v| *v += 0.01 * rng.sym());
+            st.r_u.iter_mut().for_each(|v| *v += 0.01 * rng.sym());
+            st.b_offset.iter_mut().for_each(|v| *v += 0.01 * rng.sym());
+        }
+        let mut cold = OcpQpSolver::new(&qp, IpmSettings::default());
+        let status = cold.solve(&qp);
+        assert_eq!(warm.solve_warm(&qp), status, "case {case}");
+        if status != Ok(OcpQpStatus::Solved) {
+            continue;
+        }
+        solved += 1;
+        let (_, reference) = clarabel_solve(&qp, cold.solution());
+        // Both starts end within the same tolerances, so the objectives
+        // agree to about the complementarity tolerance (1e-13 relative to
+        // the costs); the primal, where a side is weakly active, only to
+        // about its square root.
+        let w = warm.solution();
+        let eo = (w.objective - reference.objective).abs() / reference.objective.abs().max(1.0);
+        let ep = primal_error(w, &reference);
+        assert!(eo <= 1e-10, "case {case}: objective differs by {eo:e}");
+        assert!(ep <= 1e-6, "case {case}: primal differs by {ep:e}");
+        cold_total += cold.solution().iterations;
+        warm_total += warm.solution().iterations;
+    }
+    eprintln!("{solved} QPs, iterations: cold {cold_total}, warm {warm_total}");
+    assert!(solved >= 5, "{solved} pairs solved");
+    assert!(
+        warm_total < cold_total,
+        "cold {cold_total}, warm {warm_total}"
+    );
+}
+
+#[test]
+fn a_warm_start_after_an_infeasible_qp_is_a_cold_start() {
+    let mut rng = Rng::new(13);
+    let mut qp = random_qp::<2, 1>(
+        &mut rng,
+        6,
+        Options {
+            input_boxes: true,
+            ..Options::default()
+        },
+    );
+    for st in &mut qp.stages {
+        st.u_bounds.lower[0] = -1.0;
+        st.u_bounds.upper[0] = 1.0;
+    }
+    let feasible = qp.clone();
+    // With |u| <= 1 and stable dynamics the state cannot reach 50 at stage 3.
+    qp.stages[3].x_bounds.lower[0] = 50.0;
+    let mut solver = OcpQpSolver::new(&qp, IpmSettings::default());
+    assert_eq!(solver.solve(&qp), Ok(OcpQpStatus::Infeasible));
+    assert_eq!(solver.solve_warm(&feasible), Ok(OcpQpStatus::Solved));
+    let mut cold = OcpQpSolver::new(&feasible, IpmSettings::default());
+    assert_eq!(cold.solve(&feasible), Ok(OcpQpStatus::Solved));
+    // The same arithmetic from the same start: identical iterates.
+    assert_eq!(solver.solution(), cold.solution());
+}

@@ -15,6 +15,11 @@ use super::{IpmSettings, OcpQp, OcpQpError, OcpQpSolution, OcpQpStatus, StageDim
 /// How far [`OcpQpStatus::AlmostSolved`] widens every tolerance.
 const NEAR: f64 = 10.0;
 
+/// A warm start's smallest multiplier: a side inactive at the last
+/// solution (multiplier near zero) must stay interior enough to become
+/// active in the next QP within a few iterations.
+const WARM_FLOOR: f64 = 1e-2;
+
 /// What a side bounds.
 #[derive(Clone, Copy, Debug)]
 enum Target {
@@ -161,6 +166,12 @@ pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     b: Vec<SMatrix<f64, NX, NU>>,
     /// The best iterate near the tolerances.
     best: Iterate<NX, NU>,
+    /// The last solution's multipliers per side `(lam, mu)`, when it solved
+    /// (for [`OcpQpSolver::solve_warm`]).
+    warm: Vec<[f64; 2]>,
+    /// Where each stage's sides start in `warm`.
+    warm_off: Vec<usize>,
+    warm_valid: bool,
     solution: OcpQpSolution<NX, NU>,
 }
 
@@ -247,6 +258,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 pi: vec![SVector::zeros(); stages],
                 sides: Vec::with_capacity(capacity),
             },
+            warm: Vec::with_capacity(capacity),
+            warm_off: vec![0; stages + 1],
+            warm_valid: false,
             solution: OcpQpSolution::new(qp),
             dims,
         }
@@ -272,6 +286,22 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
     /// Solves `qp` from a cold start. Returns the status (also in
     /// [`Self::solution`]), or an error naming what is wrong with the data.
     pub fn solve(&mut self, qp: &OcpQp<NX, NU>) -> Result<OcpQpStatus, OcpQpError> {
+        self.solve_from(qp, false)
+    }
+
+    /// Solves `qp` starting the inequalities' multipliers from the last
+    /// solution's (each at least `1e-2`; states, inputs and slacks start as
+    /// in a cold start), stage by stage where the stage has as many bound
+    /// and row sides as before (a cold start's elsewhere). For a sequence
+    /// of similar QPs, such as an SQP's iterations within one control step,
+    /// this saves interior-point iterations. A cold start when the last
+    /// solve did not solve (or almost solve) its QP; the result is a
+    /// solution to the same tolerances either way.
+    pub fn solve_warm(&mut self, qp: &OcpQp<NX, NU>) -> Result<OcpQpStatus, OcpQpError> {
+        self.solve_from(qp, true)
+    }
+
+    fn solve_from(&mut self, qp: &OcpQp<NX, NU>, warm: bool) -> Result<OcpQpStatus, OcpQpError> {
         self.validate(qp)?;
         let n = self.dims.len() - 1;
         for k in 0..n {
@@ -279,7 +309,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             self.b[k] = qp.stages[k].b;
         }
         self.build_sides(qp);
-        self.initialise(qp);
+        self.initialise(qp, warm && self.warm_valid);
         let (scale_d, scale_p) = qp.scales();
         let tol = self.settings;
         let mut status = OcpQpStatus::MaxIterations;
@@ -377,6 +407,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             status = OcpQpStatus::AlmostSolved;
         }
         self.write_solution(qp, status, iterations);
+        self.warm.clear();
+        self.warm_valid = matches!(status, OcpQpStatus::Solved | OcpQpStatus::AlmostSolved);
+        if self.warm_valid {
+            for sd in &self.sides {
+                self.warm.push([sd.lam, sd.mu]);
+            }
+            self.warm_off.copy_from_slice(&self.side_off);
+        }
         Ok(status)
     }
 
@@ -613,22 +651,36 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
     }
 
     /// A cold start: states and inputs zero (but `x_0`), slacks at least
-    /// one, multipliers one.
-    fn initialise(&mut self, qp: &OcpQp<NX, NU>) {
+    /// one, multipliers one; with `warm`, the multipliers of the last
+    /// solution as [`Self::solve_warm`] describes (at least
+    /// [`WARM_FLOOR`]).
+    fn initialise(&mut self, qp: &OcpQp<NX, NU>, warm: bool) {
         self.x.fill(SVector::zeros());
         self.x[0] = qp.initial_state;
         self.u.fill(SVector::zeros());
         self.e.fill(0.0);
         self.pi.fill(SVector::zeros());
         self.side_values(qp, false);
-        for sd in &mut self.sides {
-            let v = sd.sigma * sd.az - sd.beta;
-            if sd.soft() {
-                sd.s = 1.0;
-                sd.mu = 1.0;
+        let n = self.dims.len() - 1;
+        for k in 0..=n {
+            let (from, to) = (self.side_off[k], self.side_off[k + 1]);
+            let same = warm && self.warm_off[k + 1] - self.warm_off[k] == to - from;
+            for i in from..to {
+                let sd = &mut self.sides[i];
+                let v = sd.sigma * sd.az - sd.beta;
+                let [lam, mu] = if same {
+                    let [lam, mu] = self.warm[self.warm_off[k] + i - from];
+                    [lam.max(WARM_FLOOR), mu.max(WARM_FLOOR)]
+                } else {
+                    [1.0, 1.0]
+                };
+                if sd.soft() {
+                    sd.s = 1.0;
+                    sd.mu = mu;
+                }
+                sd.t = (v + sd.s).max(1.0);
+                sd.lam = lam;
             }
-            sd.t = (v + sd.s).max(1.0);
-            sd.lam = 1.0;
         }
     }
 

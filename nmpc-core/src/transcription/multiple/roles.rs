@@ -68,13 +68,16 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
-        _iter: usize,
+        iter: usize,
     ) -> Result<(), Status>
     where
         M: Model<NX, NU>,
         C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
+        if let Some(st) = self.structured.as_mut() {
+            st.warm = iter > 0;
+        }
         if !self.linearize(p) {
             return Err(self.non_finite(p, x0));
         }

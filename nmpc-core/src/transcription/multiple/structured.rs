@@ -53,6 +53,11 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     /// Whether the last solve succeeded at tolerances coarser than the
     /// finest.
     coarse: bool,
+    /// Whether the next QP (only) starts from the last one's multipliers
+    /// ([`OcpQpSolver::solve_warm`]): within one control step's SQP
+    /// iterations the QPs change little. (Between control steps, shifted by
+    /// a stage, they did not save iterations on the arm.)
+    pub warm: bool,
 }
 
 /// An SQP iterate with KKT residual `r` asks its next QP for an accuracy
@@ -193,6 +198,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
             adaptive,
             target: 0.0,
             coarse: false,
+            warm: false,
         }
     }
 
@@ -209,9 +215,11 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
     }
 
     /// Asks the next QP for the finest tolerances; true when the last one
-    /// was solved (by the interior point) to coarser ones.
+    /// was solved (by the interior point) to coarser ones. The same QP
+    /// solved again starts from the coarse solution's multipliers.
     pub fn tighten(&mut self) -> bool {
         self.target = 0.0;
+        self.warm = self.coarse;
         std::mem::take(&mut self.coarse)
     }
 
@@ -248,7 +256,26 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let tolerances = st.tolerances();
         st.solver.set_settings(tolerances);
         st.coarse = false;
-        let result = match st.solver.solve(&st.qp) {
+        let mut iterations = 0;
+        let solved = if std::mem::take(&mut st.warm) {
+            let warm = st.solver.solve_warm(&st.qp);
+            // A warm start that ends short of a solution (rare: at tight
+            // tolerances, on a factorisation that fails near the end) is
+            // retried cold before the QP goes to Clarabel.
+            if matches!(
+                warm,
+                Ok(OcpQpStatus::NumericalError | OcpQpStatus::MaxIterations)
+            ) {
+                iterations += st.solver.solution().iterations;
+                st.solver.solve(&st.qp)
+            } else {
+                warm
+            }
+        } else {
+            st.solver.solve(&st.qp)
+        };
+        iterations += st.solver.solution().iterations;
+        let result = match solved {
             Ok(OcpQpStatus::Solved | OcpQpStatus::AlmostSolved) => {
                 self.unload_structured(&st, reg);
                 st.coarse = tolerances != st.finest;
@@ -260,7 +287,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             Err(OcpQpError::NonFinite { .. }) => Err(QpFailure::NonFiniteData),
             Err(_) => Err(QpFailure::Numerical),
         };
-        self.solver.iterations = st.solver.solution().iterations as u32;
+        self.solver.iterations = iterations as u32;
         self.structured = Some(st);
         result
     }
