@@ -37,7 +37,9 @@
 //!
 //! Build the data once with [`OcpQp::new`] (this sizes every per-stage row
 //! and local), fill it in place, and solve with an [`OcpQpSolver`] built for
-//! the same shape: after construction a solve allocates nothing.
+//! the same shape: after construction a solve allocates nothing. For a
+//! sequence of similar QPs (an SQP's iterations),
+//! [`OcpQpSolver::solve_warm`] starts from the last solution's multipliers.
 
 mod ipm;
 mod riccati;
