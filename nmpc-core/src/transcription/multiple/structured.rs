@@ -55,8 +55,7 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     coarse: bool,
     /// Whether the next QP (only) starts from the last one's multipliers
     /// ([`OcpQpSolver::solve_warm`]): within one control step's SQP
-    /// iterations the QPs change little. (Between control steps, shifted by
-    /// a stage, they did not save iterations on the arm.)
+    /// iterations the QPs change little.
     pub warm: bool,
 }
 
@@ -206,8 +205,9 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
     /// SQP's latest iterate: far from a solution the step need not be exact
     /// (its line search and the next linearisation correct it), and every
     /// interior-point iteration saved there is a whole factorisation of the
-    /// horizon. Near the solution the tolerances return to the finest, so
-    /// the SQP's own convergence test is unaffected.
+    /// horizon. The tolerances tighten with the residual (to a tenth of the
+    /// SQP's KKT tolerance as it converges, or the finest if that is
+    /// tighter), so the SQP's own convergence test is unaffected.
     pub fn follow(&mut self, r: f64) {
         if self.adaptive {
             self.target = if r.is_finite() { FORCING * r } else { 0.0 };
