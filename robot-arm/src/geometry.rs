@@ -13,7 +13,7 @@ use num_dual::{Dual64, DualSVec64, DualStruct};
 
 use crate::ArmParams;
 use crate::error::{Error, invalid};
-use crate::kinematics::{Segment, link_segments};
+use crate::kinematics::{Segment, link_segment, link_segments};
 
 /// A spherical obstacle, possibly moving at constant velocity: its centre at
 /// time `t` is `center + velocity * t`.
@@ -167,9 +167,8 @@ pub fn pair_clearance<D: Number>(
     t: f64,
     link: usize,
 ) -> D {
-    let segments = link_segments(params, q);
     let c = obstacle.center_at(t).map(D::from);
-    sphere_clearance(&segments[link - 1], &c, obstacle.radius)
+    sphere_clearance(&link_segment(params, q, link), &c, obstacle.radius)
 }
 
 /// The clearance `Do` of the arm at joint angles `q` from the obstacles at

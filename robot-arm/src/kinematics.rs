@@ -63,6 +63,48 @@ pub fn link_segments<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> [Segme
     })
 }
 
+/// Link `link` (1 to 4, as in [`link_segments`]) alone: only the chain up to
+/// its end is computed, the same arithmetic as [`joint_positions`], so the
+/// result equals `link_segments(params, q)[link - 1]` exactly. The cost's
+/// exact curvature of one link-obstacle term runs on second-order dual
+/// numbers, where the links beyond the one in question would be most of
+/// the work.
+///
+/// # Panics
+/// When `link` is 0 or above 4.
+pub fn link_segment<D: Number>(params: &ArmParams, q: &SVector<D, 4>, link: usize) -> Segment<D> {
+    assert!(
+        (1..=4).contains(&link),
+        "the arm has links 1 to 4, not {link}"
+    );
+    let [l1, l2, l3, l4] = params.link_lengths;
+    let zero = D::from(0.0);
+    let p1 = Vector3::new(zero, zero, zero);
+    if link == 1 {
+        return Segment {
+            start: Vector3::new(zero, zero, D::from(-l1)),
+            end: p1,
+        };
+    }
+    let (s1, c1) = q[0].sin_cos();
+    let along = |phi: D, l: f64| {
+        let (s, c) = phi.sin_cos();
+        Vector3::new(c1 * c * l, s1 * c * l, s * l)
+    };
+    let mut phi = q[1];
+    let mut start = p1;
+    let mut end = p1 + along(phi, l2);
+    for (k, l) in [(3, l3), (4, l4)] {
+        if link < k {
+            break;
+        }
+        phi += q[k - 1];
+        start = end;
+        end = start + along(phi, l);
+    }
+    Segment { start, end }
+}
+
 /// `|l2 + l3 e^{i b} + l4 e^{2 i b}|`: the shoulder-to-tip distance when the
 /// elbow and the wrist are both bent by `b`.
 fn bent_reach(l: [f64; 3], b: f64) -> (f64, f64) {
@@ -135,6 +177,34 @@ mod tests {
     use super::*;
     use crate::test_util::{central_jacobian, random_q};
     use approx::assert_relative_eq;
+
+    #[test]
+    fn one_link_alone_is_that_link_of_all_four() {
+        let p = ArmParams::default();
+        let mut seed = 11;
+        for _ in 0..50 {
+            let q = random_q(&mut seed);
+            let all = link_segments(&p, &q);
+            for link in 1..=4 {
+                // The same operations in the same order: equal bit for bit.
+                assert_eq!(link_segment(&p, &q, link), all[link - 1], "link {link}");
+            }
+            // And on dual numbers, derivatives included (a dual number's
+            // `==` compares its value only).
+            let mut qd = q.map(num_dual::Dual64::from_re);
+            qd[1].eps = 1.0;
+            qd[3].eps = -0.5;
+            let all = link_segments(&p, &qd);
+            for link in 1..=4 {
+                let one = link_segment(&p, &qd, link);
+                let parts = |s: &Segment<num_dual::Dual64>| {
+                    let points = [s.start, s.end];
+                    points.map(|v| v.map(|d| (d.re, d.eps)))
+                };
+                assert_eq!(parts(&one), parts(&all[link - 1]), "link {link}");
+            }
+        }
+    }
 
     #[test]
     fn forward_kinematics_matches_eq_1_and_segments_meet() {
