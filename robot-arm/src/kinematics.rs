@@ -23,22 +23,34 @@ pub struct Segment<D: Number> {
 /// the shoulder `P1 = 0`, the elbow `P2`, the wrist `P3` and the tip `P4`
 /// (the end-effector).
 pub fn joint_positions<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> [Vector3<D>; 5] {
+    chain(params, q, 4)
+}
+
+/// `P0..P_last` as [`joint_positions`] computes them (`last` from 1 to 4);
+/// the entries after `P_last` are zero.
+fn chain<D: Number>(params: &ArmParams, q: &SVector<D, 4>, last: usize) -> [Vector3<D>; 5] {
     let [l1, l2, l3, l4] = params.link_lengths;
+    let zero = D::from(0.0);
+    let mut p = [Vector3::new(zero, zero, zero); 5];
+    p[0] = Vector3::new(zero, zero, D::from(-l1));
+    if last < 2 {
+        return p;
+    }
     let (s1, c1) = q[0].sin_cos();
-    let phi2 = q[1];
-    let phi3 = phi2 + q[2];
-    let phi4 = phi3 + q[3];
     let along = |phi: D, l: f64| {
         let (s, c) = phi.sin_cos();
         Vector3::new(c1 * c * l, s1 * c * l, s * l)
     };
-    let zero = D::from(0.0);
-    let p0 = Vector3::new(zero, zero, D::from(-l1));
-    let p1 = Vector3::new(zero, zero, zero);
-    let p2 = p1 + along(phi2, l2);
-    let p3 = p2 + along(phi3, l3);
-    let p4 = p3 + along(phi4, l4);
-    [p0, p1, p2, p3, p4]
+    let mut phi = q[1];
+    p[2] = p[1] + along(phi, l2);
+    for (j, l) in [(3, l3), (4, l4)] {
+        if j > last {
+            break;
+        }
+        phi += q[j - 1];
+        p[j] = p[j - 1] + along(phi, l);
+    }
+    p
 }
 
 /// The end-effector position `p = (c1 rho, s1 rho, h)` of the paper's Eq. 1, m.
@@ -64,7 +76,7 @@ pub fn link_segments<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> [Segme
 }
 
 /// Link `link` (1 to 4, as in [`link_segments`]) alone: only the chain up to
-/// its end is computed, the same arithmetic as [`joint_positions`], so the
+/// its end is computed, by the same code as [`joint_positions`], so the
 /// result equals `link_segments(params, q)[link - 1]` exactly. The cost's
 /// exact curvature of one link-obstacle term runs on second-order dual
 /// numbers, where the links beyond the one in question would be most of
@@ -77,32 +89,11 @@ pub fn link_segment<D: Number>(params: &ArmParams, q: &SVector<D, 4>, link: usiz
         (1..=4).contains(&link),
         "the arm has links 1 to 4, not {link}"
     );
-    let [l1, l2, l3, l4] = params.link_lengths;
-    let zero = D::from(0.0);
-    let p1 = Vector3::new(zero, zero, zero);
-    if link == 1 {
-        return Segment {
-            start: Vector3::new(zero, zero, D::from(-l1)),
-            end: p1,
-        };
+    let p = chain(params, q, link);
+    Segment {
+        start: p[link - 1],
+        end: p[link],
     }
-    let (s1, c1) = q[0].sin_cos();
-    let along = |phi: D, l: f64| {
-        let (s, c) = phi.sin_cos();
-        Vector3::new(c1 * c * l, s1 * c * l, s * l)
-    };
-    let mut phi = q[1];
-    let mut start = p1;
-    let mut end = p1 + along(phi, l2);
-    for (k, l) in [(3, l3), (4, l4)] {
-        if link < k {
-            break;
-        }
-        phi += q[k - 1];
-        start = end;
-        end = start + along(phi, l);
-    }
-    Segment { start, end }
 }
 
 /// `|l2 + l3 e^{i b} + l4 e^{2 i b}|`: the shoulder-to-tip distance when the
