@@ -208,10 +208,7 @@ where
         let times = [linearized - begin, solved - linearized, solved.elapsed()];
         t.searched(settings, iter, &search, report.kkt_residual, times);
         let Some(phi) = search.accepted else {
-            // A step that promises next to nothing may fail the line search
-            // on rounding alone.
-            let negligible = super::promise_negligible(settings, search.phi0, search.slope);
-            super::end_without_step(&mut report, settings, negligible);
+            super::end_without_step(&mut report, settings, search.phi0, search.slope);
             break;
         };
         let settled = t.accept(p, &search);
@@ -260,7 +257,7 @@ where
 /// Backtracks along the QP's step from the current point until the merit
 /// decreases enough ([`accepts`]), down to the settings' smallest step;
 /// `successor` as for [`Transcription::trial`].
-pub(crate) fn line_search<const NX: usize, const NU: usize, T, M, C, G>(
+fn line_search<const NX: usize, const NU: usize, T, M, C, G>(
     t: &mut T,
     p: &Problem<'_, NX, NU, M, C, G>,
     x0: &SVector<f64, NX>,

@@ -101,25 +101,21 @@ pub(crate) fn decrease_negligible(settings: &Settings, phi0: f64, decrease: f64)
         && decrease <= settings.objective_tolerance * phi0.abs().max(1.0)
 }
 
-/// Whether a step along which the merit from `phi0` has directional
-/// derivative `slope` promised a negligible decrease: a descent direction
-/// ([`decrease_negligible`] of `-slope`). A step that does not descend
-/// promises nothing and is no sign of convergence.
-pub(crate) fn promise_negligible(settings: &Settings, phi0: f64, slope: f64) -> bool {
-    slope <= 0.0 && decrease_negligible(settings, phi0, -slope)
-}
-
 /// Whether an accepted step from merit `phi0` to `phi` was the full QP step
 /// (`alpha = 1`, so the model is trusted) and decreased the merit negligibly.
 pub(crate) fn full_step_negligible(settings: &Settings, alpha: f64, phi0: f64, phi: f64) -> bool {
     alpha == 1.0 && decrease_negligible(settings, phi0, phi0 - phi)
 }
 
-/// The outcome when the line search found no step: converged if the KKT
+/// The outcome when the line search from merit `phi0` along a step of
+/// directional derivative `slope` found no point: converged if the KKT
 /// residual already meets the tolerance or the step promised a negligible
-/// decrease (then the current plan is a solution, not a fallback), a failed
-/// line search otherwise.
-pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, negligible: bool) {
+/// decrease (then the current plan is a solution, not a fallback; such a
+/// step may fail the line search on rounding alone), a failed line search
+/// otherwise. A step that does not descend (`slope > 0`) promises nothing
+/// and is no sign of convergence.
+pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, phi0: f64, slope: f64) {
+    let negligible = slope <= 0.0 && decrease_negligible(settings, phi0, -slope);
     if report.kkt_residual <= settings.kkt_tolerance || negligible {
         report.status = Status::Converged;
         report.fallback = false;

@@ -1350,8 +1350,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
             sqp::after_step(&mut report, settings, false);
         } else {
-            let negligible = sqp::promise_negligible(settings, search.phi0, search.slope);
-            sqp::end_without_step(&mut report, settings, negligible);
+            sqp::end_without_step(&mut report, settings, search.phi0, search.slope);
         }
         self.finish(p, x0, report)
     }
