@@ -46,6 +46,10 @@ struct Args {
     /// riccati.
     #[arg(long, value_name = "METHOD", default_value = "auto", value_parser = parse_qp)]
     qp: QpMethod,
+    /// Threads for multiple shooting's per-stage work in the arm's rows
+    /// (`Controller::set_threads`).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    threads: usize,
 }
 
 fn parse_qp(s: &str) -> Result<QpMethod, String> {
@@ -69,6 +73,7 @@ struct Row {
     reports: Vec<Report>,
     objective_mean: f64,
     tracking: Option<(f64, f64)>,
+    threads: usize,
 }
 
 impl Row {
@@ -91,6 +96,7 @@ impl Row {
             "objective_mean": self.objective_mean,
             "qp_rescues": self.reports.iter().map(|r| r.qp_rescues).sum::<usize>(),
             "qp_iterations_mean": mean(self.reports.iter().map(|r| r.qp_iterations as f64)),
+            "threads": self.threads,
         });
         let mut feedback: Vec<f64> = self
             .reports
@@ -154,6 +160,7 @@ fn arm_paper(
         reports,
         objective_mean: mean(trace.rows.iter().map(|r| r.objective)),
         tracking: Some((summary.rms_tracking_error_m, summary.min_clearance_m)),
+        threads: 1,
     })
 }
 
@@ -180,7 +187,7 @@ fn arm_long(
     steps: usize,
     formulation: Formulation,
     mode: IterationMode,
-    qp: QpMethod,
+    (qp, threads): (QpMethod, usize),
 ) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     // Single shooting's QP is dense: the choice is multiple shooting's.
@@ -193,6 +200,12 @@ fn arm_long(
     scenario.controller.solver.formulation = formulation;
     scenario.controller.solver.mode = mode;
     let mut controller = build_controller(&scenario, &SchedulerKind::Fixed)?;
+    let threads = if formulation == Formulation::MultipleShooting {
+        controller.set_threads(threads)?;
+        threads
+    } else {
+        1
+    };
     let mut plant = IntegratedPlant::new(
         scenario.plant_dynamics(),
         scenario.simulation.plant_substeps,
@@ -219,6 +232,7 @@ fn arm_long(
         objective_mean: mean(log.records.iter().map(|r| r.report.objective)),
         reports: log.records.iter().map(|r| r.report).collect(),
         tracking: None,
+        threads,
     })
 }
 
@@ -253,6 +267,7 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
         objective_mean: mean(log.records.iter().map(|r| r.report.objective)),
         reports: log.records.iter().map(|r| r.report).collect(),
         tracking: None,
+        threads: 1,
     })
 }
 
@@ -269,6 +284,7 @@ fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
         objective_mean: mean(run.reports.iter().map(|r| r.objective)),
         reports: run.reports,
         tracking: None,
+        threads: 1,
     })
 }
 
@@ -279,7 +295,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ms = Formulation::MultipleShooting;
     let sqp = IterationMode::Sqp;
     let rti = IterationMode::RealTimeIteration;
-    let qp = args.qp;
+    let qp = (args.qp, args.threads);
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",

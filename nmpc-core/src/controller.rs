@@ -12,7 +12,7 @@ use crate::report::Report;
 use crate::sqp::driver::{self, Plan};
 use crate::sqp::{Problem, RowPrices};
 use crate::transcription::Prediction;
-use crate::transcription::multiple::MultipleShooting;
+use crate::transcription::multiple::{Job, MultipleShooting, Threads, run_threaded};
 use crate::transcription::single::SingleShooting;
 use crate::{
     Bounds, Constraint, Cost, CostParts, Error, Formulation, HessianApproximation, IterationMode,
@@ -485,6 +485,7 @@ where
             solver_state_bounds,
             user_states: vec![SVector::repeat(f64::NAN); user_len],
             user_inputs: vec![SVector::repeat(f64::NAN); user_len],
+            pool: None,
         })
     }
 }
@@ -578,6 +579,54 @@ where
     /// The last predictions in user units when scaled (empty otherwise).
     user_states: Vec<SVector<f64, NX>>,
     user_inputs: Vec<SVector<f64, NU>>,
+    /// Multiple shooting's thread pool, when [`Controller::set_threads`]
+    /// asked for more than one thread.
+    pool: Option<Pool<NX, NU, M, C, G, P>>,
+}
+
+/// The threaded per-stage work for the solver's view of a controller's
+/// model, cost and constraints, whatever the lifetimes of a step's borrows.
+type ScaledRun<const NX: usize, const NU: usize, M, C, G, P> = for<'x, 'y> fn(
+    &rayon::ThreadPool,
+    &ScaledProblem<'x, 'y, NX, NU, M, C, G, P>,
+    &mut MultipleShooting<NX, NU>,
+    Job,
+) -> bool;
+
+/// The problem a step hands the solver: the user's parts in the solver's
+/// view ([`SolverParts`]), borrowed for `'y`.
+type ScaledProblem<'x, 'y, const NX: usize, const NU: usize, M, C, G, P> = Problem<
+    'x,
+    NX,
+    NU,
+    ScaledModel<'y, M, NX, NU>,
+    ScaledCost<'y, Parted<'y, C, P>, NX, NU>,
+    ScaledConstraints<'y, (&'y G, &'y InputRate<NU>), NX, NU>,
+>;
+
+/// A pool of threads for multiple shooting's per-stage work.
+struct Pool<const NX: usize, const NU: usize, M, C, G, P> {
+    pool: rayon::ThreadPool,
+    threads: usize,
+    run: ScaledRun<NX, NU, M, C, G, P>,
+}
+
+/// [`run_threaded`] for the solver's view of the user's parts, with the
+/// step's lifetimes left free so that one function pointer serves every step.
+fn run_scaled<'x, 'y, const NX: usize, const NU: usize, M, C, G, P>(
+    pool: &rayon::ThreadPool,
+    p: &ScaledProblem<'x, 'y, NX, NU, M, C, G, P>,
+    ms: &mut MultipleShooting<NX, NU>,
+    job: Job,
+) -> bool
+where
+    M: Model<NX, NU> + Sync,
+    C: Cost<NX, NU> + Sync,
+    C::Weights: Sync,
+    G: Constraint<NX, NU> + Sync,
+    P: CostParts<NX, NU, C> + Sync,
+{
+    run_threaded(pool, p, ms, job)
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -699,6 +748,10 @@ where
             t0: t,
             dt: self.sample_time,
             last_input: &parts.previous_input,
+            threads: self.pool.as_ref().map(|t| Threads {
+                pool: &t.pool,
+                run: t.run,
+            }),
         };
         let x = &scale.map_or(*x, |s| s.x_to_solver(x));
         let split = self.settings.mode == IterationMode::RealTimeIteration;
@@ -813,6 +866,10 @@ where
             t0: t,
             dt: self.sample_time,
             last_input: &parts.previous_input,
+            threads: self.pool.as_ref().map(|t| Threads {
+                pool: &t.pool,
+                run: t.run,
+            }),
         };
         // A second call replaces the first one's preparation without
         // shifting the plan again.
@@ -904,5 +961,114 @@ where
     /// matrices: fixed when the controller is built, whatever the steps do.
     pub fn qp_pattern_sizes(&self) -> (usize, usize) {
         self.shooting.plan().qp_pattern_sizes()
+    }
+
+    /// The threads multiple shooting's per-stage work runs on (1 unless
+    /// [`Controller::set_threads`] asked for more).
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, |t| t.threads)
+    }
+}
+
+impl<const NX: usize, const NU: usize, M, C, S, G, P> Controller<NX, NU, M, C, S, G, P>
+where
+    M: Model<NX, NU> + Sync,
+    C: Cost<NX, NU> + Sync,
+    C::Weights: Sync,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU> + Sync,
+    P: CostParts<NX, NU, C> + Sync,
+{
+    /// Spreads multiple shooting's per-stage work over `threads` threads of
+    /// a pool the controller owns: the dynamics' Jacobians, the stage-wise
+    /// cost models and constraint rows, and the predictions of the merit's
+    /// defects (in the line search and the real-time feedback), each stage
+    /// range on one thread. The results are those of one thread bit for
+    /// bit: each stage's work reads that stage's point alone, and the sums
+    /// over stages stay sequential. The QP's Riccati recursion and the
+    /// plan's simulation from the measured state are sequential by nature
+    /// and stay on the calling thread's side.
+    ///
+    /// It needs the model, the cost (with its weights) and the constraints
+    /// to be `Sync`, which is why it is a method here rather than a
+    /// [`Settings`] field. One thread (the default) runs everything on the
+    /// calling thread. A step with threads hands its work to the pool and
+    /// waits, so it may allocate (rayon's job queue grows in blocks).
+    ///
+    /// ```
+    /// use nmpc_core::nalgebra::{SVector, Vector2};
+    /// use nmpc_core::{Controller, Cost, Fixed, Formulation, Model, Number, Settings, Stage};
+    ///
+    /// #[derive(Clone, Copy, Model)]
+    /// #[model(states = 2, inputs = 1, dynamics = ode, integrator = rk4, substeps = 2, sample_time = 0.1)]
+    /// struct Cart {
+    ///     mass: f64,
+    /// }
+    /// impl Cart {
+    ///     fn ode<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+    ///         SVector::from([x[1], u[0] * (1.0 / self.mass)])
+    ///     }
+    /// }
+    ///
+    /// struct Park;
+    /// impl Cost<2, 1> for Park {
+    ///     type Weights = f64;
+    ///     fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, w: &f64) -> D {
+    ///         s.x[0] * s.x[0] + s.x[1] * s.x[1] * 0.1 + s.u[0] * s.u[0] * *w
+    ///     }
+    /// }
+    ///
+    /// let settings = Settings::builder()
+    ///     .prediction_horizon(20)
+    ///     .control_horizon(20)
+    ///     .formulation(Formulation::MultipleShooting)
+    ///     .build()?;
+    /// let mut controller = Controller::builder(Cart { mass: 2.0 }, Park, Fixed(0.01)).settings(settings).build()?;
+    /// controller.set_threads(2)?;
+    /// assert_eq!(controller.threads(), 2);
+    /// let step = controller.step(0.0, &Vector2::new(1.0, 0.0))?;
+    /// assert!(step.input[0] < 0.0);
+    /// # Ok::<(), nmpc_core::Error>(())
+    /// ```
+    ///
+    /// # Errors
+    /// [`Error::InvalidSetting`] named `threads` for zero threads, for more
+    /// than one under single shooting (its horizon is one sequential
+    /// simulation), or when the pool's threads cannot be started.
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), Error> {
+        let refuse = |reason| Error::InvalidSetting {
+            name: "threads",
+            value: threads.to_string(),
+            reason,
+        };
+        if threads == 0 {
+            return Err(refuse("at least one thread is needed"));
+        }
+        let Shooting::Multiple(ms) = &mut self.shooting else {
+            return if threads == 1 {
+                Ok(())
+            } else {
+                Err(refuse(
+                    "single shooting simulates its horizon in one sequence: threads apply to multiple shooting",
+                ))
+            };
+        };
+        if threads == 1 {
+            self.pool = None;
+            ms.set_pieces(1);
+            return Ok(());
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("nmpc-stages-{i}"))
+            .build()
+            .map_err(|_| refuse("the thread pool could not be started"))?;
+        ms.set_pieces(threads);
+        self.pool = Some(Pool {
+            pool,
+            threads,
+            run: run_scaled::<NX, NU, M, C, G, P>,
+        });
+        Ok(())
     }
 }

@@ -4,6 +4,7 @@
 
 use nalgebra::SVector;
 
+use crate::transcription::multiple::Threads;
 use crate::{Bounds, Settings};
 use cost::Objective;
 
@@ -17,8 +18,9 @@ pub(crate) mod stage;
 
 /// What every part of a control step's solve reads: the model, the cost
 /// with this step's weights, the constraints, the settings, the bounds and
-/// the time grid (`t0` the step's time, `dt` the sampling period), and the
-/// last applied input (the first stage's `u_prev`).
+/// the time grid (`t0` the step's time, `dt` the sampling period), the
+/// last applied input (the first stage's `u_prev`), and the thread pool
+/// multiple shooting's per-stage work may run on.
 pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> {
     pub model: &'a M,
     pub cost: &'a C,
@@ -30,6 +32,7 @@ pub(crate) struct Problem<'a, const NX: usize, const NU: usize, M, C: Objective<
     pub t0: f64,
     pub dt: f64,
     pub last_input: &'a SVector<f64, NU>,
+    pub threads: Option<Threads<'a, NX, NU, M, C, G>>,
 }
 
 // By hand: a derive would ask `M`, `C` and `G` to be `Copy`; the fields are

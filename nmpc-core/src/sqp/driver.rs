@@ -531,6 +531,7 @@ mod tests {
             t0: 0.0,
             dt: 0.1,
             last_input: &SVector::zeros(),
+            threads: None,
         };
         solve(t, &problem, &SVector::zeros(), Instant::now())
     }

@@ -30,3 +30,4 @@ mod scaling;
 mod settings_serde;
 mod softening;
 mod stage;
+mod threads;

@@ -11,14 +11,8 @@
 use std::time::Duration;
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Derivative, Dual2SVec64};
 
-use crate::ad::fwd::{self, Fwd64};
-use crate::ad::second_order::{
-    stage_input_terms, stage_previous_input_terms, stage_second_order_x, terminal_second_order,
-};
 use crate::problem::cost::Objective;
-use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{Assembler, SparseQpSolver};
 use crate::report::{Report, Status};
 use crate::sqp::driver::{self, LineSearch, Transcription};
@@ -28,9 +22,13 @@ use crate::transcription::{Prediction, input_rows};
 mod roles;
 use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
 
+mod stages;
 mod structured;
+mod threads;
 
+use stages::{DynamicsOut, PredictionsOut, StageScratch, StagesOut};
 use structured::Structured;
+pub(crate) use threads::{Job, Threads, run_threaded};
 
 /// The largest diagonal damping the SQP's adaptive regularisation adds.
 const MAX_REGULARIZATION: f64 = 1.0;
@@ -97,13 +95,18 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     b: Vec<SMatrix<f64, NX, NU>>,
     /// `F(x_i, u_i)` from the last linearisation of the dynamics.
     next: Vec<SVector<f64, NX>>,
+    /// `F(x_i, u_i)` at the point the merit evaluates.
+    predicted: Vec<SVector<f64, NX>>,
     defect: Vec<SVector<f64, NX>>,
     /// Per stage: gradient and Hessian in `(x_j, u_{j-1}[, u_{j-2}])`,
     /// `Layout::kh` square.
     grad_x: Vec<SVector<f64, NX>>,
     grad_u: Vec<f64>,
+    /// Per stage: the cost's gradient in its own input and in the previous
+    /// one, summed into `grad_u` after the stages.
+    grad_own: Vec<SVector<f64, NU>>,
+    grad_prev: Vec<SVector<f64, NU>>,
     hess: Vec<f64>,
-    work: Vec<f64>,
     g_val: Vec<f64>,
     g_jx: Vec<SVector<f64, NX>>,
     g_ju: Vec<SVector<f64, NU>>,
@@ -112,10 +115,10 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     h_jx: Vec<SVector<f64, NX>>,
     h_ju: Vec<SVector<f64, NU>>,
     h_jp: Vec<SVector<f64, NU>>,
-    gp: Vec<Fwd64<NU>>,
-    h2: Vec<Dual2SVec64<NX>>,
-    gx: Vec<Fwd64<NX>>,
-    gu: Vec<Fwd64<NU>>,
+    /// One stage linearisation's scratch per thread.
+    scratch: Vec<StageScratch<NX, NU>>,
+    /// A unit per thread, for the jobs without scratch.
+    units: Vec<()>,
     gf: Vec<f64>,
     hf: Vec<f64>,
     p_asm: Assembler,
@@ -270,11 +273,13 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             a: vec![SMatrix::zeros(); np],
             b: vec![SMatrix::zeros(); np],
             next: vec![SVector::zeros(); np],
+            predicted: vec![SVector::zeros(); np],
             defect: vec![SVector::zeros(); np + 1],
             grad_x: vec![SVector::zeros(); np + 1],
             grad_u: vec![0.0; nuf],
+            grad_own: vec![SVector::zeros(); np],
+            grad_prev: vec![SVector::zeros(); np],
             hess: vec![0.0; np * kh * kh],
-            work: vec![0.0; 2 * kh * kh + kh],
             g_val: vec![0.0; np * ng],
             g_jx: vec![SVector::zeros(); np * ng],
             g_ju: vec![SVector::zeros(); np * ng],
@@ -283,10 +288,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             h_jx: vec![SVector::zeros(); np * nh],
             h_ju: vec![SVector::zeros(); np * nh],
             h_jp: vec![SVector::zeros(); np * nh],
-            gp: vec![Fwd64::from(0.0); ng.max(nh)],
-            h2: vec![Dual2SVec64::from(0.0); nh],
-            gx: vec![Fwd64::from(0.0); ng.max(nh)],
-            gu: vec![Fwd64::from(0.0); ng.max(nh)],
+            scratch: vec![StageScratch::new(&lay)],
+            units: vec![()],
             gf: vec![0.0; ng],
             hf: vec![0.0; nh],
             p_asm: Assembler::recording(),
@@ -553,7 +556,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     ) -> Merit {
         let trial = matches!(at, Point::Trial | Point::Simulated);
         let Problem {
-            model,
             cost,
             constraints,
             w,
@@ -571,32 +573,37 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             soft: 0.0,
             max_violation: 0.0,
         };
+        for i in 0..self.lay.np {
+            let off = self.block(i) * NU;
+            let (u, us) = if trial {
+                (&self.u_trial, &mut self.us_trial)
+            } else {
+                (&self.u, &mut self.us)
+            };
+            us[i] = Self::stage_input(u, off);
+        }
+        if matches!(at, Point::Current | Point::Trial) {
+            self.predict_stages(p, trial);
+        }
         for j in 1..=self.lay.np {
-            let off = self.block(j - 1) * NU;
-            let (xs, u) = if trial {
-                (&self.xs_trial, &self.u_trial)
+            let (xs, us) = if trial {
+                (&self.xs_trial, &self.us_trial)
             } else {
-                (&self.xs, &self.u)
+                (&self.xs, &self.us)
             };
-            let ui = Self::stage_input(u, off);
-            let up = if j >= 2 {
-                Self::stage_input(u, self.block(j - 2) * NU)
-            } else {
-                *last_input
-            };
+            let ui = us[j - 1];
+            let up = if j >= 2 { us[j - 2] } else { *last_input };
             let stage = Stage::new(j, t0 + j as f64 * dt, &xs[j], &ui, &up);
-            let (xp, xj) = (xs[j - 1], xs[j]);
+            let xj = xs[j];
             let d = match at {
                 Point::Simulated => SVector::zeros(),
                 Point::Linearized => self.next[j - 1] - xj,
-                _ => model.predict(&xp, &ui) - xj,
+                _ => self.predicted[j - 1] - xj,
             };
             if trial {
                 self.defect_trial[j] = d;
-                self.us_trial[j - 1] = ui;
             } else {
                 self.defect[j] = d;
-                self.us[j - 1] = ui;
             }
             m.defect += d.iter().map(|v| v.abs()).sum::<f64>();
             let t = t0 + j as f64 * dt;
@@ -641,23 +648,46 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
-        self.linearize_dynamics(p.model) && self.linearize_stages(p)
+        self.linearize_dynamics(p) && self.linearize_stages(p)
     }
 
     /// The dynamics' Jacobians at every stage, and the predictions
     /// `F(x_i, u_i)` the same evaluation gives (in `next`). False when a
     /// Jacobian is not finite.
-    fn linearize_dynamics<M: Model<NX, NU>>(&mut self, model: &M) -> bool {
-        for i in 0..self.lay.np {
-            let lin = model.linearize(&self.xs[i], &self.us[i]);
-            if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
-                return false;
-            }
-            self.a[i] = lin.a;
-            self.b[i] = lin.b;
-            self.next[i] = lin.next;
+    fn linearize_dynamics<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+    ) -> bool {
+        if let Some(t) = p.threads {
+            return (t.run)(t.pool, p, self, Job::Dynamics);
         }
-        true
+        let np = self.lay.np;
+        let out = DynamicsOut {
+            a: &mut self.a,
+            b: &mut self.b,
+            next: &mut self.next,
+        };
+        stages::dynamics(p.model, &self.xs, &self.us, 0..np, out)
+    }
+
+    /// `F(x_i, u_i)` at the iterate or the trial point, into `predicted`
+    /// (the stage inputs are set).
+    fn predict_stages<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &mut self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        trial: bool,
+    ) {
+        if let Some(t) = p.threads {
+            (t.run)(t.pool, p, self, Job::Predictions { trial });
+            return;
+        }
+        let (xs, us) = if trial {
+            (&self.xs_trial, &self.us_trial)
+        } else {
+            (&self.xs, &self.us)
+        };
+        let np = self.lay.np;
+        stages::predictions(p.model, xs, us, 0..np, PredictionsOut(&mut self.predicted));
     }
 
     /// The stage-wise second-order cost models and the constraint rows.
@@ -665,162 +695,17 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
-        let Problem {
-            cost,
-            constraints,
-            w,
-            t0,
-            dt,
-            last_input,
-            ..
-        } = *p;
-        let lay = self.lay;
-        let k = lay.kh;
-        let pr = NX + NU;
-        self.grad_u.fill(0.0);
-        for j in 1..=lay.np {
-            let t = t0 + j as f64 * dt;
-            let (x, u) = (self.xs[j], self.us[j - 1]);
-            let up = if j >= 2 { self.us[j - 2] } else { *last_input };
-            // The previous input is a variable from the second stage on.
-            let prev_var = j >= 2;
-            let off = self.block(j - 1) * NU;
-            let offp = self.block(j.saturating_sub(2)) * NU;
-            let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, &up, w);
-            if j == lay.np {
-                let (_, tg, th) = terminal_second_order(cost, t, &x, w);
-                gx += tg;
-                hxx += th;
+        match p.threads {
+            Some(t) => {
+                (t.run)(t.pool, p, self, Job::Stages);
             }
-            let h = &mut self.hess[(j - 1) * k * k..j * k * k];
-            h.fill(0.0);
-            for c in 0..NX {
-                for r in 0..NX {
-                    h[c * k + r] = hxx[(r, c)];
-                }
+            None => {
+                let lay = self.lay;
+                let (out, xs, us, scratch) = self.stage_parts();
+                stages::stages(p, &lay, xs, us, 1..lay.np + 1, out, &mut scratch[0]);
             }
-            if lay.cost_prev
-                && prev_var
-                && let Some(pt) = stage_previous_input_terms(cost, j, t, &x, &u, &up, w)
-            {
-                for l in 0..NU {
-                    self.grad_u[offp + l] += pt.gp[l];
-                    for r in 0..NX {
-                        h[(pr + l) * k + r] = pt.hxp[(r, l)];
-                        h[r * k + pr + l] = pt.hxp[(r, l)];
-                    }
-                    for l2 in 0..NU {
-                        h[(pr + l2) * k + pr + l] = pt.hpp[(l, l2)];
-                        // Hup: rows u, columns p, and its transpose.
-                        h[(pr + l2) * k + NX + l] = pt.hup[(l, l2)];
-                        h[(NX + l) * k + pr + l2] = pt.hup[(l, l2)];
-                    }
-                }
-            }
-            if let Some(ut) = stage_input_terms(cost, j, t, &x, &u, &up, w) {
-                for l in 0..NU {
-                    self.grad_u[off + l] += ut.gu[l];
-                    for r in 0..NX {
-                        h[(NX + l) * k + r] = ut.hxu[(r, l)];
-                        h[r * k + NX + l] = ut.hxu[(r, l)];
-                    }
-                    for l2 in 0..NU {
-                        h[(NX + l2) * k + NX + l] = ut.huu[(l, l2)];
-                    }
-                }
-            }
-            self.grad_x[j] = gx;
-            // Constraint rows by first-order duals over x, then over u.
-            if lay.ng > 0 {
-                let ng = lay.ng;
-                let (xd, ud, upd) = (
-                    fwd::seed_at::<NX, NX>(&x, 0),
-                    u.map(Fwd64::<NX>::from),
-                    up.map(Fwd64::<NX>::from),
-                );
-                constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut self.gx[..ng]);
-                let (xf, uf, upf) = (
-                    x.map(Fwd64::<NU>::from),
-                    fwd::seed_at::<NU, NU>(&u, 0),
-                    up.map(Fwd64::<NU>::from),
-                );
-                constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut self.gu[..ng]);
-                let g_prev = lay.g_prev && prev_var;
-                if g_prev {
-                    let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
-                    constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut self.gp[..ng]);
-                }
-                for r in 0..ng {
-                    let src = (j - 1) * ng + r;
-                    self.g_val[src] = self.gx[r].re;
-                    self.g_jx[src] = self.gx[r].eps.0;
-                    self.g_ju[src] = self.gu[r].eps.0;
-                    self.g_jp[src] = if g_prev {
-                        self.gp[r].eps.0
-                    } else {
-                        SVector::zeros()
-                    };
-                }
-            }
-            if lay.nh > 0 {
-                let nh = lay.nh;
-                let (xd, ud, upd) = (
-                    fwd::seed_at::<NX, NX>(&x, 0),
-                    u.map(Fwd64::<NX>::from),
-                    up.map(Fwd64::<NX>::from),
-                );
-                cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut self.gx[..nh]);
-                let (xf, uf, upf) = (
-                    x.map(Fwd64::<NU>::from),
-                    fwd::seed_at::<NU, NU>(&u, 0),
-                    up.map(Fwd64::<NU>::from),
-                );
-                cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut self.gu[..nh]);
-                let h_prev = lay.cost_prev && prev_var;
-                if h_prev {
-                    let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
-                    cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut self.gp[..nh]);
-                }
-                let mut top = 0;
-                for r in 0..nh {
-                    let src = (j - 1) * nh + r;
-                    self.h_val[src] = self.gx[r].re;
-                    if self.gx[r].re > self.gx[top].re {
-                        top = r;
-                    }
-                    self.h_jx[src] = self.gx[r].eps.0;
-                    self.h_ju[src] = self.gu[r].eps.0;
-                    self.h_jp[src] = if h_prev {
-                        self.gp[r].eps.0
-                    } else {
-                        SVector::zeros()
-                    };
-                }
-                // The state curvature of the largest term.
-                let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
-                    Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
-                });
-                let u2 = u.map(Dual2SVec64::<NX>::from_re);
-                let up2 = up.map(Dual2SVec64::<NX>::from_re);
-                let stage2 = Stage::new(j, t, &x2, &u2, &up2);
-                let top_term = match cost.max_term(&stage2, w, top) {
-                    Some(v) => v,
-                    None => {
-                        cost.max_terms(&stage2, w, &mut self.h2);
-                        self.h2[top]
-                    }
-                };
-                if let Derivative(Some(ht)) = &top_term.v2 {
-                    for c in 0..NX {
-                        for r in 0..NX {
-                            h[c * k + r] += ht[(r, c)];
-                        }
-                    }
-                }
-            }
-            // Positive semi-definite per stage (the floor comes on the diagonal).
-            clip_eigenvalues(h, k, 0.0, &mut self.work);
         }
+        self.sum_input_gradients();
         self.grad_u
             .iter()
             .chain(self.hess.iter())
@@ -828,6 +713,63 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             .chain(&self.h_val)
             .all(|v| v.is_finite())
             && self.grad_x.iter().all(|g| g.iter().all(|v| v.is_finite()))
+    }
+
+    /// What the stage linearisation reads and writes: every stage's slices
+    /// of its results, the states and stage inputs, the threads' scratch.
+    #[expect(clippy::type_complexity, reason = "disjoint borrows of the fields")]
+    fn stage_parts(
+        &mut self,
+    ) -> (
+        StagesOut<'_, NX, NU>,
+        &[SVector<f64, NX>],
+        &[SVector<f64, NU>],
+        &mut [StageScratch<NX, NU>],
+    ) {
+        let lay = self.lay;
+        let out = StagesOut {
+            hess: &mut self.hess,
+            grad_x: &mut self.grad_x[1..],
+            grad_own: &mut self.grad_own,
+            grad_prev: &mut self.grad_prev,
+            g_val: &mut self.g_val,
+            g_jx: &mut self.g_jx,
+            g_ju: &mut self.g_ju,
+            g_jp: &mut self.g_jp,
+            h_val: &mut self.h_val,
+            h_jx: &mut self.h_jx,
+            h_ju: &mut self.h_ju,
+            h_jp: &mut self.h_jp,
+            sizes: (lay.kh * lay.kh, lay.ng, lay.nh),
+        };
+        (out, &self.xs, &self.us, &mut self.scratch)
+    }
+
+    /// Splits the per-stage work into `pieces` ranges (one per thread of a
+    /// pool; 1 for none).
+    pub fn set_pieces(&mut self, pieces: usize) {
+        let pieces = pieces.max(1);
+        let lay = self.lay;
+        self.scratch.resize_with(pieces, || StageScratch::new(&lay));
+        self.units = vec![(); pieces];
+    }
+
+    /// The cost's input gradient over the free inputs, stage by stage in
+    /// order (blocked stages share an input).
+    fn sum_input_gradients(&mut self) {
+        self.grad_u.fill(0.0);
+        for j in 1..=self.lay.np {
+            let off = self.block(j - 1) * NU;
+            if j >= 2 {
+                let offp = self.block(j - 2) * NU;
+                for l in 0..NU {
+                    self.grad_u[offp + l] += self.grad_prev[j - 1][l];
+                }
+            }
+            for l in 0..NU {
+                self.grad_u[off + l] += self.grad_own[j - 1][l];
+            }
+        }
     }
 
     /// Right-hand sides and linear cost of the QP.
@@ -1265,7 +1207,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         for i in 0..self.lay.np {
             self.us[i] = Self::stage_input(&self.u, self.block(i) * NU);
         }
-        let linearized = self.linearize_dynamics(p.model);
+        let linearized = self.linearize_dynamics(p);
         let at = if linearized {
             Point::Linearized
         } else {

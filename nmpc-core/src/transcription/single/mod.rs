@@ -1686,6 +1686,7 @@ mod tests {
                 t0: 0.0,
                 dt: 0.2,
                 last_input: &SVector::zeros(),
+                threads: None,
             };
             assert!(ss.linearize(&problem));
             ss.build_qp(&ub, &xb);
@@ -1783,6 +1784,7 @@ mod tests {
                         t0: 0.2 * k as f64,
                         dt: 0.2,
                         last_input: &SVector::zeros(),
+                        threads: None,
                     };
                     let r = crate::sqp::driver::solve(&mut ss, &problem, &x, Instant::now());
                     let u = ss.first_input();
@@ -1844,6 +1846,7 @@ mod tests {
                 t0: 0.7,
                 dt: 0.2,
                 last_input: &last_input,
+                threads: None,
             };
             assert!(ss.linearize(&problem));
             let general = (
@@ -1964,6 +1967,7 @@ mod tests {
                 t0: 0.7,
                 dt: 0.2,
                 last_input: &last_input,
+                threads: None,
             };
             let nuf = ss.lay.nuf;
             let base: Vec<f64> = (0..nuf).map(|k| 0.3 - 0.17 * k as f64).collect();

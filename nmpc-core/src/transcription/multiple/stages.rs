@@ -1,0 +1,398 @@
+//! Multiple shooting's per-stage work over a range of stages: the dynamics'
+//! Jacobians, the predictions the merit's defects need, and the stage-wise
+//! second-order cost models with the constraint rows. Each stage's result
+//! depends on that stage's point alone, so a range runs the same on any
+//! thread; [`fork`] splits the ranges over a thread pool.
+
+use std::ops::Range;
+
+use nalgebra::{SMatrix, SVector};
+use num_dual::{Derivative, Dual2SVec64};
+
+use super::Layout;
+use crate::ad::fwd::{self, Fwd64};
+use crate::ad::second_order::{
+    stage_input_terms, stage_previous_input_terms, stage_second_order_x, terminal_second_order,
+};
+use crate::problem::cost::Objective;
+use crate::qp::dense::clip_eigenvalues;
+use crate::sqp::Problem;
+use crate::{Constraint, Model, Stage};
+
+/// Outputs that split at a stage into two disjoint ranges.
+pub(super) trait Split: Sized + Send {
+    /// The first `stages` stages and the rest.
+    fn split_at(self, stages: usize) -> (Self, Self);
+}
+
+/// Runs `job` over `count` stages from `first`, as `pieces` contiguous
+/// ranges of about equal length, each with its own scratch
+/// (`scratch.len() >= pieces`), halving recursively by `rayon::join`.
+/// Returns whether every range's job did.
+pub(super) fn fork<O, S, F>(
+    pieces: usize,
+    first: usize,
+    count: usize,
+    out: O,
+    scratch: &mut [S],
+    job: &F,
+) -> bool
+where
+    O: Split,
+    S: Send,
+    F: Fn(Range<usize>, O, &mut S) -> bool + Sync,
+{
+    if pieces <= 1 || count < 2 {
+        return job(first..first + count, out, &mut scratch[0]);
+    }
+    let left = pieces / 2;
+    let n_left = count * left / pieces;
+    let (lo, hi) = out.split_at(n_left);
+    let (s_lo, s_hi) = scratch.split_at_mut(left);
+    let (a, b) = rayon::join(
+        || fork(left, first, n_left, lo, s_lo, job),
+        || fork(pieces - left, first + n_left, count - n_left, hi, s_hi, job),
+    );
+    a && b
+}
+
+/// The dynamics' Jacobians and predictions of a range of stages `i`
+/// (`F(x_i, u_i)`).
+pub(super) struct DynamicsOut<'a, const NX: usize, const NU: usize> {
+    pub a: &'a mut [SMatrix<f64, NX, NX>],
+    pub b: &'a mut [SMatrix<f64, NX, NU>],
+    pub next: &'a mut [SVector<f64, NX>],
+}
+
+impl<const NX: usize, const NU: usize> Split for DynamicsOut<'_, NX, NU> {
+    fn split_at(self, stages: usize) -> (Self, Self) {
+        let (a0, a1) = self.a.split_at_mut(stages);
+        let (b0, b1) = self.b.split_at_mut(stages);
+        let (n0, n1) = self.next.split_at_mut(stages);
+        (
+            DynamicsOut {
+                a: a0,
+                b: b0,
+                next: n0,
+            },
+            DynamicsOut {
+                a: a1,
+                b: b1,
+                next: n1,
+            },
+        )
+    }
+}
+
+/// Linearises the dynamics at `(xs[i], us[i])` for the stages `range`
+/// (`out` holds exactly those). False when a Jacobian is not finite; the
+/// stages after it in the range are then left as they were.
+pub(super) fn dynamics<const NX: usize, const NU: usize, M: Model<NX, NU>>(
+    model: &M,
+    xs: &[SVector<f64, NX>],
+    us: &[SVector<f64, NU>],
+    range: Range<usize>,
+    out: DynamicsOut<'_, NX, NU>,
+) -> bool {
+    for (o, i) in range.enumerate() {
+        let lin = model.linearize(&xs[i], &us[i]);
+        if !(lin.a.iter().chain(lin.b.iter()).all(|v| v.is_finite())) {
+            return false;
+        }
+        out.a[o] = lin.a;
+        out.b[o] = lin.b;
+        out.next[o] = lin.next;
+    }
+    true
+}
+
+/// Predictions `F(xs[i], us[i])` of a range of stages.
+pub(super) struct PredictionsOut<'a, const NX: usize>(pub &'a mut [SVector<f64, NX>]);
+
+impl<const NX: usize> Split for PredictionsOut<'_, NX> {
+    fn split_at(self, stages: usize) -> (Self, Self) {
+        let (a, b) = self.0.split_at_mut(stages);
+        (PredictionsOut(a), PredictionsOut(b))
+    }
+}
+
+/// `out[i] = F(xs[i], us[i])` for the stages `range`.
+pub(super) fn predictions<const NX: usize, const NU: usize, M: Model<NX, NU>>(
+    model: &M,
+    xs: &[SVector<f64, NX>],
+    us: &[SVector<f64, NU>],
+    range: Range<usize>,
+    out: PredictionsOut<'_, NX>,
+) {
+    for (o, i) in range.enumerate() {
+        out.0[o] = model.predict(&xs[i], &us[i]);
+    }
+}
+
+/// The scratch one thread's stage linearisation works in.
+pub(super) struct StageScratch<const NX: usize, const NU: usize> {
+    gx: Vec<Fwd64<NX>>,
+    gu: Vec<Fwd64<NU>>,
+    gp: Vec<Fwd64<NU>>,
+    h2: Vec<Dual2SVec64<NX>>,
+    work: Vec<f64>,
+}
+
+impl<const NX: usize, const NU: usize> StageScratch<NX, NU> {
+    pub fn new(lay: &Layout) -> Self {
+        let (ng, nh, kh) = (lay.ng, lay.nh, lay.kh);
+        Self {
+            gx: vec![Fwd64::from(0.0); ng.max(nh)],
+            gu: vec![Fwd64::from(0.0); ng.max(nh)],
+            gp: vec![Fwd64::from(0.0); ng.max(nh)],
+            h2: vec![Dual2SVec64::from(0.0); nh],
+            work: vec![0.0; 2 * kh * kh + kh],
+        }
+    }
+}
+
+/// The stage linearisation's results for a range of stages `j` (the
+/// stage-indexed arrays start at the range's first stage).
+pub(super) struct StagesOut<'a, const NX: usize, const NU: usize> {
+    /// Per stage, the `Layout::kh`-square Hessian in `(x_j, u_{j-1}[, u_{j-2}])`.
+    pub hess: &'a mut [f64],
+    pub grad_x: &'a mut [SVector<f64, NX>],
+    /// The input terms' gradient in `u_{j-1}`, and the previous-input
+    /// terms' in `u_{j-2}` (zero where there are none).
+    pub grad_own: &'a mut [SVector<f64, NU>],
+    pub grad_prev: &'a mut [SVector<f64, NU>],
+    /// Per stage `ng` constraint rows and `nh` max terms: values and
+    /// Jacobians in `x_j`, `u_{j-1}`, `u_{j-2}`.
+    pub g_val: &'a mut [f64],
+    pub g_jx: &'a mut [SVector<f64, NX>],
+    pub g_ju: &'a mut [SVector<f64, NU>],
+    pub g_jp: &'a mut [SVector<f64, NU>],
+    pub h_val: &'a mut [f64],
+    pub h_jx: &'a mut [SVector<f64, NX>],
+    pub h_ju: &'a mut [SVector<f64, NU>],
+    pub h_jp: &'a mut [SVector<f64, NU>],
+    /// `Layout::kh^2`, `ng` and `nh`.
+    pub sizes: (usize, usize, usize),
+}
+
+impl<const NX: usize, const NU: usize> Split for StagesOut<'_, NX, NU> {
+    fn split_at(self, n: usize) -> (Self, Self) {
+        let (kk, ng, nh) = self.sizes;
+        let (hess0, hess1) = self.hess.split_at_mut(n * kk);
+        let (gx0, gx1) = self.grad_x.split_at_mut(n);
+        let (go0, go1) = self.grad_own.split_at_mut(n);
+        let (gp0, gp1) = self.grad_prev.split_at_mut(n);
+        let (gv0, gv1) = self.g_val.split_at_mut(n * ng);
+        let (gjx0, gjx1) = self.g_jx.split_at_mut(n * ng);
+        let (gju0, gju1) = self.g_ju.split_at_mut(n * ng);
+        let (gjp0, gjp1) = self.g_jp.split_at_mut(n * ng);
+        let (hv0, hv1) = self.h_val.split_at_mut(n * nh);
+        let (hjx0, hjx1) = self.h_jx.split_at_mut(n * nh);
+        let (hju0, hju1) = self.h_ju.split_at_mut(n * nh);
+        let (hjp0, hjp1) = self.h_jp.split_at_mut(n * nh);
+        (
+            StagesOut {
+                hess: hess0,
+                grad_x: gx0,
+                grad_own: go0,
+                grad_prev: gp0,
+                g_val: gv0,
+                g_jx: gjx0,
+                g_ju: gju0,
+                g_jp: gjp0,
+                h_val: hv0,
+                h_jx: hjx0,
+                h_ju: hju0,
+                h_jp: hjp0,
+                sizes: self.sizes,
+            },
+            StagesOut {
+                hess: hess1,
+                grad_x: gx1,
+                grad_own: go1,
+                grad_prev: gp1,
+                g_val: gv1,
+                g_jx: gjx1,
+                g_ju: gju1,
+                g_jp: gjp1,
+                h_val: hv1,
+                h_jx: hjx1,
+                h_ju: hju1,
+                h_jp: hjp1,
+                sizes: self.sizes,
+            },
+        )
+    }
+}
+
+/// The second-order cost models (made positive semi-definite per stage) and
+/// the constraint rows of the stages `range` (`j`, from 1), at the states
+/// `xs[j]` and the stage inputs `us[j - 1]`.
+pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    lay: &Layout,
+    xs: &[SVector<f64, NX>],
+    us: &[SVector<f64, NU>],
+    range: Range<usize>,
+    out: StagesOut<'_, NX, NU>,
+    sc: &mut StageScratch<NX, NU>,
+) where
+    M: Model<NX, NU>,
+    C: Objective<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    let Problem {
+        cost,
+        constraints,
+        w,
+        t0,
+        dt,
+        last_input,
+        ..
+    } = *p;
+    let k = lay.kh;
+    let pr = NX + NU;
+    for (o, j) in range.enumerate() {
+        let t = t0 + j as f64 * dt;
+        let (x, u) = (xs[j], us[j - 1]);
+        let up = if j >= 2 { us[j - 2] } else { *last_input };
+        // The previous input is a variable from the second stage on.
+        let prev_var = j >= 2;
+        let (_, mut gx, mut hxx) = stage_second_order_x(cost, j, t, &x, &u, &up, w);
+        if j == lay.np {
+            let (_, tg, th) = terminal_second_order(cost, t, &x, w);
+            gx += tg;
+            hxx += th;
+        }
+        let h = &mut out.hess[o * k * k..(o + 1) * k * k];
+        h.fill(0.0);
+        for c in 0..NX {
+            for r in 0..NX {
+                h[c * k + r] = hxx[(r, c)];
+            }
+        }
+        out.grad_prev[o] = SVector::zeros();
+        out.grad_own[o] = SVector::zeros();
+        if lay.cost_prev
+            && prev_var
+            && let Some(pt) = stage_previous_input_terms(cost, j, t, &x, &u, &up, w)
+        {
+            out.grad_prev[o] = pt.gp;
+            for l in 0..NU {
+                for r in 0..NX {
+                    h[(pr + l) * k + r] = pt.hxp[(r, l)];
+                    h[r * k + pr + l] = pt.hxp[(r, l)];
+                }
+                for l2 in 0..NU {
+                    h[(pr + l2) * k + pr + l] = pt.hpp[(l, l2)];
+                    // Hup: rows u, columns p, and its transpose.
+                    h[(pr + l2) * k + NX + l] = pt.hup[(l, l2)];
+                    h[(NX + l) * k + pr + l2] = pt.hup[(l, l2)];
+                }
+            }
+        }
+        if let Some(ut) = stage_input_terms(cost, j, t, &x, &u, &up, w) {
+            out.grad_own[o] = ut.gu;
+            for l in 0..NU {
+                for r in 0..NX {
+                    h[(NX + l) * k + r] = ut.hxu[(r, l)];
+                    h[r * k + NX + l] = ut.hxu[(r, l)];
+                }
+                for l2 in 0..NU {
+                    h[(NX + l2) * k + NX + l] = ut.huu[(l, l2)];
+                }
+            }
+        }
+        out.grad_x[o] = gx;
+        // Constraint rows by first-order duals over x, then over u.
+        if lay.ng > 0 {
+            let ng = lay.ng;
+            let (xd, ud, upd) = (
+                fwd::seed_at::<NX, NX>(&x, 0),
+                u.map(Fwd64::<NX>::from),
+                up.map(Fwd64::<NX>::from),
+            );
+            constraints.evaluate(&Stage::new(j, t, &xd, &ud, &upd), &mut sc.gx[..ng]);
+            let (xf, uf, upf) = (
+                x.map(Fwd64::<NU>::from),
+                fwd::seed_at::<NU, NU>(&u, 0),
+                up.map(Fwd64::<NU>::from),
+            );
+            constraints.evaluate(&Stage::new(j, t, &xf, &uf, &upf), &mut sc.gu[..ng]);
+            let g_prev = lay.g_prev && prev_var;
+            if g_prev {
+                let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
+                constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut sc.gp[..ng]);
+            }
+            for r in 0..ng {
+                let dst = o * ng + r;
+                out.g_val[dst] = sc.gx[r].re;
+                out.g_jx[dst] = sc.gx[r].eps.0;
+                out.g_ju[dst] = sc.gu[r].eps.0;
+                out.g_jp[dst] = if g_prev {
+                    sc.gp[r].eps.0
+                } else {
+                    SVector::zeros()
+                };
+            }
+        }
+        if lay.nh > 0 {
+            let nh = lay.nh;
+            let (xd, ud, upd) = (
+                fwd::seed_at::<NX, NX>(&x, 0),
+                u.map(Fwd64::<NX>::from),
+                up.map(Fwd64::<NX>::from),
+            );
+            cost.max_terms(&Stage::new(j, t, &xd, &ud, &upd), w, &mut sc.gx[..nh]);
+            let (xf, uf, upf) = (
+                x.map(Fwd64::<NU>::from),
+                fwd::seed_at::<NU, NU>(&u, 0),
+                up.map(Fwd64::<NU>::from),
+            );
+            cost.max_terms(&Stage::new(j, t, &xf, &uf, &upf), w, &mut sc.gu[..nh]);
+            let h_prev = lay.cost_prev && prev_var;
+            if h_prev {
+                let (uc, ups) = (u.map(Fwd64::<NU>::from), fwd::seed_at::<NU, NU>(&up, 0));
+                cost.max_terms(&Stage::new(j, t, &xf, &uc, &ups), w, &mut sc.gp[..nh]);
+            }
+            let mut top = 0;
+            for r in 0..nh {
+                let dst = o * nh + r;
+                out.h_val[dst] = sc.gx[r].re;
+                if sc.gx[r].re > sc.gx[top].re {
+                    top = r;
+                }
+                out.h_jx[dst] = sc.gx[r].eps.0;
+                out.h_ju[dst] = sc.gu[r].eps.0;
+                out.h_jp[dst] = if h_prev {
+                    sc.gp[r].eps.0
+                } else {
+                    SVector::zeros()
+                };
+            }
+            // The state curvature of the largest term.
+            let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
+                Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
+            });
+            let u2 = u.map(Dual2SVec64::<NX>::from_re);
+            let up2 = up.map(Dual2SVec64::<NX>::from_re);
+            let stage2 = Stage::new(j, t, &x2, &u2, &up2);
+            let top_term = match cost.max_term(&stage2, w, top) {
+                Some(v) => v,
+                None => {
+                    cost.max_terms(&stage2, w, &mut sc.h2);
+                    sc.h2[top]
+                }
+            };
+            if let Derivative(Some(ht)) = &top_term.v2 {
+                for c in 0..NX {
+                    for r in 0..NX {
+                        h[c * k + r] += ht[(r, c)];
+                    }
+                }
+            }
+        }
+        // Positive semi-definite per stage (the floor comes on the diagonal).
+        clip_eigenvalues(h, k, 0.0, &mut sc.work);
+    }
+}

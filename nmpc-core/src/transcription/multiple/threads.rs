@@ -1,0 +1,116 @@
+//! Multiple shooting's per-stage work on a thread pool.
+//!
+//! The stages' Jacobians, cost models and predictions are independent, so
+//! they split into contiguous ranges, one per thread, each writing its own
+//! stages' results; sums over stages stay sequential and in stage order, so
+//! the results are those of one thread bit for bit. Sharing the model, cost
+//! and constraints between threads needs them `Sync`, which the transcription's
+//! generic code does not ask of every user: [`run_threaded`] is instantiated
+//! where it is known, and reaches the transcription as a function pointer in
+//! [`Threads`].
+
+use rayon::ThreadPool;
+
+use super::MultipleShooting;
+use super::stages::{self, DynamicsOut, PredictionsOut, fork};
+use crate::problem::cost::Objective;
+use crate::sqp::Problem;
+use crate::{Constraint, Model};
+
+/// One part of a control step's per-stage work.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Job {
+    /// The dynamics' Jacobians and predictions at the iterate.
+    Dynamics,
+    /// The stage-wise cost models and constraint rows at the iterate.
+    Stages,
+    /// The predictions at the iterate or at the line search's trial.
+    Predictions { trial: bool },
+}
+
+/// Runs one [`Job`] of a multiple-shooting transcription on a pool; returns
+/// what the job's sequential form does (whether the Jacobians are finite,
+/// for [`Job::Dynamics`]; true otherwise).
+pub(crate) type RunFn<const NX: usize, const NU: usize, M, C, G> =
+    fn(&ThreadPool, &Problem<'_, NX, NU, M, C, G>, &mut MultipleShooting<NX, NU>, Job) -> bool;
+
+/// The pool a step's per-stage work runs on, and the function that runs it.
+pub(crate) struct Threads<'a, const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> {
+    pub pool: &'a ThreadPool,
+    pub run: RunFn<NX, NU, M, C, G>,
+}
+
+// By hand: a derive would ask `M`, `C` and `G` to be `Copy`.
+impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Clone
+    for Threads<'_, NX, NU, M, C, G>
+{
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Copy
+    for Threads<'_, NX, NU, M, C, G>
+{
+}
+
+/// The threaded form of `job`: the stages split into as many ranges as the
+/// transcription has scratch for (see [`MultipleShooting::set_pieces`]).
+pub(crate) fn run_threaded<const NX: usize, const NU: usize, M, C, G>(
+    pool: &ThreadPool,
+    p: &Problem<'_, NX, NU, M, C, G>,
+    ms: &mut MultipleShooting<NX, NU>,
+    job: Job,
+) -> bool
+where
+    M: Model<NX, NU> + Sync,
+    C: Objective<NX, NU> + Sync,
+    C::Weights: Sync,
+    G: Constraint<NX, NU> + Sync,
+{
+    let np = ms.lay.np;
+    let pieces = ms.scratch.len();
+    match job {
+        Job::Dynamics => {
+            let (xs, us) = (&ms.xs, &ms.us);
+            let out = DynamicsOut {
+                a: &mut ms.a,
+                b: &mut ms.b,
+                next: &mut ms.next,
+            };
+            let units = &mut ms.units;
+            let model = p.model;
+            pool.install(|| {
+                fork(pieces, 0, np, out, units, &|range, out, _: &mut ()| {
+                    stages::dynamics(model, xs, us, range, out)
+                })
+            })
+        }
+        Job::Predictions { trial } => {
+            let (xs, us) = if trial {
+                (&ms.xs_trial, &ms.us_trial)
+            } else {
+                (&ms.xs, &ms.us)
+            };
+            let out = PredictionsOut(&mut ms.predicted);
+            let units = &mut ms.units;
+            let model = p.model;
+            pool.install(|| {
+                fork(pieces, 0, np, out, units, &|range, out, _: &mut ()| {
+                    stages::predictions(model, xs, us, range, out);
+                    true
+                })
+            })
+        }
+        Job::Stages => {
+            let lay = ms.lay;
+            let (out, xs, us, scratch) = ms.stage_parts();
+            pool.install(|| {
+                fork(pieces, 1, np, out, scratch, &|range, out, sc| {
+                    stages::stages(p, &lay, xs, us, range, out, sc);
+                    true
+                })
+            })
+        }
+    }
+}
