@@ -202,3 +202,42 @@ fn the_iteration_log_agrees_with_the_report() {
         x = plant.advance(t, &x, &u, dt);
     }
 }
+
+/// The arm's multiple shooting on two threads (`Controller::set_threads`)
+/// follows the one-thread loop bit for bit, with the Riccati QP, the fuzzy
+/// weights and the max terms, under SQP and under real-time iteration on
+/// the scenario's plant.
+#[test]
+fn two_threads_follow_the_one_thread_loop_bit_for_bit() {
+    for mode in [IterationMode::Sqp, IterationMode::RealTimeIteration] {
+        let mut s = scenario("obstacles-near-path.toml", mode);
+        s.controller.prediction_horizon = 20;
+        s.controller.control_horizon = 20;
+        s.controller.solver.max_iterations = 6;
+        let dt = s.controller.sample_time;
+        let run = |threads: usize| {
+            let mut controller = build_controller(&s, &SchedulerKind::FUZZY).unwrap();
+            controller.set_threads(threads).unwrap();
+            let mut plant =
+                IntegratedPlant::new(s.plant_dynamics(), s.simulation.plant_substeps).unwrap();
+            let mut x = s.initial_state();
+            let mut out = Vec::new();
+            for k in 0..8 {
+                let t = k as f64 * dt;
+                let step = controller.step(t, &x).unwrap();
+                let r = step.report;
+                let mut bits: Vec<u64> = step.input.iter().map(|v| v.to_bits()).collect();
+                bits.extend(step.predicted_states.iter().flatten().map(|v| v.to_bits()));
+                bits.extend([r.objective, r.kkt_residual].map(f64::to_bits));
+                out.push((bits, r.sqp_iterations, r.qp_iterations));
+                x = plant.advance(t, &x, &step.input, dt);
+            }
+            out
+        };
+        let one = run(1);
+        let two = run(2);
+        for (k, (a, b)) in one.iter().zip(&two).enumerate() {
+            assert_eq!(a, b, "{mode:?}: step {k}");
+        }
+    }
+}
