@@ -20,13 +20,13 @@ use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
 
 mod roles;
-use crate::{Bounds, Constraint, IterationRecord, Model, Settings, Stage};
+use crate::{Bounds, Constraint, IterationRecord, Model, Settings};
 
 mod stages;
 mod structured;
 mod threads;
 
-use stages::{DynamicsOut, PredictionsOut, StageScratch, StagesOut};
+use stages::{DynamicsOut, MeritAt, MeritOut, StageMerit, StageScratch, StagesOut};
 use structured::Structured;
 pub(crate) use threads::{Job, Threads, run_threaded};
 
@@ -95,8 +95,8 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     b: Vec<SMatrix<f64, NX, NU>>,
     /// `F(x_i, u_i)` from the last linearisation of the dynamics.
     next: Vec<SVector<f64, NX>>,
-    /// `F(x_i, u_i)` at the point the merit evaluates.
-    predicted: Vec<SVector<f64, NX>>,
+    /// The merit's terms per stage, at the point it last evaluated.
+    terms: Vec<StageMerit>,
     defect: Vec<SVector<f64, NX>>,
     /// Per stage: gradient and Hessian in `(x_j, u_{j-1}[, u_{j-2}])`,
     /// `Layout::kh` square.
@@ -119,8 +119,6 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     scratch: Vec<StageScratch<NX, NU>>,
     /// A unit per thread, for the jobs without scratch.
     units: Vec<()>,
-    gf: Vec<f64>,
-    hf: Vec<f64>,
     p_asm: Assembler,
     a_asm: Assembler,
     solver: SparseQpSolver,
@@ -273,7 +271,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             a: vec![SMatrix::zeros(); np],
             b: vec![SMatrix::zeros(); np],
             next: vec![SVector::zeros(); np],
-            predicted: vec![SVector::zeros(); np],
+            terms: vec![StageMerit::default(); np],
             defect: vec![SVector::zeros(); np + 1],
             grad_x: vec![SVector::zeros(); np + 1],
             grad_u: vec![0.0; nuf],
@@ -290,8 +288,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             h_jp: vec![SVector::zeros(); np * nh],
             scratch: vec![StageScratch::new(&lay)],
             units: vec![()],
-            gf: vec![0.0; ng],
-            hf: vec![0.0; nh],
             p_asm: Assembler::recording(),
             a_asm: Assembler::recording(),
             solver: SparseQpSolver::new(0, 0, 0, &[], &[]),
@@ -555,24 +551,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         at: Point,
     ) -> Merit {
         let trial = matches!(at, Point::Trial | Point::Simulated);
-        let Problem {
-            cost,
-            constraints,
-            w,
-            state_bounds,
-            t0,
-            dt,
-            last_input,
-            ..
-        } = *p;
-        let mut m = Merit {
-            objective: 0.0,
-            defect: 0.0,
-            g_violation: 0.0,
-            x_violation: 0.0,
-            soft: 0.0,
-            max_violation: 0.0,
-        };
         for i in 0..self.lay.np {
             let off = self.block(i) * NU;
             let (u, us) = if trial {
@@ -582,64 +560,76 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             };
             us[i] = Self::stage_input(u, off);
         }
-        if matches!(at, Point::Current | Point::Trial) {
-            self.predict_stages(p, trial);
-        }
-        for j in 1..=self.lay.np {
-            let (xs, us) = if trial {
-                (&self.xs_trial, &self.us_trial)
-            } else {
-                (&self.xs, &self.us)
-            };
-            let ui = us[j - 1];
-            let up = if j >= 2 { us[j - 2] } else { *last_input };
-            let stage = Stage::new(j, t0 + j as f64 * dt, &xs[j], &ui, &up);
-            let xj = xs[j];
-            let d = match at {
-                Point::Simulated => SVector::zeros(),
-                Point::Linearized => self.next[j - 1] - xj,
-                _ => self.predicted[j - 1] - xj,
-            };
-            if trial {
-                self.defect_trial[j] = d;
-            } else {
-                self.defect[j] = d;
+        match p.threads {
+            Some(t) => {
+                (t.run)(t.pool, p, self, Job::Merit { at });
             }
-            m.defect += d.iter().map(|v| v.abs()).sum::<f64>();
-            let t = t0 + j as f64 * dt;
-            m.objective += cost.stage(&stage, w);
-            if j == self.lay.np {
-                m.objective += cost.terminal(t, &xj, w);
+            None => {
+                let np = self.lay.np;
+                let (m, out, scratch) = self.merit_parts(at);
+                stages::merit(p, &m, 1..np + 1, out, &mut scratch[0]);
+            }
+        }
+        // Summed in stage order, whichever threads computed the terms.
+        let mut m = Merit {
+            objective: 0.0,
+            defect: 0.0,
+            g_violation: 0.0,
+            x_violation: 0.0,
+            soft: 0.0,
+            max_violation: 0.0,
+        };
+        for (i, s) in self.terms.iter().enumerate() {
+            m.defect += s.defect;
+            m.objective += s.stage_cost;
+            if i + 1 == self.lay.np {
+                m.objective += s.terminal_cost;
             }
             if self.lay.nh > 0 {
-                cost.max_terms(&stage, w, &mut self.hf);
-                m.objective += self.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                m.objective += s.max_term;
             }
             if self.lay.ng > 0 {
-                constraints.evaluate(&stage, &mut self.gf);
-                let gf = &self.gf;
-                let (hard, soft) = self.g_price.stage_violation(|r| gf[r]);
-                m.g_violation += hard;
-                m.soft += soft;
-                m.max_violation = gf.iter().fold(m.max_violation, |a, &g| a.max(g));
+                m.g_violation += s.g_hard;
+                m.soft += s.g_soft;
+                m.max_violation = m.max_violation.max(s.g_max);
             }
-            let side = |&(i, upper): &(usize, bool)| {
-                if upper {
-                    xj[i] - state_bounds.upper()[i]
-                } else {
-                    state_bounds.lower()[i] - xj[i]
-                }
-            };
-            let (hard, soft) = self.x_price.stage_violation(|k| side(&self.state_rows[k]));
-            m.x_violation += hard;
-            m.soft += soft;
-            m.max_violation = self
-                .state_rows
-                .iter()
-                .map(side)
-                .fold(m.max_violation, f64::max);
+            m.x_violation += s.x_hard;
+            m.soft += s.x_soft;
+            m.max_violation = m.max_violation.max(s.x_max);
         }
         m
+    }
+
+    /// What the merit's terms at `at` read and write (see [`Self::stage_parts`]).
+    fn merit_parts(
+        &mut self,
+        at: Point,
+    ) -> (
+        MeritAt<'_, NX, NU>,
+        MeritOut<'_, NX>,
+        &mut [StageScratch<NX, NU>],
+    ) {
+        let trial = matches!(at, Point::Trial | Point::Simulated);
+        let (xs, us, defect) = if trial {
+            (&self.xs_trial, &self.us_trial, &mut self.defect_trial)
+        } else {
+            (&self.xs, &self.us, &mut self.defect)
+        };
+        let m = MeritAt {
+            lay: &self.lay,
+            g_price: &self.g_price,
+            x_price: &self.x_price,
+            state_rows: &self.state_rows,
+            xs,
+            us,
+            next: &self.next,
+            at,
+        };
+        let out = MeritOut {
+            defect: &mut defect[1..],
+            terms: &mut self.terms,
+        };
+        (m, out, &mut self.scratch)
     }
 
     /// Jacobians of the dynamics, the stage-wise second-order cost models
@@ -668,26 +658,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             next: &mut self.next,
         };
         stages::dynamics(p.model, &self.xs, &self.us, 0..np, out)
-    }
-
-    /// `F(x_i, u_i)` at the iterate or the trial point, into `predicted`
-    /// (the stage inputs are set).
-    fn predict_stages<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
-        &mut self,
-        p: &Problem<'_, NX, NU, M, C, G>,
-        trial: bool,
-    ) {
-        if let Some(t) = p.threads {
-            (t.run)(t.pool, p, self, Job::Predictions { trial });
-            return;
-        }
-        let (xs, us) = if trial {
-            (&self.xs_trial, &self.us_trial)
-        } else {
-            (&self.xs, &self.us)
-        };
-        let np = self.lay.np;
-        stages::predictions(p.model, xs, us, 0..np, PredictionsOut(&mut self.predicted));
     }
 
     /// The stage-wise second-order cost models and the constraint rows.
@@ -1077,7 +1047,7 @@ fn adapted_regularization(reg: f64, floor: f64, cap: f64, full_step: bool) -> f6
 
 /// Which point [`MultipleShooting::merit`] evaluates.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Point {
+pub(crate) enum Point {
     /// The iterate (`u`, `xs`).
     Current,
     /// The line search's trial (`u_trial`, `xs_trial`).

@@ -1,6 +1,6 @@
 //! Multiple shooting's per-stage work over a range of stages: the dynamics'
-//! Jacobians, the predictions the merit's defects need, and the stage-wise
-//! second-order cost models with the constraint rows. Each stage's result
+//! Jacobians, the merit's terms (defects, cost, violations), and the
+//! stage-wise second-order cost models with the constraint rows. Each stage's result
 //! depends on that stage's point alone, so a range runs the same on any
 //! thread; [`fork`] splits the ranges over a thread pool.
 
@@ -9,14 +9,14 @@ use std::ops::Range;
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
 
-use super::Layout;
+use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
 use crate::ad::second_order::{
     stage_input_terms, stage_previous_input_terms, stage_second_order_x, terminal_second_order,
 };
 use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
-use crate::sqp::Problem;
+use crate::sqp::{Pricing, Problem};
 use crate::{Constraint, Model, Stage};
 
 /// Outputs that split at a stage into two disjoint ranges.
@@ -106,26 +106,133 @@ pub(super) fn dynamics<const NX: usize, const NU: usize, M: Model<NX, NU>>(
     true
 }
 
-/// Predictions `F(xs[i], us[i])` of a range of stages.
-pub(super) struct PredictionsOut<'a, const NX: usize>(pub &'a mut [SVector<f64, NX>]);
+/// One stage's terms of the merit, summed over the stages in stage order
+/// by the caller.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct StageMerit {
+    /// The defect's 1-norm.
+    pub defect: f64,
+    pub stage_cost: f64,
+    /// The terminal cost (the last stage only) and the largest max term.
+    pub terminal_cost: f64,
+    pub max_term: f64,
+    /// The constraint rows' hard violation, soft price and largest value.
+    pub g_hard: f64,
+    pub g_soft: f64,
+    pub g_max: f64,
+    /// The state bounds' hard violation, soft price and largest violation.
+    pub x_hard: f64,
+    pub x_soft: f64,
+    pub x_max: f64,
+}
 
-impl<const NX: usize> Split for PredictionsOut<'_, NX> {
+/// The merit's terms and the defects of a range of stages `j`.
+pub(super) struct MeritOut<'a, const NX: usize> {
+    pub defect: &'a mut [SVector<f64, NX>],
+    pub terms: &'a mut [StageMerit],
+}
+
+impl<const NX: usize> Split for MeritOut<'_, NX> {
     fn split_at(self, stages: usize) -> (Self, Self) {
-        let (a, b) = self.0.split_at_mut(stages);
-        (PredictionsOut(a), PredictionsOut(b))
+        let (d0, d1) = self.defect.split_at_mut(stages);
+        let (t0, t1) = self.terms.split_at_mut(stages);
+        (
+            MeritOut {
+                defect: d0,
+                terms: t0,
+            },
+            MeritOut {
+                defect: d1,
+                terms: t1,
+            },
+        )
     }
 }
 
-/// `out[i] = F(xs[i], us[i])` for the stages `range`.
-pub(super) fn predictions<const NX: usize, const NU: usize, M: Model<NX, NU>>(
-    model: &M,
-    xs: &[SVector<f64, NX>],
-    us: &[SVector<f64, NU>],
+/// What the merit's terms read beside the problem: the layout, the rows'
+/// prices, the state bounds' finite sides, and the point (states `xs`,
+/// stage inputs `us`, the linearisation's predictions `next`).
+pub(super) struct MeritAt<'a, const NX: usize, const NU: usize> {
+    pub lay: &'a Layout,
+    pub g_price: &'a Pricing,
+    pub x_price: &'a Pricing,
+    pub state_rows: &'a [(usize, bool)],
+    pub xs: &'a [SVector<f64, NX>],
+    pub us: &'a [SVector<f64, NU>],
+    pub next: &'a [SVector<f64, NX>],
+    pub at: Point,
+}
+
+/// The merit's terms of the stages `range` (`j`, from 1): the defect
+/// `F(x_{j-1}, u_{j-1}) - x_j` (zero at a simulated point, from `next` at
+/// the linearised one), the costs and the rows' violations.
+pub(super) fn merit<const NX: usize, const NU: usize, M, C, G>(
+    p: &Problem<'_, NX, NU, M, C, G>,
+    m: &MeritAt<'_, NX, NU>,
     range: Range<usize>,
-    out: PredictionsOut<'_, NX>,
-) {
-    for (o, i) in range.enumerate() {
-        out.0[o] = model.predict(&xs[i], &us[i]);
+    out: MeritOut<'_, NX>,
+    sc: &mut StageScratch<NX, NU>,
+) where
+    M: Model<NX, NU>,
+    C: Objective<NX, NU>,
+    G: Constraint<NX, NU>,
+{
+    let Problem {
+        model,
+        cost,
+        constraints,
+        w,
+        state_bounds,
+        t0,
+        dt,
+        last_input,
+        ..
+    } = *p;
+    let lay = m.lay;
+    for (o, j) in range.enumerate() {
+        let ui = m.us[j - 1];
+        let up = if j >= 2 { m.us[j - 2] } else { *last_input };
+        let t = t0 + j as f64 * dt;
+        let xj = m.xs[j];
+        let stage = Stage::new(j, t, &xj, &ui, &up);
+        let d = match m.at {
+            Point::Simulated => SVector::zeros(),
+            Point::Linearized => m.next[j - 1] - xj,
+            Point::Current | Point::Trial => model.predict(&m.xs[j - 1], &ui) - xj,
+        };
+        out.defect[o] = d;
+        let mut terms = StageMerit {
+            defect: d.iter().map(|v| v.abs()).sum::<f64>(),
+            stage_cost: cost.stage(&stage, w),
+            ..StageMerit::default()
+        };
+        if j == lay.np {
+            terms.terminal_cost = cost.terminal(t, &xj, w);
+        }
+        if lay.nh > 0 {
+            cost.max_terms(&stage, w, &mut sc.hf);
+            terms.max_term = sc.hf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        }
+        if lay.ng > 0 {
+            constraints.evaluate(&stage, &mut sc.gf);
+            let gf = &sc.gf;
+            (terms.g_hard, terms.g_soft) = m.g_price.stage_violation(|r| gf[r]);
+            terms.g_max = gf.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        }
+        let side = |&(i, upper): &(usize, bool)| {
+            if upper {
+                xj[i] - state_bounds.upper()[i]
+            } else {
+                state_bounds.lower()[i] - xj[i]
+            }
+        };
+        (terms.x_hard, terms.x_soft) = m.x_price.stage_violation(|k| side(&m.state_rows[k]));
+        terms.x_max = m
+            .state_rows
+            .iter()
+            .map(side)
+            .fold(f64::NEG_INFINITY, f64::max);
+        out.terms[o] = terms;
     }
 }
 
@@ -136,6 +243,9 @@ pub(super) struct StageScratch<const NX: usize, const NU: usize> {
     gp: Vec<Fwd64<NU>>,
     h2: Vec<Dual2SVec64<NX>>,
     work: Vec<f64>,
+    /// The merit's max terms and constraint rows at one stage.
+    hf: Vec<f64>,
+    gf: Vec<f64>,
 }
 
 impl<const NX: usize, const NU: usize> StageScratch<NX, NU> {
@@ -147,6 +257,8 @@ impl<const NX: usize, const NU: usize> StageScratch<NX, NU> {
             gp: vec![Fwd64::from(0.0); ng.max(nh)],
             h2: vec![Dual2SVec64::from(0.0); nh],
             work: vec![0.0; 2 * kh * kh + kh],
+            hf: vec![0.0; nh],
+            gf: vec![0.0; ng],
         }
     }
 }

@@ -11,8 +11,8 @@
 
 use rayon::ThreadPool;
 
-use super::MultipleShooting;
-use super::stages::{self, DynamicsOut, PredictionsOut, fork};
+use super::stages::{self, DynamicsOut, fork};
+use super::{MultipleShooting, Point};
 use crate::problem::cost::Objective;
 use crate::sqp::Problem;
 use crate::{Constraint, Model};
@@ -24,8 +24,8 @@ pub(crate) enum Job {
     Dynamics,
     /// The stage-wise cost models and constraint rows at the iterate.
     Stages,
-    /// The predictions at the iterate or at the line search's trial.
-    Predictions { trial: bool },
+    /// The merit's terms (defects, costs, violations) at a point.
+    Merit { at: Point },
 }
 
 /// Runs one [`Job`] of a multiple-shooting transcription on a pool; returns
@@ -86,18 +86,11 @@ where
                 })
             })
         }
-        Job::Predictions { trial } => {
-            let (xs, us) = if trial {
-                (&ms.xs_trial, &ms.us_trial)
-            } else {
-                (&ms.xs, &ms.us)
-            };
-            let out = PredictionsOut(&mut ms.predicted);
-            let units = &mut ms.units;
-            let model = p.model;
+        Job::Merit { at } => {
+            let (m, out, scratch) = ms.merit_parts(at);
             pool.install(|| {
-                fork(pieces, 0, np, out, units, &|range, out, _: &mut ()| {
-                    stages::predictions(model, xs, us, range, out);
+                fork(pieces, 1, np, out, scratch, &|range, out, sc| {
+                    stages::merit(p, &m, range, out, sc);
                     true
                 })
             })
