@@ -979,21 +979,31 @@ where
     G: Constraint<NX, NU> + Sync,
     P: CostParts<NX, NU, C> + Sync,
 {
-    /// Spreads multiple shooting's per-stage work over `threads` threads of
-    /// a pool the controller owns: the dynamics' Jacobians, the stage-wise
-    /// cost models and constraint rows, and the predictions of the merit's
-    /// defects (in the line search and the real-time feedback), each stage
-    /// range on one thread. The results are those of one thread bit for
-    /// bit: each stage's work reads that stage's point alone, and the sums
-    /// over stages stay sequential. The QP's Riccati recursion and the
-    /// plan's simulation from the measured state are sequential by nature
-    /// and stay on the calling thread's side.
+    /// Spreads multiple shooting's per-stage work over `threads` threads:
+    /// the calling thread and `threads - 1` of a pool the controller owns.
+    /// The work that splits by stages is the dynamics' Jacobians, the
+    /// stage-wise cost models and constraint rows, and the merit's terms
+    /// (the defects' predictions, costs and violations, in the line search
+    /// and the real-time feedback); each thread takes one contiguous range
+    /// of stages. The results are those of one thread bit for bit: each
+    /// stage's work reads that stage's point alone, and the sums over
+    /// stages stay sequential, in stage order. The QP (its Riccati
+    /// recursion runs stage after stage) and the simulation of the returned
+    /// plan stay on the calling thread.
+    ///
+    /// It pays where a stage's work outweighs handing it to another
+    /// thread: on the arm (8 states, RK4 with 5 substeps, exact Jacobians
+    /// over 12 directions), two threads took 0.62 of the time of an SQP
+    /// step at Np = 40 and 0.79 of a real-time step at Np = 10 (`bench
+    /// --threads 2`, best runs on an otherwise idle 2-core machine; see the
+    /// README). A core that is busy with other work makes it slower, not
+    /// faster.
     ///
     /// It needs the model, the cost (with its weights) and the constraints
     /// to be `Sync`, which is why it is a method here rather than a
     /// [`Settings`] field. One thread (the default) runs everything on the
-    /// calling thread. A step with threads hands its work to the pool and
-    /// waits, so it may allocate (rayon's job queue grows in blocks).
+    /// calling thread and allocates nothing in a step; with more, each
+    /// split hands rayon a small job, which allocates.
     ///
     /// ```
     /// use nmpc_core::nalgebra::{SVector, Vector2};
@@ -1058,8 +1068,9 @@ where
             ms.set_pieces(1);
             return Ok(());
         }
+        // The calling thread works on the first range of stages itself.
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads(threads - 1)
             .thread_name(|i| format!("nmpc-stages-{i}"))
             .build()
             .map_err(|_| refuse("the thread pool could not be started"))?;

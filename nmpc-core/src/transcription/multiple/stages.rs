@@ -2,12 +2,14 @@
 //! Jacobians, the merit's terms (defects, cost, violations), and the
 //! stage-wise second-order cost models with the constraint rows. Each stage's result
 //! depends on that stage's point alone, so a range runs the same on any
-//! thread; [`fork`] splits the ranges over a thread pool.
+//! thread; [`fork`] spreads the ranges over the calling thread and a pool.
 
 use std::ops::Range;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::{Derivative, Dual2SVec64};
+use rayon::ThreadPool;
 
 use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
@@ -27,9 +29,11 @@ pub(super) trait Split: Sized + Send {
 
 /// Runs `job` over `count` stages from `first`, as `pieces` contiguous
 /// ranges of about equal length, each with its own scratch
-/// (`scratch.len() >= pieces`), halving recursively by `rayon::join`.
-/// Returns whether every range's job did.
+/// (`scratch.len() >= pieces`): the first range on the calling thread, the
+/// others spawned on `pool` before it starts. Returns whether every
+/// range's job did.
 pub(super) fn fork<O, S, F>(
+    pool: &ThreadPool,
     pieces: usize,
     first: usize,
     count: usize,
@@ -42,18 +46,36 @@ where
     S: Send,
     F: Fn(Range<usize>, O, &mut S) -> bool + Sync,
 {
-    if pieces <= 1 || count < 2 {
+    let pieces = pieces.clamp(1, count.max(1));
+    if pieces == 1 {
         return job(first..first + count, out, &mut scratch[0]);
     }
-    let left = pieces / 2;
-    let n_left = count * left / pieces;
-    let (lo, hi) = out.split_at(n_left);
-    let (s_lo, s_hi) = scratch.split_at_mut(left);
-    let (a, b) = rayon::join(
-        || fork(left, first, n_left, lo, s_lo, job),
-        || fork(pieces - left, first + n_left, count - n_left, hi, s_hi, job),
-    );
-    a && b
+    let all = AtomicBool::new(true);
+    let all = &all;
+    let len = |piece: usize| count * (piece + 1) / pieces - count * piece / pieces;
+    let (mine, mut rest) = out.split_at(len(0));
+    let (my_scratch, mut rest_scratch) = scratch.split_at_mut(1);
+    pool.in_place_scope(|s| {
+        let mut start = first + len(0);
+        for piece in 1..pieces {
+            let n = len(piece);
+            let (this, tail) = rest.split_at(n);
+            rest = tail;
+            let (sc, tail) = std::mem::take(&mut rest_scratch).split_at_mut(1);
+            rest_scratch = tail;
+            let range = start..start + n;
+            s.spawn(move |_| {
+                if !job(range, this, &mut sc[0]) {
+                    all.store(false, Ordering::Relaxed);
+                }
+            });
+            start += n;
+        }
+        if !job(first..first + len(0), mine, &mut my_scratch[0]) {
+            all.store(false, Ordering::Relaxed);
+        }
+    });
+    all.load(Ordering::Relaxed)
 }
 
 /// The dynamics' Jacobians and predictions of a range of stages `i`

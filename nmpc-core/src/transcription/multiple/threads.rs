@@ -80,29 +80,29 @@ where
             };
             let units = &mut ms.units;
             let model = p.model;
-            pool.install(|| {
-                fork(pieces, 0, np, out, units, &|range, out, _: &mut ()| {
-                    stages::dynamics(model, xs, us, range, out)
-                })
-            })
+            fork(
+                pool,
+                pieces,
+                0,
+                np,
+                out,
+                units,
+                &|range, out, _: &mut ()| stages::dynamics(model, xs, us, range, out),
+            )
         }
         Job::Merit { at } => {
             let (m, out, scratch) = ms.merit_parts(at);
-            pool.install(|| {
-                fork(pieces, 1, np, out, scratch, &|range, out, sc| {
-                    stages::merit(p, &m, range, out, sc);
-                    true
-                })
+            fork(pool, pieces, 1, np, out, scratch, &|range, out, sc| {
+                stages::merit(p, &m, range, out, sc);
+                true
             })
         }
         Job::Stages => {
             let lay = ms.lay;
             let (out, xs, us, scratch) = ms.stage_parts();
-            pool.install(|| {
-                fork(pieces, 1, np, out, scratch, &|range, out, sc| {
-                    stages::stages(p, &lay, xs, us, range, out, sc);
-                    true
-                })
+            fork(pool, pieces, 1, np, out, scratch, &|range, out, sc| {
+                stages::stages(p, &lay, xs, us, range, out, sc);
+                true
             })
         }
     }
