@@ -991,13 +991,10 @@ where
     /// recursion runs stage after stage) and the simulation of the returned
     /// plan stay on the calling thread.
     ///
-    /// It pays where a stage's work outweighs handing it to another
-    /// thread: on the arm (8 states, RK4 with 5 substeps, exact Jacobians
-    /// over 12 directions), two threads took 0.62 of the time of an SQP
-    /// step at Np = 40 and 0.79 of a real-time step at Np = 10 (`bench
-    /// --threads 2`, best runs on an otherwise idle 2-core machine; see the
-    /// README). A core that is busy with other work makes it slower, not
-    /// faster.
+    /// It pays where a stage's work outweighs handing it to another thread
+    /// (a few microseconds per split), and only with cores to spare: a core
+    /// busy with other work makes a step slower, not faster. The README
+    /// gives the arm's figures (`bench --threads 2`).
     ///
     /// It needs the model, the cost (with its weights) and the constraints
     /// to be `Sync`, which is why it is a method here rather than a
