@@ -991,10 +991,10 @@ where
     /// recursion runs stage after stage) and the simulation of the returned
     /// plan stay on the calling thread.
     ///
-    /// It pays where a stage's work outweighs handing it to another thread
-    /// (a few microseconds per split), and only with cores to spare: a core
-    /// busy with other work makes a step slower, not faster. The README
-    /// gives the arm's figures (`bench --threads 2`).
+    /// It pays where a stage's work outweighs handing it to another
+    /// thread, and only with cores to spare: a core busy with other work
+    /// makes a step slower, not faster. The README gives the arm's figures
+    /// (`bench --threads 2`).
     ///
     /// It needs the model, the cost (with its weights) and the constraints
     /// to be `Sync`, which is why it is a method here rather than a
