@@ -1,8 +1,9 @@
 //! Multiple shooting's per-stage work over a range of stages: the dynamics'
-//! Jacobians, the merit's terms (defects, cost, violations), and the
-//! stage-wise second-order cost models with the constraint rows. Each stage's result
-//! depends on that stage's point alone, so a range runs the same on any
-//! thread; [`fork`] spreads the ranges over the calling thread and a pool.
+//! Jacobians, the merit's terms (defects, costs, violations), and the
+//! stage-wise second-order cost models with the constraint rows. Each
+//! stage's result depends on that stage's point alone, so a range runs the
+//! same on any thread; [`fork`] spreads the ranges over the calling thread
+//! and a pool.
 
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
