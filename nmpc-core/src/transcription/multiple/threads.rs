@@ -1,13 +1,13 @@
 //! Multiple shooting's per-stage work on a thread pool.
 //!
-//! The stages' Jacobians, cost models and predictions are independent, so
+//! The stages' Jacobians, cost models and merit terms are independent, so
 //! they split into contiguous ranges, one per thread, each writing its own
 //! stages' results; sums over stages stay sequential and in stage order, so
 //! the results are those of one thread bit for bit. Sharing the model, cost
-//! and constraints between threads needs them `Sync`, which the transcription's
-//! generic code does not ask of every user: [`run_threaded`] is instantiated
-//! where it is known, and reaches the transcription as a function pointer in
-//! [`Threads`].
+//! and constraints between threads needs them `Sync`, which the
+//! transcription's generic code does not ask of every user:
+//! [`run_threaded`] is instantiated where it is known, and reaches the
+//! transcription as a function pointer in [`Threads`].
 
 use rayon::ThreadPool;
 
@@ -55,7 +55,8 @@ impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Copy
 }
 
 /// The threaded form of `job`: the stages split into as many ranges as the
-/// transcription has scratch for (see [`MultipleShooting::set_pieces`]).
+/// transcription has scratch for ([`MultipleShooting::set_pieces`]), the
+/// first on the calling thread and the others on `pool`.
 pub(crate) fn run_threaded<const NX: usize, const NU: usize, M, C, G>(
     pool: &ThreadPool,
     p: &Problem<'_, NX, NU, M, C, G>,
