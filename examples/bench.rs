@@ -295,7 +295,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ms = Formulation::MultipleShooting;
     let sqp = IterationMode::Sqp;
     let rti = IterationMode::RealTimeIteration;
-    let qp = (args.qp, args.threads);
+    // Multiple shooting's QP solver and threads, for the arm's rows.
+    let ms_options = (args.qp, args.threads);
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",
@@ -311,47 +312,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ),
         (
             "arm_np10_ss",
-            Box::new(move || arm_long(10, 20, ss, sqp, qp)),
+            Box::new(move || arm_long(10, 20, ss, sqp, ms_options)),
         ),
         (
             "arm_np10_ms",
-            Box::new(move || arm_long(10, 20, ms, sqp, qp)),
+            Box::new(move || arm_long(10, 20, ms, sqp, ms_options)),
         ),
         (
             "arm_np20_ss",
-            Box::new(move || arm_long(20, 10, ss, sqp, qp)),
+            Box::new(move || arm_long(20, 10, ss, sqp, ms_options)),
         ),
         (
             "arm_np20_ms",
-            Box::new(move || arm_long(20, 10, ms, sqp, qp)),
+            Box::new(move || arm_long(20, 10, ms, sqp, ms_options)),
         ),
         (
             "arm_np40_ss",
-            Box::new(move || arm_long(40, 4, ss, sqp, qp)),
+            Box::new(move || arm_long(40, 4, ss, sqp, ms_options)),
         ),
         (
             "arm_np40_ms",
-            Box::new(move || arm_long(40, 10, ms, sqp, qp)),
+            Box::new(move || arm_long(40, 10, ms, sqp, ms_options)),
         ),
         (
             "arm_np80_ss",
-            Box::new(move || arm_long(80, 1, ss, sqp, qp)),
+            Box::new(move || arm_long(80, 1, ss, sqp, ms_options)),
         ),
         (
             "arm_np80_ms",
-            Box::new(move || arm_long(80, 10, ms, sqp, qp)),
+            Box::new(move || arm_long(80, 10, ms, sqp, ms_options)),
         ),
         (
             "arm_np10_rti",
-            Box::new(move || arm_long(10, 20, ms, rti, qp)),
+            Box::new(move || arm_long(10, 20, ms, rti, ms_options)),
         ),
         (
             "arm_np40_rti",
-            Box::new(move || arm_long(40, 10, ms, rti, qp)),
+            Box::new(move || arm_long(40, 10, ms, rti, ms_options)),
         ),
         (
             "arm_np80_rti",
-            Box::new(move || arm_long(80, 10, ms, rti, qp)),
+            Box::new(move || arm_long(80, 10, ms, rti, ms_options)),
         ),
         ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
