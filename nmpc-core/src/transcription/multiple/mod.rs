@@ -26,7 +26,7 @@ mod stages;
 mod structured;
 mod threads;
 
-use stages::{DynamicsOut, MeritAt, MeritOut, StageMerit, StageScratch, StagesOut};
+use stages::{DynamicsOut, MeritAt, MeritOut, RowsOut, StageMerit, StageScratch, StagesOut};
 use structured::Structured;
 pub(crate) use threads::{Job, Threads, run_threaded};
 
@@ -117,8 +117,6 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     h_jp: Vec<SVector<f64, NU>>,
     /// One stage linearisation's scratch per thread.
     scratch: Vec<StageScratch<NX, NU>>,
-    /// A unit per thread, for the jobs without scratch.
-    units: Vec<()>,
     p_asm: Assembler,
     a_asm: Assembler,
     solver: SparseQpSolver,
@@ -287,7 +285,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             h_ju: vec![SVector::zeros(); np * nh],
             h_jp: vec![SVector::zeros(); np * nh],
             scratch: vec![StageScratch::new(&lay)],
-            units: vec![()],
             p_asm: Assembler::recording(),
             a_asm: Assembler::recording(),
             solver: SparseQpSolver::new(0, 0, 0, &[], &[]),
@@ -702,14 +699,18 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             grad_x: &mut self.grad_x[1..],
             grad_own: &mut self.grad_own,
             grad_prev: &mut self.grad_prev,
-            g_val: &mut self.g_val,
-            g_jx: &mut self.g_jx,
-            g_ju: &mut self.g_ju,
-            g_jp: &mut self.g_jp,
-            h_val: &mut self.h_val,
-            h_jx: &mut self.h_jx,
-            h_ju: &mut self.h_ju,
-            h_jp: &mut self.h_jp,
+            g: RowsOut {
+                val: &mut self.g_val,
+                jx: &mut self.g_jx,
+                ju: &mut self.g_ju,
+                jp: &mut self.g_jp,
+            },
+            h: RowsOut {
+                val: &mut self.h_val,
+                jx: &mut self.h_jx,
+                ju: &mut self.h_ju,
+                jp: &mut self.h_jp,
+            },
             sizes: (lay.kh * lay.kh, lay.ng, lay.nh),
         };
         (out, &self.xs, &self.us, &mut self.scratch)
@@ -721,7 +722,6 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         let pieces = pieces.max(1);
         let lay = self.lay;
         self.scratch.resize_with(pieces, || StageScratch::new(&lay));
-        self.units = vec![(); pieces];
     }
 
     /// The cost's input gradient over the free inputs, stage by stage in

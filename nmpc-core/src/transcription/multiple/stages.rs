@@ -296,18 +296,53 @@ pub(super) struct StagesOut<'a, const NX: usize, const NU: usize> {
     /// terms' in `u_{j-2}` (zero where there are none).
     pub grad_own: &'a mut [SVector<f64, NU>],
     pub grad_prev: &'a mut [SVector<f64, NU>],
-    /// Per stage `ng` constraint rows and `nh` max terms: values and
-    /// Jacobians in `x_j`, `u_{j-1}`, `u_{j-2}`.
-    pub g_val: &'a mut [f64],
-    pub g_jx: &'a mut [SVector<f64, NX>],
-    pub g_ju: &'a mut [SVector<f64, NU>],
-    pub g_jp: &'a mut [SVector<f64, NU>],
-    pub h_val: &'a mut [f64],
-    pub h_jx: &'a mut [SVector<f64, NX>],
-    pub h_ju: &'a mut [SVector<f64, NU>],
-    pub h_jp: &'a mut [SVector<f64, NU>],
+    /// Per stage `ng` constraint rows and `nh` max terms.
+    pub g: RowsOut<'a, NX, NU>,
+    pub h: RowsOut<'a, NX, NU>,
     /// `Layout::kh^2`, `ng` and `nh`.
     pub sizes: (usize, usize, usize),
+}
+
+/// Rows' values and Jacobians in `x_j`, `u_{j-1}` and `u_{j-2}`, row after
+/// row.
+pub(super) struct RowsOut<'a, const NX: usize, const NU: usize> {
+    pub val: &'a mut [f64],
+    pub jx: &'a mut [SVector<f64, NX>],
+    pub ju: &'a mut [SVector<f64, NU>],
+    pub jp: &'a mut [SVector<f64, NU>],
+}
+
+impl<'a, const NX: usize, const NU: usize> RowsOut<'a, NX, NU> {
+    /// The first `rows` rows and the rest.
+    fn split_at(self, rows: usize) -> (Self, Self) {
+        let (v0, v1) = self.val.split_at_mut(rows);
+        let (x0, x1) = self.jx.split_at_mut(rows);
+        let (u0, u1) = self.ju.split_at_mut(rows);
+        let (p0, p1) = self.jp.split_at_mut(rows);
+        (
+            RowsOut {
+                val: v0,
+                jx: x0,
+                ju: u0,
+                jp: p0,
+            },
+            RowsOut {
+                val: v1,
+                jx: x1,
+                ju: u1,
+                jp: p1,
+            },
+        )
+    }
+
+    /// Row `i` from its evaluations seeded over `x` and over `u` (and over
+    /// `u_prev`, when it is a variable).
+    fn put(&mut self, i: usize, dx: &Fwd64<NX>, du: &Fwd64<NU>, dp: Option<&Fwd64<NU>>) {
+        self.val[i] = dx.re;
+        self.jx[i] = dx.eps.0;
+        self.ju[i] = du.eps.0;
+        self.jp[i] = dp.map_or_else(SVector::zeros, |d| d.eps.0);
+    }
 }
 
 impl<const NX: usize, const NU: usize> Split for StagesOut<'_, NX, NU> {
@@ -317,28 +352,16 @@ impl<const NX: usize, const NU: usize> Split for StagesOut<'_, NX, NU> {
         let (gx0, gx1) = self.grad_x.split_at_mut(n);
         let (go0, go1) = self.grad_own.split_at_mut(n);
         let (gp0, gp1) = self.grad_prev.split_at_mut(n);
-        let (gv0, gv1) = self.g_val.split_at_mut(n * ng);
-        let (gjx0, gjx1) = self.g_jx.split_at_mut(n * ng);
-        let (gju0, gju1) = self.g_ju.split_at_mut(n * ng);
-        let (gjp0, gjp1) = self.g_jp.split_at_mut(n * ng);
-        let (hv0, hv1) = self.h_val.split_at_mut(n * nh);
-        let (hjx0, hjx1) = self.h_jx.split_at_mut(n * nh);
-        let (hju0, hju1) = self.h_ju.split_at_mut(n * nh);
-        let (hjp0, hjp1) = self.h_jp.split_at_mut(n * nh);
+        let (g0, g1) = self.g.split_at(n * ng);
+        let (h0, h1) = self.h.split_at(n * nh);
         (
             StagesOut {
                 hess: hess0,
                 grad_x: gx0,
                 grad_own: go0,
                 grad_prev: gp0,
-                g_val: gv0,
-                g_jx: gjx0,
-                g_ju: gju0,
-                g_jp: gjp0,
-                h_val: hv0,
-                h_jx: hjx0,
-                h_ju: hju0,
-                h_jp: hjp0,
+                g: g0,
+                h: h0,
                 sizes: self.sizes,
             },
             StagesOut {
@@ -346,14 +369,8 @@ impl<const NX: usize, const NU: usize> Split for StagesOut<'_, NX, NU> {
                 grad_x: gx1,
                 grad_own: go1,
                 grad_prev: gp1,
-                g_val: gv1,
-                g_jx: gjx1,
-                g_ju: gju1,
-                g_jp: gjp1,
-                h_val: hv1,
-                h_jx: hjx1,
-                h_ju: hju1,
-                h_jp: hjp1,
+                g: g1,
+                h: h1,
                 sizes: self.sizes,
             },
         )
@@ -369,7 +386,7 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
     xs: &[SVector<f64, NX>],
     us: &[SVector<f64, NU>],
     range: Range<usize>,
-    out: StagesOut<'_, NX, NU>,
+    mut out: StagesOut<'_, NX, NU>,
     sc: &mut StageScratch<NX, NU>,
 ) where
     M: Model<NX, NU>,
@@ -460,15 +477,8 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
                 constraints.evaluate(&Stage::new(j, t, &xf, &uc, &ups), &mut sc.gp[..ng]);
             }
             for r in 0..ng {
-                let dst = o * ng + r;
-                out.g_val[dst] = sc.gx[r].re;
-                out.g_jx[dst] = sc.gx[r].eps.0;
-                out.g_ju[dst] = sc.gu[r].eps.0;
-                out.g_jp[dst] = if g_prev {
-                    sc.gp[r].eps.0
-                } else {
-                    SVector::zeros()
-                };
+                let dp = g_prev.then_some(&sc.gp[r]);
+                out.g.put(o * ng + r, &sc.gx[r], &sc.gu[r], dp);
             }
         }
         if lay.nh > 0 {
@@ -492,18 +502,11 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
             }
             let mut top = 0;
             for r in 0..nh {
-                let dst = o * nh + r;
-                out.h_val[dst] = sc.gx[r].re;
                 if sc.gx[r].re > sc.gx[top].re {
                     top = r;
                 }
-                out.h_jx[dst] = sc.gx[r].eps.0;
-                out.h_ju[dst] = sc.gu[r].eps.0;
-                out.h_jp[dst] = if h_prev {
-                    sc.gp[r].eps.0
-                } else {
-                    SVector::zeros()
-                };
+                let dp = h_prev.then_some(&sc.gp[r]);
+                out.h.put(o * nh + r, &sc.gx[r], &sc.gu[r], dp);
             }
             // The state curvature of the largest term.
             let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {

@@ -79,16 +79,16 @@ where
                 b: &mut ms.b,
                 next: &mut ms.next,
             };
-            let units = &mut ms.units;
             let model = p.model;
+            // The dynamics need no scratch: each range ignores its own.
             fork(
                 pool,
                 pieces,
                 0,
                 np,
                 out,
-                units,
-                &|range, out, _: &mut ()| stages::dynamics(model, xs, us, range, out),
+                &mut ms.scratch,
+                &|range, out, _| stages::dynamics(model, xs, us, range, out),
             )
         }
         Job::Merit { at } => {
