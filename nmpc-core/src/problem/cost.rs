@@ -207,7 +207,9 @@ pub trait MaxTerms<const NX: usize, const NU: usize>: Cost<NX, NU> {
     /// `max_terms(..)[index]`. The Hessian model needs the curvature of only
     /// each stage's largest term, on second-order dual numbers; a cost that
     /// can compute one term on its own saves evaluating all the others
-    /// there. `None` (the default) makes the solver evaluate all terms.
+    /// there, and multiple shooting then differentiates that term in only
+    /// the states it reads (found by a first-order pass). `None` (the
+    /// default) makes the solver evaluate all terms over all states.
     fn max_term<D: Number>(
         &self,
         _stage: &Stage<'_, D, NX, NU>,

@@ -9,13 +9,14 @@ use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Derivative, Dual2SVec64};
+use num_dual::Dual2SVec64;
 use rayon::ThreadPool;
 
 use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
 use crate::ad::second_order::{
-    stage_input_terms, stage_previous_input_terms, stage_second_order_x, terminal_second_order,
+    MaxTerm, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
+    terminal_second_order, x_second_order,
 };
 use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
@@ -508,25 +509,30 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
                 let dp = h_prev.then_some(&sc.gp[r]);
                 out.h.put(o * nh + r, &sc.gx[r], &sc.gu[r], dp);
             }
-            // The state curvature of the largest term.
-            let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
-                Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
-            });
-            let u2 = u.map(Dual2SVec64::<NX>::from_re);
-            let up2 = up.map(Dual2SVec64::<NX>::from_re);
-            let stage2 = Stage::new(j, t, &x2, &u2, &up2);
-            let top_term = match cost.max_term(&stage2, w, top) {
-                Some(v) => v,
+            // The state curvature of the largest term: over the states it
+            // reads when the cost computes it alone, else over all.
+            let term = MaxTerm {
+                cost,
+                j,
+                t,
+                w,
+                index: top,
+            };
+            let ht = match x_second_order(&term, &x, &u, &up) {
+                Some((_, _, ht)) => ht,
                 None => {
-                    cost.max_terms(&stage2, w, &mut sc.h2);
-                    sc.h2[top]
+                    let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
+                        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
+                    });
+                    let u2 = u.map(Dual2SVec64::<NX>::from_re);
+                    let up2 = up.map(Dual2SVec64::<NX>::from_re);
+                    cost.max_terms(&Stage::new(j, t, &x2, &u2, &up2), w, &mut sc.h2);
+                    sc.h2[top].v2.0.unwrap_or_else(SMatrix::zeros)
                 }
             };
-            if let Derivative(Some(ht)) = &top_term.v2 {
-                for c in 0..NX {
-                    for r in 0..NX {
-                        h[c * k + r] += ht[(r, c)];
-                    }
+            for c in 0..NX {
+                for r in 0..NX {
+                    h[c * k + r] += ht[(r, c)];
                 }
             }
         }
