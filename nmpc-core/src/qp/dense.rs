@@ -66,6 +66,11 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
                 a[bj * m + bi] = h[j * n + i];
             }
         }
+        // A block whose eigenvalues all lie above the floor is its own
+        // clipping: left as it is, without the decomposition's rounding.
+        if definite_above(a, m, floor, v) {
+            continue;
+        }
         jacobi_eigen(a, v, m);
         for i in 0..m {
             lam[i] = a[i * m + i].max(floor);
@@ -82,6 +87,31 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
             }
         }
     }
+}
+
+/// Whether the symmetric `m x m` column-major `a - floor I` is positive
+/// definite: its Cholesky factorisation (into `l`, `m^2` values) meets only
+/// positive pivots.
+fn definite_above(a: &[f64], m: usize, floor: f64, l: &mut [f64]) -> bool {
+    for j in 0..m {
+        let mut d = a[j * m + j] - floor;
+        for k in 0..j {
+            d -= l[k * m + j] * l[k * m + j];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let ljj = d.sqrt();
+        l[j * m + j] = ljj;
+        for i in j + 1..m {
+            let mut v = a[j * m + i];
+            for k in 0..j {
+                v -= l[k * m + i] * l[k * m + j];
+            }
+            l[j * m + i] = v / ljj;
+        }
+    }
+    true
 }
 
 /// Above this size the eigen-decomposition uses nalgebra.
@@ -164,6 +194,30 @@ mod tests {
         clip_eigenvalues(&mut h, 2, 1.0, &mut work);
         for (a, b) in h.iter().zip([2.0, 1.0, 1.0, 2.0]) {
             assert!((a - b).abs() < 1e-12, "{h:?}");
+        }
+    }
+
+    #[test]
+    fn a_block_above_the_floor_is_left_bit_for_bit_and_one_just_below_is_clipped() {
+        // [[a, b], [b, a]] has eigenvalues a + b and a - b along (1, 1) and
+        // (1, -1): with a = 1, b = 0.999 they are 1.999 and 0.001.
+        let mut work = vec![0.0; 2 * 4 + 2];
+        let original = [1.0, 0.999, 0.999, 1.0];
+        let mut h = original.to_vec();
+        clip_eigenvalues(&mut h, 2, 0.0005, &mut work);
+        assert_eq!(h, original);
+        // Floor 0.01 lifts 0.001: (1.999 + 0.01) / 2 on the diagonal,
+        // (1.999 - 0.01) / 2 off it.
+        clip_eigenvalues(&mut h, 2, 0.01, &mut work);
+        for (a, b) in h.iter().zip([1.0045, 0.9945, 0.9945, 1.0045]) {
+            assert!((a - b).abs() < 1e-12, "{h:?}");
+        }
+        // A semi-definite block (eigenvalue 0 at floor 0) is not definite
+        // above the floor; clipping leaves it as it is up to rounding.
+        let mut h = vec![1.0, 1.0, 1.0, 1.0];
+        clip_eigenvalues(&mut h, 2, 0.0, &mut work);
+        for a in &h {
+            assert!((a - 1.0).abs() < 1e-12, "{h:?}");
         }
     }
 
