@@ -12,19 +12,31 @@
 use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{SVector, Vector1};
 use nmpc_core::simulate::{ClosedLoop, IntegratedPlant, run_closed_loop};
-use nmpc_core::{Bounds, Controller, Discretized, Fixed, Integrator, Settings};
+use nmpc_core::{
+    Bounds, Controller, Discretized, Fixed, Formulation, Integrator, Settings, Status,
+};
 
 const DT: f64 = 0.05;
 const STEPS: usize = 120; // 6 s
 const FORCE_LIMIT: f64 = 20.0;
 
 fn swing_up(plant: CartPole) -> ClosedLoop<4, 1, ()> {
+    swing_up_with(plant, Formulation::SingleShooting, 20, 15)
+}
+
+fn swing_up_with(
+    plant: CartPole,
+    formulation: Formulation,
+    horizon: usize,
+    iterations: usize,
+) -> ClosedLoop<4, 1, ()> {
     let model =
         Discretized::new(CartPole::EXAMPLE, Integrator::Rk4 { substeps: 2 }, DT).expect("model");
     let settings = Settings::builder()
-        .prediction_horizon(20)
-        .control_horizon(20)
-        .max_iterations(15)
+        .prediction_horizon(horizon)
+        .control_horizon(horizon)
+        .max_iterations(iterations)
+        .formulation(formulation)
         .build()
         .expect("valid settings");
     let mut controller = Controller::builder(model, SwingUpCost, Fixed(()))
@@ -95,5 +107,23 @@ fn the_cart_pole_swings_up_with_a_heavier_pole_than_modelled() {
         ..CartPole::EXAMPLE
     };
     let log = swing_up(plant);
+    check_upright(&log);
+}
+
+/// Multiple shooting over a long horizon, where each SQP iteration's
+/// Riccati QP is solved only as accurately as the iterate needs, down to
+/// a loosest tolerance: with a loosest tolerance of 1e-2 or 1e-1 relative
+/// to the QP's scales instead of 1e-3, the line search failed on 16 and
+/// 109 of the 120 steps (the coarse QPs' multipliers raise the merit's
+/// penalties; with that raise skipped for coarse QPs the failures went).
+#[test]
+fn the_cart_pole_swings_up_by_multiple_shooting_over_a_long_horizon() {
+    let log = swing_up_with(CartPole::EXAMPLE, Formulation::MultipleShooting, 60, 30);
+    let failed = log
+        .records
+        .iter()
+        .filter(|r| r.report.status == Status::LineSearchFailed)
+        .count();
+    assert_eq!(failed, 0, "steps whose line search failed");
     check_upright(&log);
 }
