@@ -4,6 +4,8 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
+use crate::qp::dense::cholesky_in_place;
+
 /// A convex QP `min 1/2 z'Hz + q'z  s.t.  Az <= b`, stored densely
 /// (column-major) with a structural pattern that never changes.
 #[derive(Clone, Debug)]
@@ -256,30 +258,6 @@ fn csc_from_pattern(
     }
     let nzval = vec![0.0; rowval.len()];
     (CscMatrix::new(rows, cols, colptr, rowval, nzval), index)
-}
-
-/// Lower Cholesky factor of a symmetric positive definite column-major
-/// matrix, in place. Returns false when a pivot is not positive.
-pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[k * n + j] * a[k * n + j];
-        }
-        if d.is_nan() || d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in (j + 1)..n {
-            let mut s = a[j * n + i];
-            for k in 0..j {
-                s -= a[k * n + i] * a[k * n + j];
-            }
-            a[j * n + i] = s / d;
-        }
-    }
-    true
 }
 
 /// Solves `L L' x = b` in place with the factor from [`cholesky_in_place`].

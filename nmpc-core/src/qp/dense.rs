@@ -93,22 +93,34 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
 /// definite: its Cholesky factorisation (into `l`, `m^2` values) meets only
 /// positive pivots.
 fn definite_above(a: &[f64], m: usize, floor: f64, l: &mut [f64]) -> bool {
+    let l = &mut l[..m * m];
+    l.copy_from_slice(&a[..m * m]);
     for j in 0..m {
-        let mut d = a[j * m + j] - floor;
+        l[j * m + j] -= floor;
+    }
+    cholesky_in_place(l, m)
+}
+
+/// Lower Cholesky factor of a symmetric positive definite column-major
+/// `n x n` matrix, in place (the strict upper triangle is left as it was).
+/// Returns false when a pivot is not positive and finite.
+pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
         for k in 0..j {
-            d -= l[k * m + j] * l[k * m + j];
+            d -= a[k * n + j] * a[k * n + j];
         }
-        if d.is_nan() || d <= 0.0 {
+        if !(d > 0.0 && d.is_finite()) {
             return false;
         }
-        let ljj = d.sqrt();
-        l[j * m + j] = ljj;
-        for i in j + 1..m {
-            let mut v = a[j * m + i];
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in (j + 1)..n {
+            let mut s = a[j * n + i];
             for k in 0..j {
-                v -= l[k * m + i] * l[k * m + j];
+                s -= a[k * n + i] * a[k * n + j];
             }
-            l[j * m + i] = v / ljj;
+            a[j * n + i] = s / d;
         }
     }
     true

@@ -13,6 +13,8 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use crate::qp::dense::cholesky_in_place;
+
 /// The factorisation's data and its solution, per stage `0..=N`.
 pub(super) struct Riccati<const NX: usize, const NU: usize> {
     n: usize,
@@ -264,29 +266,4 @@ impl<const NX: usize, const NU: usize> Riccati<NX, NU> {
             }
         }
     }
-}
-
-/// Lower Cholesky factor of a symmetric positive definite column-major
-/// `n x n` matrix, in place (the strict upper triangle is left as it was).
-/// Returns false when a pivot is not positive.
-fn cholesky_in_place(a: &mut [f64], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[k * n + j] * a[k * n + j];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in (j + 1)..n {
-            let mut s = a[j * n + i];
-            for k in 0..j {
-                s -= a[k * n + i] * a[k * n + j];
-            }
-            a[j * n + i] = s / d;
-        }
-    }
-    true
 }
