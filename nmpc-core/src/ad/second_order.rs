@@ -29,61 +29,28 @@ pub(crate) trait StageScalar<const NX: usize, const NU: usize> {
     ) -> Option<D>;
 }
 
-/// Stage `j`'s cost at time `t`.
-struct StageCost<'a, C: Objective<NX, NU>, const NX: usize, const NU: usize> {
-    cost: &'a C,
-    j: usize,
-    t: f64,
-    w: &'a C::Weights,
+/// Which of a stage's cost scalars a [`CostTerm`] evaluates.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Term {
+    /// The stage cost.
+    Stage,
+    /// The terminal cost (in `x` alone).
+    Terminal,
+    /// Max term `index` ([`Objective::max_term`]).
+    Max(usize),
 }
 
-impl<C: Objective<NX, NU>, const NX: usize, const NU: usize> StageScalar<NX, NU>
-    for StageCost<'_, C, NX, NU>
-{
-    fn eval<D: Number>(
-        &self,
-        x: &SVector<D, NX>,
-        u: &SVector<D, NU>,
-        up: &SVector<D, NU>,
-    ) -> Option<D> {
-        Some(
-            self.cost
-                .stage(&Stage::new(self.j, self.t, x, u, up), self.w),
-        )
-    }
-}
-
-/// The terminal cost at time `t`.
-struct TerminalCost<'a, C: Objective<NX, NU>, const NX: usize, const NU: usize> {
-    cost: &'a C,
-    t: f64,
-    w: &'a C::Weights,
-}
-
-impl<C: Objective<NX, NU>, const NX: usize, const NU: usize> StageScalar<NX, NU>
-    for TerminalCost<'_, C, NX, NU>
-{
-    fn eval<D: Number>(
-        &self,
-        x: &SVector<D, NX>,
-        _u: &SVector<D, NU>,
-        _up: &SVector<D, NU>,
-    ) -> Option<D> {
-        Some(self.cost.terminal(self.t, x, self.w))
-    }
-}
-
-/// Max term `index` of stage `j` ([`Objective::max_term`]).
-pub(crate) struct MaxTerm<'a, C: Objective<NX, NU>, const NX: usize, const NU: usize> {
+/// One cost scalar of stage `j` at time `t`.
+pub(crate) struct CostTerm<'a, C: Objective<NX, NU>, const NX: usize, const NU: usize> {
     pub cost: &'a C,
     pub j: usize,
     pub t: f64,
     pub w: &'a C::Weights,
-    pub index: usize,
+    pub term: Term,
 }
 
 impl<C: Objective<NX, NU>, const NX: usize, const NU: usize> StageScalar<NX, NU>
-    for MaxTerm<'_, C, NX, NU>
+    for CostTerm<'_, C, NX, NU>
 {
     fn eval<D: Number>(
         &self,
@@ -91,8 +58,12 @@ impl<C: Objective<NX, NU>, const NX: usize, const NU: usize> StageScalar<NX, NU>
         u: &SVector<D, NU>,
         up: &SVector<D, NU>,
     ) -> Option<D> {
-        self.cost
-            .max_term(&Stage::new(self.j, self.t, x, u, up), self.w, self.index)
+        let stage = Stage::new(self.j, self.t, x, u, up);
+        match self.term {
+            Term::Stage => Some(self.cost.stage(&stage, self.w)),
+            Term::Terminal => Some(self.cost.terminal(self.t, x, self.w)),
+            Term::Max(index) => self.cost.max_term(&stage, self.w, index),
+        }
     }
 }
 
@@ -197,7 +168,14 @@ pub(crate) fn stage_second_order_x<C: Objective<NX, NU>, const NX: usize, const 
     up: &SVector<f64, NU>,
     w: &C::Weights,
 ) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
-    x_second_order(&StageCost { cost, j, t, w }, x, u, up).unwrap_or_else(not_evaluated)
+    let f = CostTerm {
+        cost,
+        j,
+        t,
+        w,
+        term: Term::Stage,
+    };
+    x_second_order(&f, x, u, up).unwrap_or_else(not_evaluated)
 }
 
 /// Value, gradient and Hessian of the terminal cost in `x`.
@@ -207,8 +185,15 @@ pub(crate) fn terminal_second_order<C: Objective<NX, NU>, const NX: usize, const
     x: &SVector<f64, NX>,
     w: &C::Weights,
 ) -> (f64, SVector<f64, NX>, SMatrix<f64, NX, NX>) {
+    let f = CostTerm {
+        cost,
+        j: 0,
+        t,
+        w,
+        term: Term::Terminal,
+    };
     let u = SVector::<f64, NU>::zeros();
-    x_second_order(&TerminalCost { cost, t, w }, x, &u, &u).unwrap_or_else(not_evaluated)
+    x_second_order(&f, x, &u, &u).unwrap_or_else(not_evaluated)
 }
 
 /// NaN parts, which the finiteness checks of the linearisation report: for

@@ -15,7 +15,7 @@ use rayon::ThreadPool;
 use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
 use crate::ad::second_order::{
-    MaxTerm, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
+    CostTerm, Term, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
     terminal_second_order, x_second_order,
 };
 use crate::problem::cost::Objective;
@@ -511,12 +511,12 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
             }
             // The state curvature of the largest term: over the states it
             // reads when the cost computes it alone, else over all.
-            let term = MaxTerm {
+            let term = CostTerm {
                 cost,
                 j,
                 t,
                 w,
-                index: top,
+                term: Term::Max(top),
             };
             let ht = match x_second_order(&term, &x, &u, &up) {
                 Some((_, _, ht)) => ht,
