@@ -123,11 +123,15 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     pred: Prediction<NX, NU>,
     has_states: bool,
     shift_pending: bool,
+    /// The merit's penalties on the defects and on the hard rows of the
+    /// constraints and of the state bounds, grown with the QP's multipliers.
     eq_pen: f64,
-    /// The hard rows' merit penalties within a step, grown with their
-    /// multipliers.
     g_merit: f64,
     x_merit: f64,
+    /// The penalties `[eq_pen, g_merit, x_merit]` of the step's last
+    /// accepted iteration; at the step's start zeros, or under real-time
+    /// iteration the defects' penalty of the step before and zeros.
+    committed: [f64; 3],
     /// The merit at the current point.
     current: Merit,
     /// The step's adaptive regularisation.
@@ -294,6 +298,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             eq_pen: 0.0,
             g_merit: 0.0,
             x_merit: 0.0,
+            committed: [0.0; 3],
             current: Merit::NONE,
             reg: settings.regularization,
             lag: vec![0.0; nuf + np * NX],
@@ -1246,9 +1251,11 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         }
         report.kkt_residual = self.residual();
-        // The hard rows' penalties start afresh at every step.
-        self.g_merit = 0.0;
-        self.x_merit = 0.0;
+        // The hard rows' merit penalties start afresh at every step; the
+        // defects' carries over, since one QP of a step (solved coarsely,
+        // from a plan that never converges) is too noisy an estimate of
+        // the defects' multipliers to price them alone.
+        self.committed = [self.eq_pen, 0.0, 0.0];
         let search = match driver::search_step(self, p, x0, false, &mut report) {
             Ok(search) => search,
             Err(status) => {
@@ -1257,6 +1264,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         };
         if search.accepted.is_some() {
+            self.committed = [self.eq_pen, self.g_merit, self.x_merit];
             if !self.take_trial() {
                 self.current = self.merit(p, Point::Current);
             }

@@ -49,9 +49,12 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
     {
         self.shift_warm_start(p.model, p.input_bounds, x0);
         self.rescues = 0;
-        // The hard rows' merit penalties, grown with their multipliers.
-        self.g_merit = 0.0;
-        self.x_merit = 0.0;
+        // The merit's penalties start afresh at every step: raises kept
+        // from earlier steps (from their transients, or from multipliers
+        // of QPs solved coarsely) would weigh the defects' second-order
+        // growth along this step's QP steps out of all proportion and
+        // stall the line search.
+        self.committed = [0.0; 3];
         self.current = self.merit(p, Point::Current);
         if !(self.current.objective.is_finite() && self.current.defect.is_finite()) {
             let status = self.non_finite(p, x0);
@@ -107,16 +110,20 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
 
     fn direction(&mut self, _settings: &Settings) -> Direction {
         let lay = self.lay;
-        let before = (self.eq_pen, self.g_merit, self.x_merit);
+        // Raised from the penalties of the last accepted step, so that a
+        // QP solved again to full accuracy replaces the coarse one's raise.
+        let [eq_pen, g_merit, x_merit] = self.committed;
         let z = &self.solver.z;
         let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.eq_pen = self.eq_pen.max(1.1 * eq_max + 1e-6);
+        self.eq_pen = eq_pen.max(1.1 * eq_max + 1e-6);
+        self.g_merit = g_merit;
         if lay.ng > 0 && self.g_price.any_hard() {
             let sum = self
                 .g_price
                 .hard_multiplier_sum(&z[self.row_g..self.row_x], lay.np);
             self.g_merit = self.g_merit.max(1.1 * sum + 1e-6);
         }
+        self.x_merit = x_merit;
         if !self.state_rows.is_empty() && self.x_price.any_hard() {
             let sum = self
                 .x_price
@@ -124,7 +131,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             self.x_merit = self.x_merit.max(1.1 * sum + 1e-6);
         }
         let (g_merit, x_merit) = (self.g_merit, self.x_merit);
-        let raised = before != (self.eq_pen, g_merit, x_merit);
+        let raised = self.committed != [self.eq_pen, g_merit, x_merit];
         self.row_activities();
         let merit = self.current;
         let slope = self.slope(&merit, g_merit, x_merit);
@@ -194,6 +201,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
+        self.committed = [self.eq_pen, self.g_merit, self.x_merit];
         if !self.take_trial() {
             let refresh = Instant::now();
             self.current = self.merit(p, Point::Current);

@@ -63,7 +63,7 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
 /// of `FORCING * r` (an inexact Newton method's forcing term)...
 const FORCING: f64 = 0.1;
 /// ... but never less than this, relative to the QP's scales.
-const LOOSEST: f64 = 1e-3;
+const LOOSEST: f64 = 1e-1;
 
 /// Where a stage's rows and locals start: `(g rows, max-term rows, soft
 /// state rows)` and `(g slacks, epigraph, state slacks)`.
