@@ -130,8 +130,10 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     x_merit: f64,
     /// The penalties `[eq_pen, g_merit, x_merit]` of the step's last
     /// accepted iteration; at the step's start zeros, or under real-time
-    /// iteration the defects' penalty of the step before and zeros.
+    /// iteration `[eq_needed, 0, 0]` from the step before.
     committed: [f64; 3],
+    /// The defects' penalty the latest QP's multipliers asked for.
+    eq_needed: f64,
     /// The merit at the current point.
     current: Merit,
     /// The step's adaptive regularisation.
@@ -299,6 +301,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             g_merit: 0.0,
             x_merit: 0.0,
             committed: [0.0; 3],
+            eq_needed: 0.0,
             current: Merit::NONE,
             reg: settings.regularization,
             lag: vec![0.0; nuf + np * NX],
@@ -1252,10 +1255,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
         report.kkt_residual = self.residual();
         // The hard rows' merit penalties start afresh at every step; the
-        // defects' carries over, since one QP of a step (solved coarsely,
-        // from a plan that never converges) is too noisy an estimate of
-        // the defects' multipliers to price them alone.
-        self.committed = [self.eq_pen, 0.0, 0.0];
+        // defects' starts from what the last step's QP asked for, since one
+        // QP (solved coarsely, from a plan that never converges) is too
+        // noisy an estimate of the defects' multipliers to price them
+        // alone, and a penalty kept from every earlier step would grow
+        // without need.
+        self.committed = [self.eq_needed, 0.0, 0.0];
         let search = match driver::search_step(self, p, x0, false, &mut report) {
             Ok(search) => search,
             Err(status) => {

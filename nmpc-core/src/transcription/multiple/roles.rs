@@ -115,7 +115,8 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         let [eq_pen, g_merit, x_merit] = self.committed;
         let z = &self.solver.z;
         let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.eq_pen = eq_pen.max(1.1 * eq_max + 1e-6);
+        self.eq_needed = 1.1 * eq_max + 1e-6;
+        self.eq_pen = eq_pen.max(self.eq_needed);
         self.g_merit = g_merit;
         if lay.ng > 0 && self.g_price.any_hard() {
             let sum = self
