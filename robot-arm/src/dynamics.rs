@@ -128,17 +128,24 @@ fn yaw_inertia<D: Number>(params: &ArmParams, t: &Trig<D>) -> (D, [D; 3]) {
     let mut dm11 = [zero::<D>(); 3];
     for i in 0..3 {
         let (r, c, s, li) = (t.r[i], t.c[i], t.s[i], l[i]);
-        m11 += (r * r + r * c * li + c * c * (li * li / 3.0)) * m[i];
-        // d/dq_k of the rod's term: r and cos(phi_i) both move.
-        let d_r = r * 2.0 + c * li; // coefficient of dr
-        let d_c = r * li + c * (2.0 * li * li / 3.0); // coefficient of dc
-        for (k, dm) in dm11.iter_mut().enumerate() {
-            let mut term = zero::<D>();
+        // The first rod starts on the yaw axis (r = 0): its terms in r are
+        // left out rather than computed as zeros on every dual direction.
+        let (rod, d_c) = if i == 0 {
+            (c * c * (li * li / 3.0), c * (2.0 * li * li / 3.0))
+        } else {
+            (
+                r * r + r * c * li + c * c * (li * li / 3.0),
+                r * li + c * (2.0 * li * li / 3.0),
+            )
+        };
+        m11 += rod * m[i];
+        // d/dq_k of the rod's term: r (through q2..q_{i+1}) and cos(phi_i)
+        // (through q2..q_{i+2}) both move; `d_c` is the coefficient of dc.
+        for (k, dm) in dm11.iter_mut().enumerate().take(i + 1) {
+            let mut term = -(d_c * s);
             if k < i {
-                term += d_r * t.dr[i][k];
-            }
-            if k <= i {
-                term -= d_c * s;
+                // The coefficient of dr.
+                term += (r * 2.0 + c * li) * t.dr[i][k];
             }
             *dm += term * m[i];
         }
@@ -408,11 +415,8 @@ impl ArmDynamics {
         // C from the pitch block's constant patterns: with w = (q2', q3', q4'),
         // dM_b/dt w and w' dM_b/dq w need only P3 w, P34 w, P4 w.
         let w = [qd[1], qd[2], qd[3]];
-        let p3w = [
-            w[0] * b3 + w[1] * (b3 / 2.0),
-            w[0] * (b3 / 2.0),
-            zero::<D>(),
-        ];
+        // P3 w's third entry is zero and left out.
+        let p3w = [w[0] * b3 + w[1] * (b3 / 2.0), w[0] * (b3 / 2.0)];
         let half34 = w[0] * (b34 / 2.0);
         let p34w = [w[0] * b34 + (w[1] + w[2]) * (b34 / 2.0), half34, half34];
         let w01 = w[0] + w[1];
@@ -422,15 +426,18 @@ impl ArmDynamics {
             w01 * (b4 / 2.0),
         ];
         let dot = |a: &[D; 3]| w[0] * a[0] + w[1] * a[1] + w[2] * a[2];
-        let (wp3w, wp34w, wp4w) = (dot(&p3w), dot(&p34w), dot(&p4w));
+        let (wp3w, wp34w, wp4w) = (w[0] * p3w[0] + w[1] * p3w[1], dot(&p34w), dot(&p4w));
         // dB/dt w, with dc3/dt = -s3 q3', dc34/dt = -s34 (q3' + q4'), dc4/dt = -s4 q4'.
         let k3 = t.s3 * w[1];
         let k34 = t.s34 * (w[1] + w[2]);
         let k4 = t.s4 * w[2];
-        let bdot_w: [D; 3] = std::array::from_fn(|i| -(k3 * p3w[i] + k34 * p34w[i] + k4 * p4w[i]));
-        // (1/2) w^T dB/dq_i w for q2 (zero), q3, q4.
+        let bdot_w: [D; 3] = [
+            -(k3 * p3w[0] + k34 * p34w[0] + k4 * p4w[0]),
+            -(k3 * p3w[1] + k34 * p34w[1] + k4 * p4w[1]),
+            -(k34 * p34w[2] + k4 * p4w[2]),
+        ];
+        // (1/2) w^T dB/dq_i w for q3 and q4 (zero for q2).
         let half_quad = [
-            zero::<D>(),
             -(t.s3 * wp3w + t.s34 * wp34w) * 0.5,
             -(t.s34 * wp34w + t.s4 * wp4w) * 0.5,
         ];
@@ -438,9 +445,9 @@ impl ArmDynamics {
         let m11_dot = dm11[0] * w[0] + dm11[1] * w[1] + dm11[2] * w[2];
         let coriolis: [D; 4] = [
             m11_dot * qd[0],
-            bdot_w[0] - half_quad[0] - dm11[0] * qd1_sq_half,
-            bdot_w[1] - half_quad[1] - dm11[1] * qd1_sq_half,
-            bdot_w[2] - half_quad[2] - dm11[2] * qd1_sq_half,
+            bdot_w[0] - dm11[0] * qd1_sq_half,
+            bdot_w[1] - half_quad[0] - dm11[1] * qd1_sq_half,
+            bdot_w[2] - half_quad[1] - dm11[2] * qd1_sq_half,
         ];
         let gravity = gravity_from_trig(p, &t);
 
