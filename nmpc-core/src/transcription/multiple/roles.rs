@@ -29,6 +29,7 @@ impl<const NX: usize, const NU: usize> Plan<NX, NU> for MultipleShooting<NX, NU>
         self.has_states = false;
         self.shift_pending = false;
         self.prepared = None;
+        self.eq_needed = 0.0;
     }
 
     fn qp_pattern_sizes(&self) -> (usize, usize) {
@@ -110,7 +111,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
 
     fn direction(&mut self, _settings: &Settings) -> Direction {
         let lay = self.lay;
-        // Raised from the penalties of the last accepted step, so that a
+        // Raised from the penalties of the last accepted iteration, so that a
         // QP solved again to full accuracy replaces the coarse one's raise.
         let [eq_pen, g_merit, x_merit] = self.committed;
         let z = &self.solver.z;
