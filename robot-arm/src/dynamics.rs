@@ -128,16 +128,14 @@ fn yaw_inertia<D: Number>(params: &ArmParams, t: &Trig<D>) -> (D, [D; 3]) {
     let mut dm11 = [zero::<D>(); 3];
     for i in 0..3 {
         let (r, c, s, li) = (t.r[i], t.c[i], t.s[i], l[i]);
+        let mut rod = c * c * (li * li / 3.0);
+        let mut d_c = c * (2.0 * li * li / 3.0);
         // The first rod starts on the yaw axis (r = 0): its terms in r are
         // left out rather than computed as zeros on every dual direction.
-        let (rod, d_c) = if i == 0 {
-            (c * c * (li * li / 3.0), c * (2.0 * li * li / 3.0))
-        } else {
-            (
-                r * r + r * c * li + c * c * (li * li / 3.0),
-                r * li + c * (2.0 * li * li / 3.0),
-            )
-        };
+        if i > 0 {
+            rod = r * r + r * c * li + rod;
+            d_c = r * li + d_c;
+        }
         m11 += rod * m[i];
         // d/dq_k of the rod's term: r (through q2..q_{i+1}) and cos(phi_i)
         // (through q2..q_{i+2}) both move; `d_c` is the coefficient of dc.

@@ -299,7 +299,7 @@ pub(crate) fn stage_previous_input_terms<C: Objective<NX, NU>, const NX: usize, 
 }
 
 /// `v` as second-order duals seeded in its own directions.
-fn seed_second<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual2SVec64<N>, N> {
+pub(crate) fn seed_second<const N: usize>(v: &SVector<f64, N>) -> SVector<Dual2SVec64<N>, N> {
     SVector::from_fn(|i, _| Dual2SVec64::<N>::from_re(v[i]).derivative(i))
 }
 
@@ -349,11 +349,8 @@ mod tests {
 
     /// The same on second-order duals over all eight components.
     fn full(f: &Reads, x: &SVector<f64, 8>, u: &SVector<f64, 2>) -> Dual2SVec64<8> {
-        let xd = SVector::<Dual2SVec64<8>, 8>::from_fn(|i, _| {
-            Dual2SVec64::<8>::from_re(x[i]).derivative(i)
-        });
         let ud = u.map(Dual2SVec64::<8>::from_re);
-        f.eval(&xd, &ud, &ud).unwrap()
+        f.eval(&seed_second(x), &ud, &ud).unwrap()
     }
 
     #[test]

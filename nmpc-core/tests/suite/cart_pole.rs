@@ -111,11 +111,11 @@ fn the_cart_pole_swings_up_with_a_heavier_pole_than_modelled() {
 }
 
 /// Multiple shooting over a long horizon, where each SQP iteration's
-/// Riccati QP is solved only as accurately as the iterate needs, down to
-/// a loosest tolerance: with a loosest tolerance of 1e-2 or 1e-1 relative
-/// to the QP's scales instead of 1e-3, the line search failed on 16 and
-/// 109 of the 120 steps (the coarse QPs' multipliers raise the merit's
-/// penalties; with that raise skipped for coarse QPs the failures went).
+/// Riccati QP is solved only as accurately as the iterate needs (down to
+/// 1e-1 relative to the QP's scales): the coarse QPs' multipliers must not
+/// inflate the merit's penalties. With penalties that were never lowered
+/// (kept from every earlier iteration and step) the line search failed on
+/// 109 of the 120 steps at that tolerance, and on 16 at 1e-2.
 #[test]
 fn the_cart_pole_swings_up_by_multiple_shooting_over_a_long_horizon() {
     let log = swing_up_with(CartPole::EXAMPLE, Formulation::MultipleShooting, 60, 30);

@@ -935,6 +935,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         slope - self.eq_pen * merit.defect
     }
 
+    /// Keeps the merit's penalties of an accepted iteration: the next
+    /// iteration's raise starts from them.
+    fn commit_penalties(&mut self) {
+        self.committed = [self.eq_pen, self.g_merit, self.x_merit];
+    }
+
     /// `act = A d` over the input and state columns.
     fn row_activities(&mut self) {
         let ncols = self.lay.nuf + self.lay.np * NX;
@@ -1269,7 +1275,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             }
         };
         if search.accepted.is_some() {
-            self.committed = [self.eq_pen, self.g_merit, self.x_merit];
+            self.commit_penalties();
             if !self.take_trial() {
                 self.current = self.merit(p, Point::Current);
             }

@@ -203,7 +203,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         C: Objective<NX, NU>,
         G: Constraint<NX, NU>,
     {
-        self.committed = [self.eq_pen, self.g_merit, self.x_merit];
+        self.commit_penalties();
         if !self.take_trial() {
             let refresh = Instant::now();
             self.current = self.merit(p, Point::Current);

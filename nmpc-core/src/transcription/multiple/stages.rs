@@ -15,8 +15,8 @@ use rayon::ThreadPool;
 use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
 use crate::ad::second_order::{
-    CostTerm, Term, stage_input_terms, stage_previous_input_terms, stage_second_order_x,
-    terminal_second_order, x_second_order,
+    CostTerm, Term, seed_second, stage_input_terms, stage_previous_input_terms,
+    stage_second_order_x, terminal_second_order, x_second_order,
 };
 use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
@@ -521,9 +521,7 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
             let ht = match x_second_order(&term, &x, &u, &up) {
                 Some((_, _, ht)) => ht,
                 None => {
-                    let x2 = SVector::<Dual2SVec64<NX>, NX>::from_fn(|i, _| {
-                        Dual2SVec64::<NX>::from_re(x[i]).derivative(i)
-                    });
+                    let x2 = seed_second(&x);
                     let u2 = u.map(Dual2SVec64::<NX>::from_re);
                     let up2 = up.map(Dual2SVec64::<NX>::from_re);
                     cost.max_terms(&Stage::new(j, t, &x2, &u2, &up2), w, &mut sc.h2);
