@@ -60,6 +60,9 @@ pub struct Options {
     /// Make some general rows read one state component alone (row `r` reads
     /// component `r mod NX`).
     pub unit_rows: bool,
+    /// Make the first max term of every epigraph a constant, `d <= e`: a
+    /// row on the local alone (a max term's constant branch).
+    pub constant_branches: bool,
 }
 
 /// A random QP with strictly convex stage costs.
@@ -196,6 +199,10 @@ pub fn random_qp<const NX: usize, const NU: usize>(
                 // Max term: c'[x;u] + d <= e.
                 st.rows_e[r] = -1.0;
                 st.row_bounds.upper[r] = -0.3 * rng.sym();
+                if o.constant_branches && r == plain {
+                    st.rows_x[r] = SVector::zeros();
+                    st.rows_u[r] = SVector::zeros();
+                }
             }
         }
         if d.locals == 1 {

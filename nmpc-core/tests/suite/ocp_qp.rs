@@ -159,6 +159,21 @@ fn rows_on_one_state_component() {
 }
 
 #[test]
+fn max_terms_with_a_constant_branch() {
+    // A max term's constant branch is a row on the epigraph local alone,
+    // with no state or input part (as the arm's cost has).
+    let o = Options {
+        input_boxes: true,
+        rows: 2,
+        epigraph: true,
+        constant_branches: true,
+        ..Options::default()
+    };
+    cases::<3, 1>(23, 6, o, 4);
+    cases::<8, 4>(24, 20, o, 2);
+}
+
+#[test]
 fn soft_sides() {
     let o = Options {
         input_boxes: true,

@@ -68,6 +68,9 @@ impl Side {
 /// than a pass over the stage's vectors.
 #[derive(Clone, Copy, Debug)]
 enum RowShape {
+    /// No `(x, u)` part: a row on the stage's locals alone (such as a max
+    /// term's constant branch).
+    Empty,
     /// `c x_i`.
     Unit(usize, f64),
     Dense,
@@ -85,6 +88,7 @@ impl RowShape {
         }
         let mut nonzero = cx.iter().enumerate().filter(|(_, v)| **v != 0.0);
         match (nonzero.next(), nonzero.next()) {
+            (None, _) => Self::Empty,
             (Some((i, &c)), None) => Self::Unit(i, c),
             _ => Self::Dense,
         }
@@ -101,6 +105,7 @@ impl RowShape {
         inputs: bool,
     ) -> f64 {
         match self {
+            Self::Empty => 0.0,
             Self::Unit(i, c) => c * x[i],
             Self::Dense if inputs => cx.dot(x) + cu.dot(u),
             Self::Dense => cx.dot(x),
@@ -119,6 +124,7 @@ impl RowShape {
         inputs: bool,
     ) {
         match self {
+            Self::Empty => {}
             Self::Unit(i, c) => gx[i] += a * c,
             Self::Dense => {
                 gx.axpy(a, cx, 1.0);
@@ -854,6 +860,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     SVector::zeros()
                 };
                 match self.row_shape[ro + j] {
+                    RowShape::Empty => {}
                     RowShape::Unit(i, c) => q[(i, i)] += w * c * c,
                     RowShape::Dense => {
                         let wcx = cx * w;
