@@ -96,6 +96,8 @@ impl Row {
             "objective_mean": self.objective_mean,
             "qp_rescues": self.reports.iter().map(|r| r.qp_rescues).sum::<usize>(),
             "qp_iterations_mean": mean(self.reports.iter().map(|r| r.qp_iterations as f64)),
+            "line_search_trials_mean": mean(self.reports.iter().map(|r| r.line_search_trials as f64)),
+            "step_length_mean": mean(self.reports.iter().map(|r| r.step_length)),
             "threads": self.threads,
         });
         let mut feedback: Vec<f64> = self
@@ -147,6 +149,9 @@ fn arm_paper(
         .map(|r| Report {
             solve_time: std::time::Duration::from_secs_f64(r.solve_us * 1e-6),
             sqp_iterations: r.sqp_iterations,
+            qp_iterations: r.qp_iterations,
+            line_search_trials: r.line_search_trials,
+            step_length: r.step_length,
             ..empty_report()
         })
         .collect();
@@ -173,6 +178,8 @@ fn empty_report() -> Report {
         objective: f64::NAN,
         kkt_residual: f64::NAN,
         constraint_violation: 0.0,
+        line_search_trials: 0,
+        step_length: 0.0,
         solve_time: std::time::Duration::ZERO,
         fallback: false,
         feedback_time: std::time::Duration::ZERO,

@@ -174,6 +174,13 @@ pub struct Report {
     /// The largest violation of a softened constraint or state bound along
     /// the returned prediction (zero when all hold).
     pub constraint_violation: f64,
+    /// Merit evaluations of the line searches, summed over the step's
+    /// iterations (a QP solved again to full accuracy searches again).
+    pub line_search_trials: usize,
+    /// The step length the last line search accepted (1 for the QP's full
+    /// step), or 0 when it refused every trial or no line search ran. Under
+    /// real-time iteration, the one step the plan moved by.
+    pub step_length: f64,
     /// Wall time of the whole step (scheduler, optimisation, bookkeeping).
     pub solve_time: Duration,
     /// True when no iteration succeeded and the input is the shifted last

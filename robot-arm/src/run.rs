@@ -259,6 +259,9 @@ fn trace_row(
         weight_r: w.r,
         objective: report.objective,
         sqp_iterations: report.sqp_iterations,
+        qp_iterations: report.qp_iterations,
+        line_search_trials: report.line_search_trials,
+        step_length: report.step_length,
         solve_us: report.solve_time.as_secs_f64() * 1e6,
         status: status_name(&report.status).to_string(),
     }

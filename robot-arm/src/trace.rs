@@ -45,6 +45,16 @@ pub struct TraceRow {
     pub objective: f64,
     /// Number of SQP iterations of this step's solve.
     pub sqp_iterations: usize,
+    /// Interior-point iterations of this step's QPs.
+    #[serde(default)]
+    pub qp_iterations: usize,
+    /// Merit evaluations of this step's line searches.
+    #[serde(default)]
+    pub line_search_trials: usize,
+    /// The step length the step's last line search accepted (1: the QP's
+    /// full step; 0: none accepted).
+    #[serde(default)]
+    pub step_length: f64,
     /// Wall-clock time of this step's solve, µs.
     pub solve_us: f64,
     /// Solver status of this step (free text, e.g. `"converged"`).

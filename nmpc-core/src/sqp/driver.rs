@@ -245,6 +245,12 @@ where
         let direction = t.direction(p.settings);
         if !(direction.slope >= 0.0 && t.tighten_qp()) {
             let search = line_search(t, p, x0, &direction, successor);
+            report.line_search_trials += search.trials;
+            report.step_length = if search.accepted.is_some() {
+                search.alpha
+            } else {
+                0.0
+            };
             if search.accepted.is_some() || !t.tighten_qp() {
                 return Ok(search);
             }
@@ -547,6 +553,7 @@ mod tests {
         // zero step is accepted and the zero residual ends the step.
         assert_eq!(t.trials, [3, 1]);
         assert_eq!(t.alphas, [0.25, 1.0]);
+        assert_eq!((report.line_search_trials, report.step_length), (4, 1.0));
         assert_eq!(report.status, Status::Converged);
         assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 2));
         assert!(!report.fallback);
@@ -561,6 +568,10 @@ mod tests {
         // Halving from 1 down to the smallest step 1e-3: 1, 1/2, ..., 1/512.
         let tries = (1.0 / settings.min_step).log2().floor() as usize + 1;
         assert_eq!(t.trials, [tries]);
+        assert_eq!(
+            (report.line_search_trials, report.step_length),
+            (tries, 0.0)
+        );
         assert_eq!(report.status, Status::LineSearchFailed);
         assert_eq!(report.sqp_iterations, 1);
         assert!(report.fallback);
@@ -576,6 +587,7 @@ mod tests {
         // The coarse step +4 has slope +8: no line search along it; solved
         // again, the iteration is the one of the backtracking test above.
         assert_eq!(t.trials, [3, 1]);
+        assert_eq!(report.line_search_trials, 4);
         assert_eq!(report.status, Status::Converged);
         assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 3));
         assert_eq!(report.objective, 0.0);

@@ -23,6 +23,8 @@ pub(crate) fn initial_report() -> Report {
         objective: f64::NAN,
         kkt_residual: f64::INFINITY,
         constraint_violation: 0.0,
+        line_search_trials: 0,
+        step_length: 0.0,
         solve_time: Default::default(),
         fallback: true,
         feedback_time: Default::default(),

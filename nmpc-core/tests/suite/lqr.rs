@@ -11,8 +11,8 @@
 use crate::common::{Linear, quadratic_form, transpose_times};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use nmpc_core::{
-    Controller, Cost, Fixed, HessianApproximation, IterationMode, LeastSquares, NoConstraints,
-    Number, Settings, Stage, Status, WithResiduals,
+    Controller, Cost, Fixed, Formulation, HessianApproximation, IterationMode, LeastSquares,
+    NoConstraints, Number, Settings, Stage, Status, WithResiduals,
 };
 
 /// A fixed, open-loop unstable 3-state, 2-input system (eigenvalues of `A`
@@ -379,20 +379,33 @@ fn damped_bfgs_reaches_the_riccati_solution() {
 fn real_time_iteration_at_a_fixed_state_gives_the_sqp_solution() {
     // Linear-quadratic: one SQP iteration from any plan is the exact solution,
     // so every real-time step (warm-started from the shifted plan) equals it.
+    // The QP's full step is that solution, so the line search accepts it at
+    // its first trial, by either transcription.
     let np = 12;
     let (gains, _) = riccati(np);
     let x0 = Vector3::new(-0.5, 2.0, 0.3);
-    let settings = Settings::builder()
-        .prediction_horizon(np)
-        .control_horizon(np)
-        .mode(IterationMode::RealTimeIteration)
-        .build()
-        .expect("valid settings");
+    for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .control_horizon(np)
+            .mode(IterationMode::RealTimeIteration)
+            .formulation(formulation)
+            .build()
+            .expect("valid settings");
+        real_time_steps_at(settings, &x0, &(-gains[0] * x0));
+    }
+}
+
+fn real_time_steps_at(settings: Settings, x0: &Vector3<f64>, want: &SVector<f64, 2>) {
     let mut ctrl = controller(settings);
-    let want = -gains[0] * x0;
     for k in 0..5 {
-        let step = ctrl.step(0.0, &x0).expect("step");
+        let step = ctrl.step(0.0, x0).expect("step");
         assert_eq!(step.report.sqp_iterations, 1);
+        assert_eq!(
+            (step.report.line_search_trials, step.report.step_length),
+            (1, 1.0),
+            "step {k}"
+        );
         assert!(
             matches!(
                 step.report.status,
@@ -402,7 +415,7 @@ fn real_time_iteration_at_a_fixed_state_gives_the_sqp_solution() {
             step.report.status
         );
         assert!(
-            rel_err(&step.input, &want) < REL_TOL,
+            rel_err(&step.input, want) < REL_TOL,
             "step {k}: {:?} vs {want:?}",
             step.input
         );

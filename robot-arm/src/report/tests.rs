@@ -67,6 +67,9 @@ fn synthetic_trace(scenario: &str, scheduler: &str, n: usize, moving: bool) -> R
                 weight_r: if (a - 1.0).abs() < 0.5 { 1.3 } else { 0.0 },
                 objective: 0.1 * k as f64,
                 sqp_iterations: 2 + k % 3,
+                qp_iterations: 0,
+                line_search_trials: 2 + k % 3,
+                step_length: 1.0,
                 solve_us: 200.0 + (k * 37 % 100) as f64,
                 status: "converged".into(),
             }
@@ -147,7 +150,8 @@ fn csv_header_and_a_row_by_hand() {
     assert_eq!(
         lines[0],
         "t,q1,q2,q3,q4,qd1,qd2,qd3,qd4,v1,v2,v3,v4,ee_x,ee_y,ee_z,ref_x,ref_y,ref_z,\
-         tracking_error,clearance,weight_q,weight_r,objective,sqp_iterations,solve_us,status"
+         tracking_error,clearance,weight_q,weight_r,objective,sqp_iterations,qp_iterations,\
+         line_search_trials,step_length,solve_us,status"
     );
     assert_eq!(lines.len(), 1 + trace.rows.len());
     // Row 0: t and the 18 array values are zero; error 3, clearance 0.5,
@@ -155,7 +159,7 @@ fn csv_header_and_a_row_by_hand() {
     let zeros = vec!["0.0"; 19].join(",");
     assert_eq!(
         lines[1],
-        format!("{zeros},3.0,0.5,10.0,0.0,0.0,1,40.0,converged")
+        format!("{zeros},3.0,0.5,10.0,0.0,0.0,1,0,0,0.0,40.0,converged")
     );
     assert!(
         lines[2].ends_with(",\"max iterations, \"\"fallback\"\"\""),
