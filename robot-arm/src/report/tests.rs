@@ -155,7 +155,8 @@ fn csv_header_and_a_row_by_hand() {
     );
     assert_eq!(lines.len(), 1 + trace.rows.len());
     // Row 0: t and the 18 array values are zero; error 3, clearance 0.5,
-    // Q 10, R 0, objective 0, 1 iteration, 40 µs.
+    // Q 10, R 0, objective 0, 1 iteration (no QP iterations, trials or
+    // step recorded), 40 µs.
     let zeros = vec!["0.0"; 19].join(",");
     assert_eq!(
         lines[1],
