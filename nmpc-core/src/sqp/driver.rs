@@ -39,6 +39,17 @@ pub(crate) struct Direction {
     pub raised: bool,
 }
 
+impl LineSearch {
+    /// The accepted step length, or 0 when every trial was refused.
+    pub fn step_length(&self) -> f64 {
+        if self.accepted.is_some() {
+            self.alpha
+        } else {
+            0.0
+        }
+    }
+}
+
 /// What a line search along the QP's step found.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct LineSearch {
@@ -246,11 +257,7 @@ where
         if !(direction.slope >= 0.0 && t.tighten_qp()) {
             let search = line_search(t, p, x0, &direction, successor);
             report.line_search_trials += search.trials;
-            report.step_length = if search.accepted.is_some() {
-                search.alpha
-            } else {
-                0.0
-            };
+            report.step_length = search.step_length();
             if search.accepted.is_some() || !t.tighten_qp() {
                 return Ok(search);
             }

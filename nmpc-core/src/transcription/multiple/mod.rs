@@ -995,11 +995,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 defect: merit.defect,
                 merit: search.phi0,
                 slope: search.slope,
-                step_length: if search.accepted.is_some() {
-                    search.alpha
-                } else {
-                    0.0
-                },
+                step_length: search.step_length(),
                 trials: search.trials,
                 defect_penalty: self.eq_pen,
                 penalty_raised: search.raised,
