@@ -18,8 +18,8 @@ use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
 use nmpc_core::stats::median;
 use nmpc_core::{
-    Bounds, Controller, Fixed, Formulation, HessianApproximation, IterationMode, QpMethod, Report,
-    Settings,
+    Bounds, Controller, DefectPricing, Fixed, Formulation, HessianApproximation, IterationMode,
+    QpMethod, Report, Settings,
 };
 use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
@@ -50,6 +50,18 @@ struct Args {
     /// (`Controller::set_threads`).
     #[arg(long, value_name = "N", default_value_t = 1)]
     threads: usize,
+    /// How multiple shooting's merit prices the defects in the arm's rows:
+    /// uniform or per-stage (`Settings::defect_pricing`).
+    #[arg(long, value_name = "PRICING", default_value = "uniform", value_parser = parse_pricing)]
+    defect_pricing: DefectPricing,
+}
+
+fn parse_pricing(s: &str) -> Result<DefectPricing, String> {
+    match s {
+        "uniform" => Ok(DefectPricing::Uniform),
+        "per-stage" => Ok(DefectPricing::PerStage),
+        _ => Err(format!("{s:?}: give uniform or per-stage")),
+    }
 }
 
 fn parse_qp(s: &str) -> Result<QpMethod, String> {
@@ -194,12 +206,13 @@ fn arm_long(
     steps: usize,
     formulation: Formulation,
     mode: IterationMode,
-    (qp, threads): (QpMethod, usize),
+    (qp, threads, pricing): (QpMethod, usize, DefectPricing),
 ) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     // Single shooting's QP is dense: the choice is multiple shooting's.
     if formulation == Formulation::MultipleShooting {
         scenario.controller.solver.qp_method = qp;
+        scenario.controller.solver.defect_pricing = pricing;
     }
     scenario.controller.prediction_horizon = horizon;
     scenario.controller.control_horizon = horizon;
@@ -303,7 +316,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sqp = IterationMode::Sqp;
     let rti = IterationMode::RealTimeIteration;
     // Multiple shooting's QP solver and threads, for the arm's rows.
-    let ms_options = (args.qp, args.threads);
+    let ms_options = (args.qp, args.threads, args.defect_pricing);
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",

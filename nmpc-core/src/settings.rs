@@ -113,6 +113,34 @@ pub enum HessianApproximation {
     DampedBfgs,
 }
 
+/// How multiple shooting's L1 merit function prices the dynamics' defects.
+/// Both choices are exact penalties (a solution of the optimal-control
+/// problem is a minimiser of the merit); they differ in how short they cut
+/// a step whose defects grow.
+///
+/// With the `serde` feature it reads and writes as `"uniform"` or
+/// `"per-stage"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum DefectPricing {
+    /// One penalty for every stage's defects, above the largest multiplier
+    /// of the dynamics over the horizon.
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "uniform"))]
+    Uniform,
+    /// Each stage's defects at a penalty above that stage's own multipliers.
+    /// Over a long horizon the early stages' costates are several times the
+    /// late ones', while a step's defects grow most in the late stages:
+    /// priced uniformly, those defects cut the one step a real-time
+    /// iteration takes to a few per cent. Meant for real-time iteration
+    /// over long horizons; on the arm it tracks better at Np = 80 and
+    /// worse at Np = 5, and a capped SQP ends with defects the returned
+    /// plan does not meet (README, "Multiple shooting").
+    #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
+    PerStage,
+}
+
 /// How many SQP iterations a control step takes.
 ///
 /// With the `serde` feature it reads and writes as `"sqp"` or `"rti"` (also
@@ -242,6 +270,8 @@ pub struct Settings {
     pub mode: IterationMode,
     /// The QP solver of multiple shooting.
     pub qp_method: QpMethod,
+    /// How multiple shooting's merit function prices the defects.
+    pub defect_pricing: DefectPricing,
     /// The cap on SQP iterations per control step (at least 1).
     pub max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
@@ -293,6 +323,7 @@ impl Default for Settings {
             hessian: HessianApproximation::default(),
             mode: IterationMode::default(),
             qp_method: QpMethod::default(),
+            defect_pricing: DefectPricing::default(),
             max_iterations: 20,
             kkt_tolerance: 1.0e-6,
             objective_tolerance: 0.0,
@@ -453,6 +484,16 @@ impl Settings {
                 });
             }
         }
+        if self.defect_pricing != DefectPricing::Uniform
+            && self.formulation != Formulation::MultipleShooting
+        {
+            return Err(invalid(
+                "defect_pricing",
+                format!("{:?} (formulation = SingleShooting)", self.defect_pricing),
+                "single shooting has no defects to price and would ignore this: choose \
+                 multiple shooting or DefectPricing::Uniform",
+            ));
+        }
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return Err(invalid("armijo", self.armijo, "must lie in (0, 0.5)"));
         }
@@ -507,6 +548,8 @@ setters! {
     mode: IterationMode;
     /// [`Settings::qp_method`].
     qp_method: QpMethod;
+    /// [`Settings::defect_pricing`].
+    defect_pricing: DefectPricing;
     /// [`Settings::max_iterations`].
     max_iterations: usize;
     /// [`Settings::kkt_tolerance`].

@@ -114,9 +114,9 @@ pub struct ControllerConfig {
     /// The smoothing length of the tracking distance, m (default 0.001).
     pub tracking_smoothing: f64,
     /// The SQP solver's settings (`hessian`, `iteration`, `max_iterations`,
-    /// `kkt_tolerance`, `regularization`, `formulation`, `qp_method`;
-    /// defaults: damped BFGS in single shooting, full SQP, 20, 1e-6, 1e-6,
-    /// single shooting, automatic).
+    /// `kkt_tolerance`, `regularization`, `formulation`, `qp_method`,
+    /// `defect_pricing`; defaults: damped BFGS in single shooting, full SQP,
+    /// 20, 1e-6, 1e-6, single shooting, automatic, uniform).
     pub solver: SolverConfig,
 }
 
@@ -142,6 +142,9 @@ pub struct SolverConfig {
     /// Multiple shooting's QP solver (`qp_method = "auto" | "clarabel" |
     /// "riccati"`, default `"auto"`).
     pub qp_method: nmpc_core::QpMethod,
+    /// How multiple shooting's merit prices the defects (`defect_pricing =
+    /// "uniform" | "per-stage"`, default `"uniform"`).
+    pub defect_pricing: nmpc_core::DefectPricing,
 }
 
 /// The default relative objective tolerance of the arm's SQP: a full step
@@ -168,6 +171,7 @@ impl Default for SolverConfig {
             regularization: 1e-6,
             formulation: nmpc_core::Formulation::SingleShooting,
             qp_method: nmpc_core::QpMethod::Auto,
+            defect_pricing: nmpc_core::DefectPricing::Uniform,
         }
     }
 }
@@ -289,6 +293,7 @@ struct RawController {
     regularization: Option<f64>,
     formulation: Option<nmpc_core::Formulation>,
     qp_method: Option<nmpc_core::QpMethod>,
+    defect_pricing: Option<nmpc_core::DefectPricing>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -921,6 +926,15 @@ impl Scenario {
             c.regularization.unwrap_or(d.regularization),
         )?;
         let formulation = c.formulation.unwrap_or(d.formulation);
+        if c.defect_pricing == Some(nmpc_core::DefectPricing::PerStage)
+            && formulation != nmpc_core::Formulation::MultipleShooting
+        {
+            return Err(ck.err(
+                "controller.defect_pricing",
+                "\"per-stage\": single shooting has no defects to price; give \
+                 controller.formulation = \"multiple\" or leave defect_pricing out",
+            ));
+        }
         match c.hessian {
             Some(nmpc_core::HessianApproximation::GaussNewton) => {
                 return Err(ck.err(
@@ -954,6 +968,7 @@ impl Scenario {
             regularization,
             formulation,
             qp_method: c.qp_method.unwrap_or(d.qp_method),
+            defect_pricing: c.defect_pricing.unwrap_or(d.defect_pricing),
         };
         Ok(ControllerConfig {
             solver,
@@ -1188,6 +1203,7 @@ impl Scenario {
         s.regularization = self.controller.solver.regularization;
         s.formulation = self.controller.solver.formulation;
         s.qp_method = self.controller.solver.qp_method;
+        s.defect_pricing = self.controller.solver.defect_pricing;
         s
     }
 

@@ -123,17 +123,20 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     pred: Prediction<NX, NU>,
     has_states: bool,
     shift_pending: bool,
-    /// The merit's penalties on the defects and on the hard rows of the
-    /// constraints and of the state bounds, grown with the QP's multipliers.
-    eq_pen: f64,
+    /// The merit's penalties, grown with the QP's multipliers: per stage
+    /// on its defects (entry `j - 1` prices the defect into `x_j`), and on
+    /// the hard rows of the constraints and of the state bounds.
+    eq_pen: Vec<f64>,
     g_merit: f64,
     x_merit: f64,
-    /// The penalties `[eq_pen, g_merit, x_merit]` of the step's last
-    /// accepted iteration; at the step's start zeros, or under real-time
-    /// iteration `[eq_needed, 0, 0]` from the step before.
-    committed: [f64; 3],
-    /// The defects' penalty the latest QP's multipliers asked for.
-    eq_needed: f64,
+    /// The penalties of the step's last accepted iteration (`eq_pen`, then
+    /// `[g_merit, x_merit]`); at the step's start zeros, or under real-time
+    /// iteration the defects' from what the step before asked for.
+    committed_eq: Vec<f64>,
+    committed: [f64; 2],
+    /// Per stage: the defects' penalty the latest QP's multipliers asked
+    /// for.
+    eq_needed: Vec<f64>,
     /// The merit at the current point.
     current: Merit,
     /// The step's adaptive regularisation.
@@ -297,11 +300,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             pred: Prediction::new(np),
             has_states: false,
             shift_pending: false,
-            eq_pen: 0.0,
+            eq_pen: vec![0.0; np],
             g_merit: 0.0,
             x_merit: 0.0,
-            committed: [0.0; 3],
-            eq_needed: 0.0,
+            committed_eq: vec![0.0; np],
+            committed: [0.0; 2],
+            eq_needed: vec![0.0; np],
             current: Merit::NONE,
             reg: settings.regularization,
             lag: vec![0.0; nuf + np * NX],
@@ -932,13 +936,29 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             slope += stage_group(self.row_x, &self.x_price, x_merit);
         }
         slope -= g_merit * merit.g_violation + x_merit * merit.x_violation + merit.soft;
-        slope - self.eq_pen * merit.defect
+        slope - self.priced_defects(false)
+    }
+
+    /// The defects' part of the merit: each stage's defects (of the
+    /// current point, or of the trial) in the L1 norm, at its penalty.
+    fn priced_defects(&self, trial: bool) -> f64 {
+        let defect = if trial {
+            &self.defect_trial
+        } else {
+            &self.defect
+        };
+        self.eq_pen
+            .iter()
+            .zip(&defect[1..])
+            .map(|(pen, d)| pen * d.iter().map(|v| v.abs()).sum::<f64>())
+            .sum()
     }
 
     /// Keeps the merit's penalties of an accepted iteration: the next
     /// iteration's raise starts from them.
     fn commit_penalties(&mut self) {
-        self.committed = [self.eq_pen, self.g_merit, self.x_merit];
+        self.committed_eq.copy_from_slice(&self.eq_pen);
+        self.committed = [self.g_merit, self.x_merit];
     }
 
     /// `act = A d` over the input and state columns.
@@ -997,7 +1017,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 slope: search.slope,
                 step_length: search.step_length(),
                 trials: search.trials,
-                defect_penalty: self.eq_pen,
+                defect_penalty: self.eq_pen.iter().fold(0.0, |a, &v| a.max(v)),
                 penalty_raised: search.raised,
                 qp_iterations: self.solver.iterations,
                 max_term_switches,
@@ -1070,8 +1090,9 @@ pub(crate) enum Point {
     Linearized,
 }
 
-fn merit_value(m: &Merit, eq_pen: f64, g_pen: f64, x_pen: f64) -> f64 {
-    m.objective + eq_pen * m.defect + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
+/// The merit from its parts, with `defects` the defects' priced part.
+fn merit_value(m: &Merit, defects: f64, g_pen: f64, x_pen: f64) -> f64 {
+    m.objective + defects + m.soft + g_pen * m.g_violation + x_pen * m.x_violation
 }
 
 impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
@@ -1257,12 +1278,15 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
         report.kkt_residual = self.residual();
         // The hard rows' merit penalties start afresh at every step; the
-        // defects' starts from what the last step's QP asked for, since one
-        // QP (solved coarsely, from a plan that never converges) is too
-        // noisy an estimate of the defects' multipliers to price them
-        // alone, and a penalty kept from every earlier step would grow
-        // without need.
-        self.committed = [self.eq_needed, 0.0, 0.0];
+        // defects' start from what the last step's QP asked for at the
+        // same sample (one stage later in its plan), since one QP (solved
+        // coarsely, from a plan that never converges) is too noisy an
+        // estimate of the defects' multipliers to price them alone, and a
+        // penalty kept from every earlier step would grow without need.
+        let np = self.lay.np;
+        self.committed_eq[..np - 1].copy_from_slice(&self.eq_needed[1..]);
+        self.committed_eq[np - 1] = self.eq_needed[np - 1];
+        self.committed = [0.0; 2];
         let search = match driver::search_step(self, p, x0, false, &mut report) {
             Ok(search) => search,
             Err(status) => {

@@ -10,7 +10,7 @@ use crate::report::{Report, Status};
 use crate::sqp::Problem;
 use crate::sqp::driver::{Direction, LineSearch, Plan, Transcription};
 use crate::transcription::Prediction;
-use crate::{Constraint, Model, Settings};
+use crate::{Constraint, DefectPricing, Model, Settings};
 
 impl<const NX: usize, const NU: usize> Plan<NX, NU> for MultipleShooting<NX, NU> {
     fn prediction(&self) -> &Prediction<NX, NU> {
@@ -29,7 +29,7 @@ impl<const NX: usize, const NU: usize> Plan<NX, NU> for MultipleShooting<NX, NU>
         self.has_states = false;
         self.shift_pending = false;
         self.prepared = None;
-        self.eq_needed = 0.0;
+        self.eq_needed.fill(0.0);
     }
 
     fn qp_pattern_sizes(&self) -> (usize, usize) {
@@ -55,7 +55,8 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         // of QPs solved coarsely) would weigh the defects' second-order
         // growth along this step's QP steps out of all proportion and
         // stall the line search.
-        self.committed = [0.0; 3];
+        self.committed_eq.fill(0.0);
+        self.committed = [0.0; 2];
         self.current = self.merit(p, Point::Current);
         if !(self.current.objective.is_finite() && self.current.defect.is_finite()) {
             let status = self.non_finite(p, x0);
@@ -109,15 +110,35 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         self.structured.as_mut().is_some_and(|st| st.tighten())
     }
 
-    fn direction(&mut self, _settings: &Settings) -> Direction {
+    fn direction(&mut self, settings: &Settings) -> Direction {
         let lay = self.lay;
         // Raised from the penalties of the last accepted iteration, so that a
         // QP solved again to full accuracy replaces the coarse one's raise.
-        let [eq_pen, g_merit, x_merit] = self.committed;
+        let [g_merit, x_merit] = self.committed;
         let z = &self.solver.z;
-        let eq_max = z[..self.rows_eq].iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.eq_needed = 1.1 * eq_max + 1e-6;
-        self.eq_pen = eq_pen.max(self.eq_needed);
+        // Above each stage's own multipliers, or above the horizon's
+        // largest (`DefectPricing`): either makes the L1 merit exact.
+        let mut eq_max: f64 = 0.0;
+        for (j, need) in self.eq_needed.iter_mut().enumerate() {
+            let m = z[j * NX..(j + 1) * NX]
+                .iter()
+                .fold(0.0f64, |a, v| a.max(v.abs()));
+            *need = 1.1 * m + 1e-6;
+            eq_max = eq_max.max(m);
+        }
+        if settings.defect_pricing == DefectPricing::Uniform {
+            self.eq_needed.fill(1.1 * eq_max + 1e-6);
+        }
+        let mut raised = false;
+        for ((pen, &committed), &need) in self
+            .eq_pen
+            .iter_mut()
+            .zip(&self.committed_eq)
+            .zip(&self.eq_needed)
+        {
+            *pen = committed.max(need);
+            raised |= *pen != committed;
+        }
         self.g_merit = g_merit;
         if lay.ng > 0 && self.g_price.any_hard() {
             let sum = self
@@ -133,11 +154,11 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             self.x_merit = self.x_merit.max(1.1 * sum + 1e-6);
         }
         let (g_merit, x_merit) = (self.g_merit, self.x_merit);
-        let raised = self.committed != [self.eq_pen, g_merit, x_merit];
+        let raised = raised || self.committed != [g_merit, x_merit];
         self.row_activities();
         let merit = self.current;
         let slope = self.slope(&merit, g_merit, x_merit);
-        let phi0 = merit_value(&merit, self.eq_pen, g_merit, x_merit);
+        let phi0 = merit_value(&merit, self.priced_defects(false), g_merit, x_merit);
         Direction {
             phi0,
             slope,
@@ -173,7 +194,12 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         let m = self.merit(p, Point::Trial);
         self.trial_merit = Some(m);
         // A non-finite trial is refused by the acceptance test.
-        Some(merit_value(&m, self.eq_pen, self.g_merit, self.x_merit))
+        Some(merit_value(
+            &m,
+            self.priced_defects(true),
+            self.g_merit,
+            self.x_merit,
+        ))
     }
 
     fn searched(
