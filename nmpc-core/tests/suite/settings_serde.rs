@@ -3,7 +3,9 @@
 
 use std::time::Duration;
 
-use nmpc_core::{Formulation, HessianApproximation, IterationMode, Settings, Softening};
+use nmpc_core::{
+    DefectPricing, Error, Formulation, HessianApproximation, IterationMode, Settings, Softening,
+};
 
 #[test]
 fn toml_with_every_kind_of_field_reads_as_written() {
@@ -36,6 +38,33 @@ constraint_softening = { soft = { penalty = 250.0 } }
     assert!(json.contains("\"hessian\":\"bfgs\""), "{json}");
     let back: Settings = serde_json::from_str(&json).unwrap();
     assert_eq!(back, s);
+}
+
+#[test]
+fn defect_pricing_reads_by_name_and_needs_multiple_shooting() {
+    let s: Settings =
+        toml::from_str("formulation = \"multiple\"\ndefect_pricing = \"per-stage\"\n").unwrap();
+    assert_eq!(s.defect_pricing, DefectPricing::PerStage);
+    let json = serde_json::to_string(&s).unwrap();
+    assert!(json.contains("\"defect_pricing\":\"per-stage\""), "{json}");
+    assert_eq!(serde_json::from_str::<Settings>(&json).unwrap(), s);
+    assert_eq!(Settings::default().defect_pricing, DefectPricing::Uniform);
+    // Single shooting has no defects: the choice would be ignored.
+    let err = toml::from_str::<Settings>("defect_pricing = \"per-stage\"\n").unwrap_err();
+    assert!(err.to_string().contains("defect_pricing"), "{err}");
+    let built = Settings::builder()
+        .defect_pricing(DefectPricing::PerStage)
+        .build();
+    assert!(
+        matches!(
+            built,
+            Err(Error::InvalidSetting {
+                name: "defect_pricing",
+                ..
+            })
+        ),
+        "{built:?}"
+    );
 }
 
 #[test]

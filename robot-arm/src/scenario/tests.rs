@@ -254,6 +254,23 @@ fn nonsense_horizons_and_times_are_refused() {
         &["`controller.hessian`", "\"bfgs\"", "controller.formulation"],
     );
     assert_contains(
+        &with("[controller]\ndefect_pricing = \"per-stage\""),
+        &[
+            "`controller.defect_pricing`",
+            "single shooting has no defects",
+        ],
+    );
+    assert_contains(
+        &with("[controller]\ndefect_pricing = \"by-stage\""),
+        &[
+            "unknown variant",
+            "by-stage",
+            "uniform",
+            "per-stage",
+            "line",
+        ],
+    );
+    assert_contains(
         &with("[controller]\niteration = \"fast\""),
         &["unknown variant", "fast", "sqp", "rti"],
     );
@@ -400,6 +417,7 @@ objective_tolerance = 1e-9
 regularization = 1e-7
 formulation = "multiple"
 qp_method = "clarabel"
+defect_pricing = "per-stage"
 [path]
 kind = "polyline"
 closed = false
@@ -449,7 +467,12 @@ fn every_field_loads_and_is_documented() {
             regularization: 1e-7,
             formulation: nmpc_core::Formulation::MultipleShooting,
             qp_method: nmpc_core::QpMethod::Clarabel,
+            defect_pricing: nmpc_core::DefectPricing::PerStage,
         }
+    );
+    assert_eq!(
+        s.settings().defect_pricing,
+        nmpc_core::DefectPricing::PerStage
     );
     assert_eq!(s.controller.ranges.obstacle, [0.0, 1.0]);
     assert_eq!(s.simulation.plant_substeps, 40);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, Plant};
-use nmpc_core::{Formulation, IterationMode, Model};
+use nmpc_core::{DefectPricing, Formulation, IterationMode, Model};
 use robot_arm::{
     RunSummary, Scenario, SchedulerKind, build_controller, end_effector, min_clearance,
     run_scenario,
@@ -240,4 +240,42 @@ fn two_threads_follow_the_one_thread_loop_bit_for_bit() {
             assert_eq!(a, b, "{mode:?}: step {k}");
         }
     }
+}
+
+/// Over a long horizon the early stages' costates are several times the
+/// late ones', and a step's defects grow most in the late stages: priced
+/// at the horizon's largest multiplier, they cut each real-time step to a
+/// few per cent; priced at their own stage's, the steps are longer and the
+/// plans better. Ten steps at Np = Nc = 80 from the start pose (measured:
+/// mean step 0.049 against 0.17, mean objective 113.9 against 105.9).
+#[test]
+fn per_stage_defect_prices_lengthen_the_long_horizon_real_time_steps() {
+    let run = |pricing| {
+        let mut s = scenario("obstacles-near-path.toml", IterationMode::RealTimeIteration);
+        s.controller.prediction_horizon = 80;
+        s.controller.control_horizon = 80;
+        s.controller.solver.defect_pricing = pricing;
+        s.simulation.duration = 10.0 * s.controller.sample_time;
+        let trace = run_scenario(&s, &SchedulerKind::Fixed, |_, _| {})
+            .unwrap_or_else(|e| panic!("{pricing:?}: {e}"));
+        let n = trace.rows.len() as f64;
+        assert!(n >= 10.0, "{pricing:?}: {n} steps");
+        let step = trace.rows.iter().map(|r| r.step_length).sum::<f64>() / n;
+        let objective = trace.rows.iter().map(|r| r.objective).sum::<f64>() / n;
+        (step, objective)
+    };
+    let (uniform_step, uniform_objective) = run(DefectPricing::Uniform);
+    let (staged_step, staged_objective) = run(DefectPricing::PerStage);
+    println!(
+        "mean step {uniform_step:.3} against {staged_step:.3}, mean objective \
+         {uniform_objective:.2} against {staged_objective:.2}"
+    );
+    assert!(
+        staged_step > 2.0 * uniform_step,
+        "mean step {staged_step} per stage, {uniform_step} uniform"
+    );
+    assert!(
+        staged_objective < uniform_objective,
+        "mean objective {staged_objective} per stage, {uniform_objective} uniform"
+    );
 }
