@@ -130,13 +130,13 @@ pub enum DefectPricing {
     #[cfg_attr(feature = "serde", serde(rename = "uniform"))]
     Uniform,
     /// Each stage's defects at a penalty above that stage's own multipliers.
-    /// Over a long horizon the early stages' costates are several times the
-    /// late ones', while a step's defects grow most in the late stages:
-    /// priced uniformly, those defects cut the one step a real-time
-    /// iteration takes to a few per cent. Meant for real-time iteration
-    /// over long horizons; on the arm it tracks better at Np = 80 and
-    /// worse at Np = 5, and a capped SQP ends with defects the returned
-    /// plan does not meet (README, "Multiple shooting").
+    /// Over a long horizon the dynamics' multipliers vary by a factor of
+    /// ten along it: priced uniformly, every stage's defects pay for the
+    /// few stages with the largest, and the line search cuts the one step a
+    /// real-time iteration takes to a few per cent. Meant for real-time
+    /// iteration over long horizons; on the arm it tracks better at Np =
+    /// 80 and worse at Np = 5, and a capped SQP ends with defects the
+    /// returned plan does not meet (README, "Multiple shooting").
     #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
     PerStage,
 }
