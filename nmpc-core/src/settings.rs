@@ -134,9 +134,10 @@ pub enum DefectPricing {
     /// ten along it: priced uniformly, every stage's defects pay for the
     /// few stages with the largest, and the line search cuts the one step a
     /// real-time iteration takes to a few per cent. Meant for real-time
-    /// iteration over long horizons; on the arm it tracks better at Np =
-    /// 80 and worse at Np = 5, and a capped SQP ends with defects the
-    /// returned plan does not meet (README, "Multiple shooting").
+    /// iteration over long horizons: on the arm it tracks better at Np =
+    /// 80, worse at 20, about as well at 5, 10 and 40; a capped SQP ends
+    /// with defects the returned plan does not meet (README, "Multiple
+    /// shooting").
     #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
     PerStage,
 }
