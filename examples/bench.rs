@@ -86,6 +86,8 @@ struct Row {
     objective_mean: f64,
     tracking: Option<(f64, f64)>,
     threads: usize,
+    /// Multiple shooting's defect pricing (reported on its rows only).
+    defect_pricing: DefectPricing,
 }
 
 impl Row {
@@ -120,6 +122,12 @@ impl Row {
         feedback.sort_by(f64::total_cmp);
         if let Some(median) = median(&feedback).filter(|m| *m > 0.0) {
             v["median_feedback_us"] = json!(median);
+        }
+        if self.formulation == Formulation::MultipleShooting {
+            v["defect_pricing"] = json!(match self.defect_pricing {
+                DefectPricing::PerStage => "per-stage",
+                _ => "uniform",
+            });
         }
         if let Some((rms, clearance)) = self.tracking {
             v["rms_tracking_error_m"] = json!(rms);
@@ -178,6 +186,7 @@ fn arm_paper(
         objective_mean: mean(trace.rows.iter().map(|r| r.objective)),
         tracking: Some((summary.rms_tracking_error_m, summary.min_clearance_m)),
         threads: 1,
+        defect_pricing: DefectPricing::Uniform,
     })
 }
 
@@ -253,6 +262,7 @@ fn arm_long(
         reports: log.records.iter().map(|r| r.report).collect(),
         tracking: None,
         threads,
+        defect_pricing: pricing,
     })
 }
 
@@ -288,6 +298,7 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
         reports: log.records.iter().map(|r| r.report).collect(),
         tracking: None,
         threads: 1,
+        defect_pricing: DefectPricing::Uniform,
     })
 }
 
@@ -305,6 +316,7 @@ fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
         reports: run.reports,
         tracking: None,
         threads: 1,
+        defect_pricing: DefectPricing::Uniform,
     })
 }
 
