@@ -24,7 +24,8 @@ pub struct IterationRecord {
     pub step_length: f64,
     /// The line search's trials (merit evaluations).
     pub trials: usize,
-    /// The penalty on the defects (raised above the QP's multipliers).
+    /// The penalty on the defects (raised above the QP's multipliers); with
+    /// [`crate::DefectPricing::PerStage`] the largest of the stages'.
     pub defect_penalty: f64,
     /// Whether this iteration raised a merit penalty.
     pub penalty_raised: bool,
