@@ -124,19 +124,19 @@ pub enum HessianApproximation {
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub enum DefectPricing {
-    /// One penalty for every stage's defects, above the largest multiplier
-    /// of the dynamics over the horizon.
+    /// One penalty for every stage's defects, 1.1 times the largest
+    /// multiplier of the dynamics over the horizon.
     #[default]
     #[cfg_attr(feature = "serde", serde(rename = "uniform"))]
     Uniform,
-    /// Each stage's defects at a penalty above that stage's own multipliers.
+    /// Each stage's defects at twice that stage's own largest multiplier
+    /// (the margin a coarsely solved QP's step needs to descend the merit).
     /// Over a long horizon the dynamics' multipliers vary by a factor of
     /// ten along it: priced uniformly, every stage's defects pay for the
     /// few stages with the largest, and the line search cuts the one step a
     /// real-time iteration takes to a few per cent. Meant for real-time
     /// iteration over long horizons: on the arm it tracks better at Np =
-    /// 80, worse at 20, about as well at 5, 10 and 40; a capped SQP ends
-    /// with defects the returned plan does not meet (README, "Multiple
+    /// 80, worse at 20, about as well at 5, 10 and 40 (README, "Multiple
     /// shooting").
     #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
     PerStage,

@@ -245,8 +245,9 @@ fn two_threads_follow_the_one_thread_loop_bit_for_bit() {
 /// Over a long horizon the dynamics' multipliers vary by a factor of ten:
 /// every stage's defects priced at the horizon's largest multiplier cut
 /// each real-time step to a few per cent; priced at their own stage's, the
-/// steps are longer and the plans better. Ten steps at Np = Nc = 80 from the start pose (measured:
-/// mean step 0.049 against 0.17, mean objective 113.9 against 105.9).
+/// steps are longer and the plans better. Ten steps at Np = Nc = 80 from
+/// the start pose (measured: mean step 0.049 against 0.22, mean objective
+/// 113.9 against 92.2).
 #[test]
 fn per_stage_defect_prices_lengthen_the_long_horizon_real_time_steps() {
     let run = |pricing| {

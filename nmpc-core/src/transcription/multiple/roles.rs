@@ -116,14 +116,18 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         // QP solved again to full accuracy replaces the coarse one's raise.
         let [g_merit, x_merit] = self.committed;
         let z = &self.solver.z;
-        // Above each stage's own multipliers, or above the horizon's
-        // largest (`DefectPricing`): either makes the L1 merit exact.
+        // Above the horizon's largest multiplier, or above each stage's own
+        // (`DefectPricing`): either makes the L1 merit exact. A stage's own
+        // price takes twice its multipliers: a coarsely solved QP's step
+        // must still descend the merit, and a tenth above them left too
+        // little margin (at `arm_np40`, 58 of 100 coarse QPs were solved
+        // again).
         let mut eq_max: f64 = 0.0;
         for (j, need) in self.eq_needed.iter_mut().enumerate() {
             let m = z[j * NX..(j + 1) * NX]
                 .iter()
                 .fold(0.0f64, |a, v| a.max(v.abs()));
-            *need = 1.1 * m + 1e-6;
+            *need = 2.0 * m + 1e-6;
             eq_max = eq_max.max(m);
         }
         if settings.defect_pricing == DefectPricing::Uniform {
