@@ -137,6 +137,9 @@ pub(crate) struct MultipleShooting<const NX: usize, const NU: usize> {
     /// Per stage: the defects' penalty the latest QP's multipliers asked
     /// for.
     eq_needed: Vec<f64>,
+    /// Whether one penalty prices every stage's defects
+    /// ([`crate::DefectPricing::Uniform`]).
+    uniform_prices: bool,
     /// The merit at the current point.
     current: Merit,
     /// The step's adaptive regularisation.
@@ -306,6 +309,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             committed_eq: vec![0.0; np],
             committed: [0.0; 2],
             eq_needed: vec![0.0; np],
+            uniform_prices: settings.defect_pricing == crate::DefectPricing::Uniform,
             current: Merit::NONE,
             reg: settings.regularization,
             lag: vec![0.0; nuf + np * NX],
@@ -936,12 +940,16 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             slope += stage_group(self.row_x, &self.x_price, x_merit);
         }
         slope -= g_merit * merit.g_violation + x_merit * merit.x_violation + merit.soft;
-        slope - self.priced_defects(false)
+        slope - self.priced_defects(merit, false)
     }
 
-    /// The defects' part of the merit: each stage's defects (of the
-    /// current point, or of the trial) in the L1 norm, at its penalty.
-    fn priced_defects(&self, trial: bool) -> f64 {
+    /// The defects' part of the merit at `m` (the current point, or the
+    /// trial): each stage's defects in the L1 norm at its penalty; with one
+    /// penalty for all, that penalty times `m`'s summed defects.
+    fn priced_defects(&self, m: &Merit, trial: bool) -> f64 {
+        if self.uniform_prices {
+            return self.eq_pen[0] * m.defect;
+        }
         let defect = if trial {
             &self.defect_trial
         } else {

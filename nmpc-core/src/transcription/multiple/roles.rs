@@ -10,7 +10,7 @@ use crate::report::{Report, Status};
 use crate::sqp::Problem;
 use crate::sqp::driver::{Direction, LineSearch, Plan, Transcription};
 use crate::transcription::Prediction;
-use crate::{Constraint, DefectPricing, Model, Settings};
+use crate::{Constraint, Model, Settings};
 
 impl<const NX: usize, const NU: usize> Plan<NX, NU> for MultipleShooting<NX, NU> {
     fn prediction(&self) -> &Prediction<NX, NU> {
@@ -110,7 +110,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         self.structured.as_mut().is_some_and(|st| st.tighten())
     }
 
-    fn direction(&mut self, settings: &Settings) -> Direction {
+    fn direction(&mut self, _settings: &Settings) -> Direction {
         let lay = self.lay;
         // Raised from the penalties of the last accepted iteration, so that a
         // QP solved again to full accuracy replaces the coarse one's raise.
@@ -130,7 +130,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             *need = 2.0 * m + 1e-6;
             eq_max = eq_max.max(m);
         }
-        if settings.defect_pricing == DefectPricing::Uniform {
+        if self.uniform_prices {
             self.eq_needed.fill(1.1 * eq_max + 1e-6);
         }
         let mut raised = false;
@@ -162,7 +162,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         self.row_activities();
         let merit = self.current;
         let slope = self.slope(&merit, g_merit, x_merit);
-        let phi0 = merit_value(&merit, self.priced_defects(false), g_merit, x_merit);
+        let phi0 = merit_value(&merit, self.priced_defects(&merit, false), g_merit, x_merit);
         Direction {
             phi0,
             slope,
@@ -200,7 +200,7 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         // A non-finite trial is refused by the acceptance test.
         Some(merit_value(
             &m,
-            self.priced_defects(true),
+            self.priced_defects(&m, true),
             self.g_merit,
             self.x_merit,
         ))
