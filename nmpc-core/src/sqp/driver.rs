@@ -39,17 +39,6 @@ pub(crate) struct Direction {
     pub raised: bool,
 }
 
-impl LineSearch {
-    /// The accepted step length, or 0 when every trial was refused.
-    pub fn step_length(&self) -> f64 {
-        if self.accepted.is_some() {
-            self.alpha
-        } else {
-            0.0
-        }
-    }
-}
-
 /// What a line search along the QP's step found.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct LineSearch {
@@ -65,6 +54,17 @@ pub(crate) struct LineSearch {
     pub trials: usize,
     /// Whether a merit penalty was raised.
     pub raised: bool,
+}
+
+impl LineSearch {
+    /// The accepted step length, or 0 when every trial was refused.
+    pub fn step_length(&self) -> f64 {
+        if self.accepted.is_some() {
+            self.alpha
+        } else {
+            0.0
+        }
+    }
 }
 
 /// One transcription of the optimal-control problem into QPs, in the roles

@@ -122,16 +122,14 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         // must still descend the merit, and a tenth above them left too
         // little margin (at `arm_np40`, 58 of 100 coarse QPs were solved
         // again).
-        let mut eq_max: f64 = 0.0;
-        for (j, need) in self.eq_needed.iter_mut().enumerate() {
-            let m = z[j * NX..(j + 1) * NX]
-                .iter()
-                .fold(0.0f64, |a, v| a.max(v.abs()));
-            *need = 2.0 * m + 1e-6;
-            eq_max = eq_max.max(m);
-        }
+        let largest = |z: &[f64]| z.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         if self.uniform_prices {
-            self.eq_needed.fill(1.1 * eq_max + 1e-6);
+            self.eq_needed
+                .fill(1.1 * largest(&z[..self.rows_eq]) + 1e-6);
+        } else {
+            for (need, zj) in self.eq_needed.iter_mut().zip(z.chunks_exact(NX)) {
+                *need = 2.0 * largest(zj) + 1e-6;
+            }
         }
         let mut raised = false;
         for ((pen, &committed), &need) in self
