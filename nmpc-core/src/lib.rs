@@ -136,9 +136,12 @@ pub use problem::cost::{
     Cost, CostParts, LeastSquares, MaxTerms, Plain, WithMaxTerms, WithResiduals,
     WithResidualsAndMaxTerms,
 };
-pub use problem::integrator::{Discretized, Integrator, euler, rk4};
+pub use problem::integrator::{
+    Discretized, Integrator, euler, euler_linearization, rk4, rk4_linearization,
+};
 pub use problem::model::{
-    Dynamics, Linearization, Model, jacobian_rows, seed_vector, seed_vector_at,
+    ContinuousLinearization, Dynamics, Linearization, Model, jacobian_rows, seed_vector,
+    seed_vector_at,
 };
 pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use problem::stage::Stage;
@@ -154,6 +157,27 @@ pub use num_dual;
 
 #[cfg(feature = "derive")]
 pub use nmpc_derive::Model;
+
+/// The solver's own first-order dual number, for Jacobians written by hand
+/// (`#[model(jacobian = ...)]`, [`rk4_linearization`]): [`dual::Fwd64`] over
+/// `N` directions keeps its derivatives in a plain array (`x.eps.0[j]`),
+/// which makes it faster than num-dual's `DualSVec64` on small dense
+/// functions; [`dual::seed_at`] seeds a vector, [`dual::jacobian`] reads one.
+///
+/// ```
+/// use nmpc_core::dual::{jacobian, seed_at};
+/// use nmpc_core::num_dual::DualNum;
+/// use nmpc_core::nalgebra::SVector;
+///
+/// let x = seed_at::<2, 2>(&SVector::from([3.0, 4.0]), 0);
+/// let f = SVector::from([x[0] * x[1], x[0].sin()]);
+/// let j = jacobian(&f);
+/// assert_eq!((j[(0, 0)], j[(0, 1)]), (4.0, 3.0));
+/// assert_eq!(j[(1, 0)], 3.0f64.cos());
+/// ```
+pub mod dual {
+    pub use crate::ad::fwd::{Fwd, Fwd64, Grad, jacobian, seed_at};
+}
 
 #[doc(hidden)]
 pub mod fuzzing;

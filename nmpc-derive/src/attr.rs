@@ -20,6 +20,7 @@ const KEYS: &[&str] = &[
     "integrator",
     "substeps",
     "sample_time",
+    "jacobian",
 ];
 
 /// Names a user may reach for instead of one of [`KEYS`].
@@ -50,6 +51,9 @@ const ALIASES: &[(&str, &str)] = &[
     ("sampling_time", "sample_time"),
     ("sample_period", "sample_time"),
     ("step", "sample_time"),
+    ("jac", "jacobian"),
+    ("linearization", "jacobian"),
+    ("linearisation", "jacobian"),
 ];
 
 /// The integrators `integrator = ...` accepts.
@@ -100,6 +104,9 @@ pub(crate) struct ModelSpec {
     pub(crate) integrator: IntegratorKind,
     pub(crate) substeps: Substeps,
     pub(crate) sample_time: TokenStream,
+    /// The method giving the continuous dynamics' value and Jacobians, when
+    /// the user writes them by hand.
+    pub(crate) jacobian: Option<Ident>,
 }
 
 /// What could be read, even when something else was wrong: enough for the
@@ -142,6 +149,10 @@ fn expected_value(key: &str) -> &'static str {
         "integrator" => "`euler`, `rk4` or `discrete`",
         "substeps" => "the integrator steps per sampling period, e.g. `substeps = 5`",
         "sample_time" => "a field or a constant in seconds, e.g. `sample_time = self.dt`",
+        "jacobian" => {
+            "the name of a method giving the dynamics and their Jacobians in `f64`, \
+             e.g. `jacobian = ode_jacobian`"
+        }
         _ => "a value",
     }
 }
@@ -176,6 +187,7 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
     let mut integrator = None;
     let mut substeps: Option<(Substeps, TokenStream)> = None;
     let mut sample_time = None;
+    let mut jacobian: Option<(Ident, TokenStream)> = None;
 
     for attr in &attrs {
         let entries = match attr.parse_args_with(Punctuated::<Entry, Token![,]>::parse_terminated) {
@@ -203,7 +215,10 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
             match name.as_str() {
                 "states" => states = dimension(&name, &value, &mut errors),
                 "inputs" => inputs = dimension(&name, &value, &mut errors),
-                "dynamics" => dynamics = dynamics_method(&value, &mut errors),
+                "dynamics" => dynamics = method_name("dynamics", &value, &mut errors),
+                "jacobian" => {
+                    jacobian = method_name("jacobian", &value, &mut errors).map(|m| (m, whole));
+                }
                 "integrator" => integrator = integrator_kind(&value, &mut errors),
                 "substeps" => substeps = substeps_value(&value, &mut errors).map(|s| (s, whole)),
                 "sample_time" => {
@@ -249,6 +264,16 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
              already is the one-step predictor x(k+1) = F(x(k), u(k)); remove `substeps`",
         );
     }
+    if integrator == Some(IntegratorKind::Discrete)
+        && let Some((_, whole)) = &jacobian
+    {
+        errors.spanned(
+            whole,
+            "`jacobian` gives the continuous dynamics' Jacobians for the integrator to carry \
+             through its steps, and `integrator = discrete` has none; remove `jacobian` (a \
+             discrete model may write `Model::linearize` by hand instead of deriving)",
+        );
+    }
     if let (Some(nx), Some(nu)) = (states, inputs)
         && nx.checked_add(nu).is_none()
     {
@@ -272,6 +297,7 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
                 integrator,
                 substeps: substeps.map_or(Substeps::Literal(1), |(s, _)| s),
                 sample_time,
+                jacobian: jacobian.map(|(m, _)| m),
             })
         }
         _ => {
@@ -424,10 +450,17 @@ fn dimension(key: &str, value: &Expr, errors: &mut Errors) -> Option<usize> {
     None
 }
 
-fn dynamics_method(value: &Expr, errors: &mut Errors) -> Option<Ident> {
-    const EXPECTED: &str = "`dynamics` must name a method of this struct, e.g. `dynamics = ode` \
-                            for `fn ode<D: nmpc_core::Number>(&self, x: &SVector<D, NX>, \
-                            u: &SVector<D, NU>) -> SVector<D, NX>`";
+/// The method a `dynamics = ...` or `jacobian = ...` value names.
+fn method_name(key: &str, value: &Expr, errors: &mut Errors) -> Option<Ident> {
+    let expected = if key == "dynamics" {
+        "`dynamics` must name a method of this struct, e.g. `dynamics = ode` \
+         for `fn ode<D: nmpc_core::Number>(&self, x: &SVector<D, NX>, \
+         u: &SVector<D, NU>) -> SVector<D, NX>`"
+    } else {
+        "`jacobian` must name a method of this struct, e.g. `jacobian = ode_jacobian` \
+         for `fn ode_jacobian(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> \
+         nmpc_core::ContinuousLinearization<NX, NU>`"
+    };
     match peel(value) {
         Expr::Path(p) if p.qself.is_none() && p.attrs.is_empty() => {
             let segments = &p.path.segments;
@@ -439,21 +472,26 @@ fn dynamics_method(value: &Expr, errors: &mut Errors) -> Option<Ident> {
             };
             if let Some(method) = method.filter(|_| plain && p.path.leading_colon.is_none()) {
                 let name = method.to_string();
+                let example = if key == "dynamics" {
+                    "ode"
+                } else {
+                    "ode_jacobian"
+                };
                 if let Some(owner) = reserved_method(&name) {
                     errors.spanned(
                         value,
                         format!(
-                            "the dynamics method cannot be called `{name}`: the derive implements \
+                            "the {key} method cannot be called `{name}`: the derive implements \
                              `{owner}::{name}` for this struct, and the two would be confused \
                              (`Self::{name}` may even call the trait's method back); rename it, \
-                             e.g. `ode`"
+                             e.g. `{example}`"
                         ),
                     );
                     return None;
                 }
                 return Some(method.clone());
             }
-            errors.spanned(value, EXPECTED);
+            errors.spanned(value, expected);
             None
         }
         Expr::Lit(lit) => {
@@ -462,15 +500,15 @@ fn dynamics_method(value: &Expr, errors: &mut Errors) -> Option<Ident> {
             {
                 errors.spanned(
                     value,
-                    format!("write the method's name without quotes: `dynamics = {ident}`"),
+                    format!("write the method's name without quotes: `{key} = {ident}`"),
                 );
             } else {
-                errors.spanned(value, EXPECTED);
+                errors.spanned(value, expected);
             }
             None
         }
         _ => {
-            errors.spanned(value, EXPECTED);
+            errors.spanned(value, expected);
             None
         }
     }

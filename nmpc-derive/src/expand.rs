@@ -114,6 +114,46 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
     let x_f64 = vector(&nx, &f64_tokens);
     let u_f64 = vector(&nu, &f64_tokens);
 
+    let linearize = match (&spec.jacobian, spec.integrator) {
+        (Some(jacobian), kind @ (IntegratorKind::Euler | IntegratorKind::Rk4)) => {
+            let through = if kind == IntegratorKind::Euler {
+                quote!(::nmpc_core::euler_linearization)
+            } else {
+                quote!(::nmpc_core::rk4_linearization)
+            };
+            let jacobian_path = quote_spanned!(jacobian.span()=> Self::#jacobian);
+            quote! {
+                /// The hand-written continuous Jacobians carried through the
+                /// integrator's steps.
+                fn linearize(&self, x: &#x_f64, u: &#u_f64) -> ::nmpc_core::Linearization<#nx, #nu> {
+                    let jacobian: fn(&Self, &#x_f64, &#u_f64)
+                        -> ::nmpc_core::ContinuousLinearization<#nx, #nu> = #jacobian_path;
+                    #through(
+                        |x, u| jacobian(self, x, u),
+                        x,
+                        u,
+                        <Self as #model_trait>::sample_time(self),
+                        #substeps,
+                    )
+                }
+            }
+        }
+        _ => quote! {
+            /// One pass of dual numbers seeded over all `NX + NU` directions.
+            fn linearize(&self, x: &#x_f64, u: &#u_f64) -> ::nmpc_core::Linearization<#nx, #nu> {
+                let x = #private::seed_at::<#nx, #nz>(x, 0);
+                let u = #private::seed_at::<#nu, #nz>(u, #nx);
+                let next = <Self as #model_trait>::predict(self, &x, &u);
+                let jacobian = #private::jacobian::<#nx, #nz>(&next);
+                ::nmpc_core::Linearization {
+                    next: next.map(|component| component.re),
+                    a: jacobian.fixed_view::<#nx, #nx>(0, 0).into_owned(),
+                    b: jacobian.fixed_view::<#nx, #nu>(0, #nx).into_owned(),
+                }
+            }
+        },
+    };
+
     quote! {
         #[automatically_derived]
         impl #impl_generics #model_trait for #ident #ty_generics #where_clause {
@@ -127,18 +167,8 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
                 #predict_body
             }
 
-            /// One pass of dual numbers seeded over all `NX + NU` directions.
-            fn linearize(&self, x: &#x_f64, u: &#u_f64) -> ::nmpc_core::Linearization<#nx, #nu> {
-                let x = #private::seed_at::<#nx, #nz>(x, 0);
-                let u = #private::seed_at::<#nu, #nz>(u, #nx);
-                let next = <Self as #model_trait>::predict(self, &x, &u);
-                let jacobian = #private::jacobian::<#nx, #nz>(&next);
-                ::nmpc_core::Linearization {
-                    next: next.map(|component| component.re),
-                    a: jacobian.fixed_view::<#nx, #nx>(0, 0).into_owned(),
-                    b: jacobian.fixed_view::<#nx, #nu>(0, #nx).into_owned(),
-                }
-            }
+            #linearize
+
         }
 
         #dynamics_impl

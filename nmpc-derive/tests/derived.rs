@@ -238,6 +238,116 @@ fn euler_with_runtime_substeps_is_linear_and_exact() {
     assert_eq!(linear.next, model.predict(&x, &u));
 }
 
+/// The cart-pole again, with its continuous Jacobians written by hand (here
+/// by num-dual over the stacked `z = (x, u)`, outside the derive's own dual
+/// type) and carried through the RK4 stages by `jacobian = ...`.
+#[derive(Model)]
+#[model(states = 4, inputs = 1, dynamics = ode, integrator = rk4, substeps = 5, jacobian = ode_jacobian)]
+struct JacobianCartPole {
+    parameters: CartPoleParameters,
+    sample_time: f64,
+}
+
+impl JacobianCartPole {
+    fn ode<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 1>) -> SVector<D, 4> {
+        cart_pole(&self.parameters, x, u)
+    }
+
+    fn ode_jacobian(
+        &self,
+        x: &SVector<f64, 4>,
+        u: &SVector<f64, 1>,
+    ) -> nmpc_core::ContinuousLinearization<4, 1> {
+        let z = SVector::<f64, 5>::from_fn(|i, _| if i < 4 { x[i] } else { u[0] });
+        let (_, jac) = jacobian(
+            |z: SVector<DualSVec64<5>, 5>| {
+                let x = SVector::from_fn(|i, _| z[i]);
+                cart_pole(&self.parameters, &x, &SVector::from([z[4]]))
+            },
+            &z,
+        );
+        // The value from the `f64` dynamics: num-dual's own arithmetic may
+        // round differently, and `linearize` should give `predict`'s bits.
+        nmpc_core::ContinuousLinearization {
+            derivative: self.ode(x, u),
+            a: jac.fixed_columns::<4>(0).into_owned(),
+            b: jac.fixed_columns::<1>(4).into_owned(),
+        }
+    }
+}
+
+/// The oscillator with its constant Jacobians, through Euler's steps.
+#[derive(Model)]
+#[model(
+    states = 2,
+    inputs = 1,
+    dynamics = oscillator,
+    integrator = euler,
+    substeps = 3,
+    sample_time = 0.1,
+    jacobian = oscillator_jacobian
+)]
+struct JacobianOscillator {
+    stiffness: f64,
+    damping: f64,
+}
+
+impl JacobianOscillator {
+    fn oscillator<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+        SVector::from([x[1], u[0] - x[0] * self.stiffness - x[1] * self.damping])
+    }
+
+    fn oscillator_jacobian(
+        &self,
+        x: &SVector<f64, 2>,
+        u: &SVector<f64, 1>,
+    ) -> nmpc_core::ContinuousLinearization<2, 1> {
+        nmpc_core::ContinuousLinearization {
+            derivative: self.oscillator(x, u),
+            a: SMatrix::<f64, 2, 2>::new(0.0, 1.0, -self.stiffness, -self.damping),
+            b: SMatrix::<f64, 2, 1>::new(0.0, 1.0),
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// With `jacobian`, RK4's sensitivities from the continuous Jacobians
+    /// are the Jacobians of the same steps that dual numbers through them
+    /// give, and the value is the same bits.
+    #[test]
+    fn hand_jacobians_through_rk4_match_dual_numbers((x, u) in point()) {
+        let model = JacobianCartPole { parameters: PARAMETERS, sample_time: 0.05 };
+        let through = model.linearize(&x, &u);
+        let dual = DERIVED.linearize(&x, &u);
+        prop_assert_eq!(through.next, DERIVED.predict(&x, &u));
+        assert_relative_eq!(through.a, dual.a, epsilon = 1e-13, max_relative = 1e-13);
+        assert_relative_eq!(through.b, dual.b, epsilon = 1e-13, max_relative = 1e-13);
+    }
+}
+
+#[test]
+fn hand_jacobians_through_euler_are_the_linear_map() {
+    let (k, c, n) = (2.0, 0.3, 3);
+    let model = JacobianOscillator {
+        stiffness: k,
+        damping: c,
+    };
+    // Euler on a linear system: x+ = (I + hM)^n x + sum_i (I + hM)^i h N u.
+    let h = 0.1 / n as f64;
+    let step = SMatrix::<f64, 2, 2>::identity() + SMatrix::<f64, 2, 2>::new(0.0, 1.0, -k, -c) * h;
+    let b = (0..n).fold(SVector::<f64, 2>::zeros(), |sum, i| {
+        sum + step.pow(i as u32) * SVector::<f64, 2>::new(0.0, h)
+    });
+    let x = SVector::from([0.7, -0.2]);
+    let u = SVector::from([0.4]);
+    let linear = model.linearize(&x, &u);
+    assert_relative_eq!(linear.a, step.pow(n as u32), epsilon = 1e-14);
+    assert_relative_eq!(linear.b.column(0).into_owned(), b, epsilon = 1e-14);
+    assert_eq!(linear.next, model.predict(&x, &u));
+}
+
 /// A discrete-time map (a Hénon map with an additive input): the method is the
 /// predictor itself; the sample time is a literal.
 #[derive(Model)]

@@ -14,7 +14,10 @@
 //! differences and against nested dual numbers).
 
 use nalgebra::{SMatrix, SVector};
-use nmpc_core::{Dynamics, Number};
+use std::ops::Mul;
+
+use nmpc_core::dual::{Fwd64, seed_at};
+use nmpc_core::{ContinuousLinearization, Dynamics, Number};
 
 use crate::ArmParams;
 
@@ -39,6 +42,25 @@ struct Trig<D> {
     c34: D,          // cos(q3 + q4)
     r: [D; 3],       // radial distance of each rod's start from the yaw axis
     dr: [[D; 3]; 3], // dr[i][k]: d r_i / d q_{k+2}
+}
+
+impl<D: Number> Trig<D> {
+    /// The plain values.
+    fn re(&self) -> Trig<f64> {
+        let re = |v: &[D; 3]| v.map(|x| x.re());
+        Trig {
+            s: re(&self.s),
+            c: re(&self.c),
+            s3: self.s3.re(),
+            c3: self.c3.re(),
+            s4: self.s4.re(),
+            c4: self.c4.re(),
+            s34: self.s34.re(),
+            c34: self.c34.re(),
+            r: re(&self.r),
+            dr: self.dr.map(|row| re(&row)),
+        }
+    }
 }
 
 fn trig<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Trig<D> {
@@ -315,6 +337,112 @@ fn smooth_sign<D: Number>(x: D) -> D {
     }
 }
 
+/// The centrifugal and Coriolis torques from the pitch block's constant
+/// patterns: with `w = (q2', q3', q4')`, `dM_b/dt w` and `w' dM_b/dq w` need
+/// only `P3 w`, `P34 w`, `P4 w`. The angles' terms (`T`) and the velocities
+/// (`D`) may be different number types, so that the velocities' derivatives
+/// can be taken at plain `f64` angles.
+fn coriolis_terms<T: Number, D: Number + Mul<T, Output = D>>(
+    pitch: &Pitch,
+    t: &Trig<T>,
+    dm11: &[T; 3],
+    qd: &Vector4<D>,
+) -> [D; 4] {
+    let Pitch { b3, b34, b4, .. } = *pitch;
+    let w = [qd[1], qd[2], qd[3]];
+    // P3 w's third entry is zero and left out.
+    let p3w = [w[0] * b3 + w[1] * (b3 / 2.0), w[0] * (b3 / 2.0)];
+    let half34 = w[0] * (b34 / 2.0);
+    let p34w = [w[0] * b34 + (w[1] + w[2]) * (b34 / 2.0), half34, half34];
+    let w01 = w[0] + w[1];
+    let p4w = [
+        w01 * b4 + w[2] * (b4 / 2.0),
+        w01 * b4 + w[2] * (b4 / 2.0),
+        w01 * (b4 / 2.0),
+    ];
+    let dot = |a: &[D; 3]| w[0] * a[0] + w[1] * a[1] + w[2] * a[2];
+    let (wp3w, wp34w, wp4w) = (w[0] * p3w[0] + w[1] * p3w[1], dot(&p34w), dot(&p4w));
+    // dB/dt w, with dc3/dt = -s3 q3', dc34/dt = -s34 (q3' + q4'), dc4/dt = -s4 q4'.
+    let k3 = w[1] * t.s3;
+    let k34 = (w[1] + w[2]) * t.s34;
+    let k4 = w[2] * t.s4;
+    let bdot_w: [D; 3] = [
+        -(k3 * p3w[0] + k34 * p34w[0] + k4 * p4w[0]),
+        -(k3 * p3w[1] + k34 * p34w[1] + k4 * p4w[1]),
+        -(k34 * p34w[2] + k4 * p4w[2]),
+    ];
+    // (1/2) w^T dB/dq_i w for q3 and q4 (zero for q2).
+    let half_quad = [
+        -(wp3w * t.s3 + wp34w * t.s34) * 0.5,
+        -(wp34w * t.s34 + wp4w * t.s4) * 0.5,
+    ];
+    let qd1_sq_half = qd[0] * qd[0] * 0.5;
+    let m11_dot = w[0] * dm11[0] + w[1] * dm11[1] + w[2] * dm11[2];
+    [
+        m11_dot * qd[0],
+        bdot_w[0] - qd1_sq_half * dm11[0],
+        bdot_w[1] - half_quad[0] - qd1_sq_half * dm11[1],
+        bdot_w[2] - half_quad[1] - qd1_sq_half * dm11[2],
+    ]
+}
+
+/// Solves `(diag(Jr) + M) q'' = rhs`: the yaw row alone (`M1j = 0`), then
+/// the pitch block (its upper triangle `block`) by a 3x3 LDL^T.
+fn solve_mass<D: Number>(m11: D, block: [D; 6], jr: &[f64; 4], rhs: [D; 4]) -> Vector4<D> {
+    let qdd1 = rhs[0] / (m11 + jr[0]);
+    let [m22, s01, s02, m33, s12, m44] = block;
+    let (s00, s11, s22) = (m22 + jr[1], m33 + jr[2], m44 + jr[3]);
+    let d0 = s00;
+    let (l10, l20) = (s01 / d0, s02 / d0);
+    let d1 = s11 - l10 * s01;
+    let e21 = s12 - l20 * s01;
+    let l21 = e21 / d1;
+    let d2 = s22 - l20 * s02 - l21 * e21;
+    let y0 = rhs[1];
+    let y1 = rhs[2] - l10 * y0;
+    let y2 = rhs[3] - l20 * y0 - l21 * y1;
+    let x2 = y2 / d2;
+    let x1 = y1 / d1 - l21 * x2;
+    let x0 = y0 / d0 - l10 * x1 - l20 * x2;
+    Vector4::new(qdd1, x0, x1, x2)
+}
+
+/// `diag(Jr) + M` factored once in `f64` (the yaw row's reciprocal and the
+/// pitch block's LDL^T with reciprocal pivots), for many right-hand sides.
+struct MassFactor {
+    inv_yaw: f64,
+    inv_d: [f64; 3],
+    l: [f64; 3],
+}
+
+impl MassFactor {
+    fn new(m11: f64, block: [f64; 6], jr: &[f64; 4]) -> Self {
+        let [m22, s01, s02, m33, s12, m44] = block;
+        let d0 = m22 + jr[1];
+        let (l10, l20) = (s01 / d0, s02 / d0);
+        let d1 = m33 + jr[2] - l10 * s01;
+        let e21 = s12 - l20 * s01;
+        let l21 = e21 / d1;
+        let d2 = m44 + jr[3] - l20 * s02 - l21 * e21;
+        Self {
+            inv_yaw: 1.0 / (m11 + jr[0]),
+            inv_d: [1.0 / d0, 1.0 / d1, 1.0 / d2],
+            l: [l10, l20, l21],
+        }
+    }
+
+    fn solve(&self, rhs: [f64; 4]) -> [f64; 4] {
+        let [l10, l20, l21] = self.l;
+        let y0 = rhs[1];
+        let y1 = rhs[2] - l10 * y0;
+        let y2 = rhs[3] - l20 * y0 - l21 * y1;
+        let x2 = y2 * self.inv_d[2];
+        let x1 = y1 * self.inv_d[1] - l21 * x2;
+        let x0 = y0 * self.inv_d[0] - l10 * x1 - l20 * x2;
+        [rhs[0] * self.inv_yaw, x0, x1, x2]
+    }
+}
+
 /// Solves `A x = b` for a symmetric positive definite `A` by Cholesky, over any
 /// [`Number`]. A matrix that is not positive definite gives NaN entries.
 pub fn solve_spd<D: Number, const N: usize>(
@@ -408,72 +536,86 @@ impl ArmDynamics {
         let t = trig(p, q);
         let (m11, dm11) = yaw_inertia(p, &t);
         let pitch = Pitch::new(p);
-        let Pitch { b3, b34, b4, .. } = pitch;
-
-        // C from the pitch block's constant patterns: with w = (q2', q3', q4'),
-        // dM_b/dt w and w' dM_b/dq w need only P3 w, P34 w, P4 w.
-        let w = [qd[1], qd[2], qd[3]];
-        // P3 w's third entry is zero and left out.
-        let p3w = [w[0] * b3 + w[1] * (b3 / 2.0), w[0] * (b3 / 2.0)];
-        let half34 = w[0] * (b34 / 2.0);
-        let p34w = [w[0] * b34 + (w[1] + w[2]) * (b34 / 2.0), half34, half34];
-        let w01 = w[0] + w[1];
-        let p4w = [
-            w01 * b4 + w[2] * (b4 / 2.0),
-            w01 * b4 + w[2] * (b4 / 2.0),
-            w01 * (b4 / 2.0),
-        ];
-        let dot = |a: &[D; 3]| w[0] * a[0] + w[1] * a[1] + w[2] * a[2];
-        let (wp3w, wp34w, wp4w) = (w[0] * p3w[0] + w[1] * p3w[1], dot(&p34w), dot(&p4w));
-        // dB/dt w, with dc3/dt = -s3 q3', dc34/dt = -s34 (q3' + q4'), dc4/dt = -s4 q4'.
-        let k3 = t.s3 * w[1];
-        let k34 = t.s34 * (w[1] + w[2]);
-        let k4 = t.s4 * w[2];
-        let bdot_w: [D; 3] = [
-            -(k3 * p3w[0] + k34 * p34w[0] + k4 * p4w[0]),
-            -(k3 * p3w[1] + k34 * p34w[1] + k4 * p4w[1]),
-            -(k34 * p34w[2] + k4 * p4w[2]),
-        ];
-        // (1/2) w^T dB/dq_i w for q3 and q4 (zero for q2).
-        let half_quad = [
-            -(t.s3 * wp3w + t.s34 * wp34w) * 0.5,
-            -(t.s34 * wp34w + t.s4 * wp4w) * 0.5,
-        ];
-        let qd1_sq_half = qd[0] * qd[0] * 0.5;
-        let m11_dot = dm11[0] * w[0] + dm11[1] * w[1] + dm11[2] * w[2];
-        let coriolis: [D; 4] = [
-            m11_dot * qd[0],
-            bdot_w[0] - dm11[0] * qd1_sq_half,
-            bdot_w[1] - half_quad[0] - dm11[1] * qd1_sq_half,
-            bdot_w[2] - half_quad[1] - dm11[2] * qd1_sq_half,
-        ];
+        let coriolis = coriolis_terms(&pitch, &t, &dm11, qd);
         let gravity = gravity_from_trig(p, &t);
-
         let f = friction(p, qd, self.friction);
         let jr = p.reflected_inertia();
         let br = p.reflected_damping();
         let kv = p.voltage_gain();
         let rhs: [D; 4] =
             std::array::from_fn(|i| v[i] * kv[i] - qd[i] * br[i] - coriolis[i] - gravity[i] - f[i]);
+        solve_mass(m11, pitch.block(&t), &jr, rhs)
+    }
 
-        // (diag(Jr) + M) q'' = rhs: the yaw row alone, then the pitch block.
-        let qdd1 = rhs[0] / (m11 + jr[0]);
-        let [m22, s01, s02, m33, s12, m44] = pitch.block(&t);
-        let (s00, s11, s22) = (m22 + jr[1], m33 + jr[2], m44 + jr[3]);
-        // LDL^T of the symmetric positive definite 3x3 block.
-        let d0 = s00;
-        let (l10, l20) = (s01 / d0, s02 / d0);
-        let d1 = s11 - l10 * s01;
-        let e21 = s12 - l20 * s01;
-        let l21 = e21 / d1;
-        let d2 = s22 - l20 * s02 - l21 * e21;
-        let y0 = rhs[1];
-        let y1 = rhs[2] - l10 * y0;
-        let y2 = rhs[3] - l20 * y0 - l21 * y1;
-        let x2 = y2 / d2;
-        let x1 = y1 / d1 - l21 * x2;
-        let x0 = y0 / d0 - l10 * x1 - l20 * x2;
-        Vector4::new(qdd1, x0, x1, x2)
+    /// `x' = f(x, u)` and its Jacobians, by the arm's structure: `q''`
+    /// depends on the voltages linearly and on the velocities only through
+    /// the centrifugal, Coriolis and friction torques, so dual numbers run
+    /// over the four joint angles alone (through everything) and over the
+    /// four velocities through those torques; the mass matrix is solved for
+    /// the rest in plain `f64`. The prediction model's derive carries it
+    /// through RK4 ([`nmpc_core::rk4_linearization`]); a test checks it
+    /// against dual numbers over all twelve directions. Its value is
+    /// [`ArmDynamics::ode`]'s to rounding (a dual number divides by
+    /// multiplying with the reciprocal).
+    pub fn ode_jacobian(
+        &self,
+        x: &SVector<f64, 8>,
+        u: &SVector<f64, 4>,
+    ) -> ContinuousLinearization<8, 4> {
+        type F4 = Fwd64<4>;
+        let p = &self.params;
+        let q = Vector4::from_fn(|i, _| x[i]);
+        let qd = Vector4::from_fn(|i, _| x[i + 4]);
+        let pitch = Pitch::new(p);
+        let jr = p.reflected_inertia();
+        let br = p.reflected_damping();
+        let kv = p.voltage_gain();
+        // The angles seeded: the mass matrix, gravity and the Coriolis
+        // terms move; the velocities' own torques do not.
+        let t = trig(p, &seed_at::<4, 4>(&q, 0));
+        let (m11, dm11) = yaw_inertia(p, &t);
+        let block = pitch.block(&t);
+        let coriolis = coriolis_terms(&pitch, &t, &dm11, &qd.map(F4::from_re));
+        let gravity = gravity_from_trig(p, &t);
+        // The velocities seeded, at plain angles: Coriolis and friction.
+        let t0 = t.re();
+        let dm11_0 = dm11.map(|v| v.re);
+        let w = seed_at::<4, 4>(&qd, 0);
+        let coriolis_w = coriolis_terms(&pitch, &t0, &dm11_0, &w);
+        let f = friction(p, &w, self.friction);
+        let rhs: [F4; 4] = std::array::from_fn(|i| {
+            F4::from_re(u[i] * kv[i] - qd[i] * br[i]) - coriolis[i] - gravity[i] - f[i].re
+        });
+        let by_q = solve_mass(m11, block, &jr, rhs);
+        let mass = MassFactor::new(m11.re, block.map(|v| v.re), &jr);
+        let mut a = SMatrix::<f64, 8, 8>::zeros();
+        let mut b = SMatrix::<f64, 8, 4>::zeros();
+        let mut derivative = SVector::<f64, 8>::zeros();
+        for i in 0..4 {
+            a[(i, i + 4)] = 1.0;
+            derivative[i] = qd[i];
+            derivative[i + 4] = by_q[i].re;
+            for j in 0..4 {
+                a[(i + 4, j)] = by_q[i].eps.0[j];
+            }
+        }
+        for j in 0..4 {
+            // Column j of d rhs / d q' and of d rhs / d v, through the mass
+            // matrix.
+            let drhs: [f64; 4] = std::array::from_fn(|i| {
+                let own = if i == j { br[i] } else { 0.0 };
+                -own - coriolis_w[i].eps.0[j] - f[i].eps.0[j]
+            });
+            let col = mass.solve(drhs);
+            let mut unit = [0.0; 4];
+            unit[j] = kv[j];
+            let colv = mass.solve(unit);
+            for i in 0..4 {
+                a[(i + 4, j + 4)] = col[i];
+                b[(i + 4, j)] = colv[i];
+            }
+        }
+        ContinuousLinearization { derivative, a, b }
     }
 
     /// `x' = [q', q'']`, the same as [`Dynamics::derivative`], as an inherent
@@ -493,8 +635,10 @@ impl Dynamics<8, 4> for ArmDynamics {
 }
 
 /// The prediction model: the arm's dynamics discretised over one sample by
-/// RK4 with `substeps` steps, derived with `#[derive(Model)]` (one-pass exact
-/// Jacobians over the 12 state and input directions).
+/// RK4 with `substeps` steps, derived with `#[derive(Model)]`; its exact
+/// Jacobians come from [`ArmDynamics::ode_jacobian`] carried through the RK4
+/// stages (the derive's `jacobian` key), which is cheaper than dual numbers
+/// over all 12 state and input directions.
 #[derive(Clone, Debug, PartialEq, nmpc_core::Model)]
 #[model(
     states = 8,
@@ -502,7 +646,8 @@ impl Dynamics<8, 4> for ArmDynamics {
     dynamics = ode,
     integrator = rk4,
     substeps = self.substeps,
-    sample_time = self.sample_time
+    sample_time = self.sample_time,
+    jacobian = ode_jacobian
 )]
 pub struct ServoArm {
     /// The continuous dynamics (smooth friction for the prediction).
@@ -516,6 +661,14 @@ pub struct ServoArm {
 impl ServoArm {
     fn ode<D: Number>(&self, x: &SVector<D, 8>, u: &SVector<D, 4>) -> SVector<D, 8> {
         self.dynamics.ode(x, u)
+    }
+
+    fn ode_jacobian(
+        &self,
+        x: &SVector<f64, 8>,
+        u: &SVector<f64, 4>,
+    ) -> ContinuousLinearization<8, 4> {
+        self.dynamics.ode_jacobian(x, u)
     }
 }
 

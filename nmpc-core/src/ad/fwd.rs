@@ -15,9 +15,9 @@
 //! quotient and the chain rule, which touch the derivative vector, are
 //! written here.
 //!
-//! The type is internal (reachable only through the derive's private
-//! module): users' models, costs and constraints are generic over
-//! [`crate::Number`], which it implements, and never name it.
+//! Users' models, costs and constraints are generic over [`crate::Number`],
+//! which it implements, and need not name it; a hand-written Jacobian
+//! (`#[model(jacobian = ...)]`) reaches it as [`crate::dual`].
 
 // The macros' expansions name these items unqualified.
 use nalgebra::allocator::Allocator;

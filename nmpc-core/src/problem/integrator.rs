@@ -1,8 +1,8 @@
 //! Discretisation of continuous dynamics over one sampling period.
 
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
-use crate::{Dynamics, Error, Model, Number};
+use crate::{ContinuousLinearization, Dynamics, Error, Linearization, Model, Number};
 
 /// How continuous dynamics become a one-step predictor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -125,6 +125,101 @@ where
         }
     }
     state
+}
+
+/// Explicit Euler over `substeps` steps with its exact Jacobians, from the
+/// continuous dynamics' value and Jacobians at each step: the sensitivities
+/// `S = d x / d (x0, u)` follow `S <- S + h (A S + [0 B])`.
+///
+/// The result is the derivative of [`euler`] itself (the same as dual
+/// numbers through it, to rounding), for dynamics whose Jacobian is cheaper
+/// by hand than by dual numbers.
+pub fn euler_linearization<F, const NX: usize, const NU: usize>(
+    f: F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    duration: f64,
+    substeps: usize,
+) -> Linearization<NX, NU>
+where
+    F: Fn(&SVector<f64, NX>, &SVector<f64, NU>) -> ContinuousLinearization<NX, NU>,
+{
+    let n = substeps.max(1);
+    let h = duration / n as f64;
+    let mut state = *x;
+    let mut sx = SMatrix::<f64, NX, NX>::identity();
+    let mut su = SMatrix::<f64, NX, NU>::zeros();
+    for _ in 0..n {
+        let l = f(&state, u);
+        let (kx, ku) = (l.a * sx, l.a * su + l.b);
+        state += l.derivative * h;
+        sx += kx * h;
+        su += ku * h;
+    }
+    Linearization {
+        next: state,
+        a: sx,
+        b: su,
+    }
+}
+
+/// Classical RK4 over `substeps` steps with its exact Jacobians, from the
+/// continuous dynamics' value and Jacobians at each of the method's stages:
+/// each stage's slope `k_i` has the sensitivity
+/// `A(xi_i) S_i + [0 B(xi_i)]`, where `S_i` is that of the stage's point
+/// `xi_i`, and they combine with the method's weights.
+///
+/// The result is the derivative of [`rk4`] itself (the same as dual
+/// numbers through it, to rounding), for dynamics whose Jacobian is cheaper
+/// by hand than by dual numbers.
+pub fn rk4_linearization<F, const NX: usize, const NU: usize>(
+    f: F,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+    duration: f64,
+    substeps: usize,
+) -> Linearization<NX, NU>
+where
+    F: Fn(&SVector<f64, NX>, &SVector<f64, NU>) -> ContinuousLinearization<NX, NU>,
+{
+    let n = substeps.max(1);
+    let h = duration / n as f64;
+    let mut state = *x;
+    let mut sx = SMatrix::<f64, NX, NX>::identity();
+    let mut su = SMatrix::<f64, NX, NU>::zeros();
+    for _ in 0..n {
+        // Stage i at `state + c_i h k_{i-1}` with sensitivity
+        // `S + c_i h dk_{i-1}`.
+        let mut point = state;
+        let (mut px, mut pu) = (sx, su);
+        let (mut nx, mut nu) = (sx, su);
+        let mut k = [SVector::<f64, NX>::zeros(); 4];
+        for (i, (c, w)) in [(0.5, 1.0), (0.5, 2.0), (1.0, 2.0), (0.0, 1.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let l = f(&point, u);
+            let (kx, ku) = (l.a * px, l.a * pu + l.b);
+            let wh = w * h / 6.0;
+            nx += kx * wh;
+            nu += ku * wh;
+            k[i] = l.derivative;
+            point = SVector::from_fn(|r, _| state[r] + l.derivative[r] * (c * h));
+            px = sx + kx * (c * h);
+            pu = su + ku * (c * h);
+        }
+        // The value by the same operations as `rk4`, so that the two agree
+        // bit for bit.
+        for r in 0..NX {
+            state[r] += (k[0][r] + (k[1][r] + k[2][r]) * 2.0 + k[3][r]) * (h / 6.0);
+        }
+        (sx, su) = (nx, nu);
+    }
+    Linearization {
+        next: state,
+        a: sx,
+        b: su,
+    }
 }
 
 /// A [`Model`] made from [`Dynamics`] by an [`Integrator`]: the way to get a

@@ -71,6 +71,20 @@ pub struct Linearization<const NX: usize, const NU: usize> {
     pub b: SMatrix<f64, NX, NU>,
 }
 
+/// The value and first derivatives of continuous dynamics `x' = f(x, u)` at
+/// one point: what a model with structure its dual numbers cannot see
+/// supplies by hand (`#[model(jacobian = ...)]`), for [`crate::rk4_linearization`]
+/// and [`crate::euler_linearization`] to carry through the integrator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContinuousLinearization<const NX: usize, const NU: usize> {
+    /// `f(x, u)`.
+    pub derivative: SVector<f64, NX>,
+    /// `df/dx`, `NX x NX`.
+    pub a: SMatrix<f64, NX, NX>,
+    /// `df/du`, `NX x NU`.
+    pub b: SMatrix<f64, NX, NU>,
+}
+
 /// Continuous-time dynamics `x' = f(x, u)`, generic over the number type.
 ///
 /// Used by [`crate::Discretized`] to build a [`Model`] with an integrator and by

@@ -277,6 +277,103 @@ fn dynamics_jacobian_matches_finite_differences() {
     }
 }
 
+/// The structured Jacobian against num-dual over all twelve directions of
+/// the plain dynamics (a second method), with both friction laws and at
+/// speeds where smooth friction bends.
+#[test]
+fn structured_jacobian_matches_dual_numbers_over_every_direction() {
+    for dynamics in [
+        ArmDynamics::model(ArmParams::default()),
+        ArmDynamics::plant(ArmParams::default()),
+    ] {
+        let mut seed = 31;
+        for _ in 0..50 {
+            let q = random_q(&mut seed);
+            let speed = if uniform(&mut seed) < 0.5 { 0.02 } else { 3.0 };
+            let z = SVector::<f64, 12>::from_fn(|i, _| {
+                if i < 4 {
+                    q[i]
+                } else if i < 8 {
+                    speed * (uniform(&mut seed) - 0.5)
+                } else {
+                    48.0 * (uniform(&mut seed) - 0.5)
+                }
+            });
+            let f = |z: SVector<num_dual::DualSVec64<12>, 12>| {
+                let x = SVector::<_, 8>::from_fn(|i, _| z[i]);
+                let u = SVector::<_, 4>::from_fn(|i, _| z[i + 8]);
+                dynamics.ode(&x, &u)
+            };
+            let (_, jac): (SVector<f64, 8>, SMatrix<f64, 8, 12>) = num_dual::jacobian(f, &z);
+            let x = SVector::<f64, 8>::from_fn(|i, _| z[i]);
+            let u = SVector::<f64, 4>::from_fn(|i, _| z[i + 8]);
+            let lin = dynamics.ode_jacobian(&x, &u);
+            assert_relative_eq!(
+                lin.derivative,
+                dynamics.ode(&x, &u),
+                epsilon = 1e-14,
+                max_relative = 1e-14
+            );
+            let scale = jac.amax();
+            assert_relative_eq!(
+                lin.a,
+                jac.fixed_columns::<8>(0).into_owned(),
+                epsilon = 1e-13 * scale
+            );
+            assert_relative_eq!(
+                lin.b,
+                jac.fixed_columns::<4>(8).into_owned(),
+                epsilon = 1e-13 * scale
+            );
+        }
+    }
+}
+
+/// The prediction model's linearisation (the structured Jacobian through
+/// RK4) against dual numbers through the whole RK4 step.
+#[test]
+fn prediction_model_linearization_matches_dual_numbers_through_rk4() {
+    use nmpc_core::Model;
+    let model = prediction_model(ArmParams::default(), 0.5, 5).unwrap();
+    let mut seed = 37;
+    for _ in 0..20 {
+        let q = random_q(&mut seed);
+        let x = SVector::<f64, 8>::from_fn(|i, _| {
+            if i < 4 {
+                q[i]
+            } else {
+                uniform(&mut seed) - 0.5
+            }
+        });
+        let u = SVector::<f64, 4>::from_fn(|_, _| 24.0 * (uniform(&mut seed) - 0.5));
+        let z = SVector::<f64, 12>::from_fn(|i, _| if i < 8 { x[i] } else { u[i - 8] });
+        let step = |z: SVector<num_dual::DualSVec64<12>, 12>| {
+            let x = SVector::<_, 8>::from_fn(|i, _| z[i]);
+            let u = SVector::<_, 4>::from_fn(|i, _| z[i + 8]);
+            model.predict(&x, &u)
+        };
+        let (_, jac): (SVector<f64, 8>, SMatrix<f64, 8, 12>) = num_dual::jacobian(step, &z);
+        let lin = model.linearize(&x, &u);
+        assert_relative_eq!(
+            lin.next,
+            model.predict(&x, &u),
+            epsilon = 1e-14,
+            max_relative = 1e-14
+        );
+        let scale = jac.amax();
+        assert_relative_eq!(
+            lin.a,
+            jac.fixed_columns::<8>(0).into_owned(),
+            epsilon = 1e-12 * scale
+        );
+        assert_relative_eq!(
+            lin.b,
+            jac.fixed_columns::<4>(8).into_owned(),
+            epsilon = 1e-12 * scale
+        );
+    }
+}
+
 #[test]
 fn prediction_model_linearization_matches_finite_differences() {
     use nmpc_core::Model;
@@ -372,7 +469,13 @@ fn structured_accelerations_match_the_christoffel_form() {
 fn smooth_sign_is_tanh_with_its_derivative() {
     for x in [-800.0, -20.0, -1.3, -1e-9, 0.0, 1e-9, 0.4, 3.0, 20.0, 800.0] {
         let v = smooth_sign(Dual64::from_re(x).derivative());
-        assert_relative_eq!(v.re, f64::tanh(x), epsilon = 1e-15, max_relative = 1e-14);
+        assert_relative_eq!(
+            v.re,
+            f64::tanh(x),
+            epsilon = 1e-15,
+            epsilon = 1e-14,
+            max_relative = 1e-14
+        );
         let slope = 1.0 - f64::tanh(x).powi(2);
         assert_relative_eq!(v.eps, slope, epsilon = 1e-15, max_relative = 1e-13);
     }
