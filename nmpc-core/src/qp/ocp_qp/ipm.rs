@@ -862,13 +862,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 match self.row_shape[ro + j] {
                     RowShape::Empty => {}
                     RowShape::Unit(i, c) => q[(i, i)] += w * c * c,
+                    // In place, and the symmetric blocks' lower triangles
+                    // only (mirrored below).
                     RowShape::Dense => {
-                        let wcx = cx * w;
-                        q += wcx * cx.transpose();
+                        q.syger(w, &cx, &cx, 1.0);
                         if k < n {
-                            let wcu = cu * w;
-                            s += wcu * cx.transpose();
-                            r += wcu * cu.transpose();
+                            s.ger(w, &cu, &cx, 1.0);
+                            r.syger(w, &cu, &cu, 1.0);
                         }
                     }
                 }
@@ -890,6 +890,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     }
                 }
             }
+            q.fill_upper_triangle_with_lower_triangle();
+            r.fill_upper_triangle_with_lower_triangle();
             ric.q[k] = q;
             ric.s[k] = s;
             ric.r[k] = r;
