@@ -208,8 +208,8 @@ where
             px = sx + kx * (c * h);
             pu = su + ku * (c * h);
         }
-        // The value by the same operations as `rk4`, so that the two agree
-        // bit for bit.
+        // The value by the same operations as `rk4`: with `f`'s values the
+        // dynamics' own, the two agree bit for bit.
         for r in 0..NX {
             state[r] += (k[0][r] + (k[1][r] + k[2][r]) * 2.0 + k[3][r]) * (h / 6.0);
         }

@@ -277,6 +277,44 @@ fn dynamics_jacobian_matches_finite_differences() {
     }
 }
 
+type Dual12 = num_dual::DualSVec64<12>;
+
+/// `[df/dx df/du]` by num-dual over the stacked `z = (x, u)`.
+fn twelve_directions(
+    f: impl Fn(&SVector<Dual12, 8>, &SVector<Dual12, 4>) -> SVector<Dual12, 8>,
+    x: &SVector<f64, 8>,
+    u: &SVector<f64, 4>,
+) -> SMatrix<f64, 8, 12> {
+    let z = SVector::<f64, 12>::from_fn(|i, _| if i < 8 { x[i] } else { u[i - 8] });
+    let g = |z: SVector<Dual12, 12>| {
+        f(
+            &SVector::from_fn(|i, _| z[i]),
+            &SVector::from_fn(|i, _| z[i + 8]),
+        )
+    };
+    num_dual::jacobian(g, &z).1
+}
+
+/// `a` and `b` against the blocks of `[A B]`, to `tol` of its largest entry.
+fn assert_blocks(
+    a: &SMatrix<f64, 8, 8>,
+    b: &SMatrix<f64, 8, 4>,
+    jac: &SMatrix<f64, 8, 12>,
+    tol: f64,
+) {
+    let scale = jac.amax();
+    assert_relative_eq!(
+        *a,
+        jac.fixed_columns::<8>(0).into_owned(),
+        epsilon = tol * scale
+    );
+    assert_relative_eq!(
+        *b,
+        jac.fixed_columns::<4>(8).into_owned(),
+        epsilon = tol * scale
+    );
+}
+
 /// The structured Jacobian against num-dual over all twelve directions of
 /// the plain dynamics (a second method), with both friction laws and at
 /// speeds where smooth friction bends.
@@ -299,14 +337,9 @@ fn structured_jacobian_matches_dual_numbers_over_every_direction() {
                     48.0 * (uniform(&mut seed) - 0.5)
                 }
             });
-            let f = |z: SVector<num_dual::DualSVec64<12>, 12>| {
-                let x = SVector::<_, 8>::from_fn(|i, _| z[i]);
-                let u = SVector::<_, 4>::from_fn(|i, _| z[i + 8]);
-                dynamics.ode(&x, &u)
-            };
-            let (_, jac): (SVector<f64, 8>, SMatrix<f64, 8, 12>) = num_dual::jacobian(f, &z);
             let x = SVector::<f64, 8>::from_fn(|i, _| z[i]);
             let u = SVector::<f64, 4>::from_fn(|i, _| z[i + 8]);
+            let jac = twelve_directions(|x, u| dynamics.ode(x, u), &x, &u);
             let lin = dynamics.ode_jacobian(&x, &u);
             assert_relative_eq!(
                 lin.derivative,
@@ -314,17 +347,7 @@ fn structured_jacobian_matches_dual_numbers_over_every_direction() {
                 epsilon = 1e-14,
                 max_relative = 1e-14
             );
-            let scale = jac.amax();
-            assert_relative_eq!(
-                lin.a,
-                jac.fixed_columns::<8>(0).into_owned(),
-                epsilon = 1e-13 * scale
-            );
-            assert_relative_eq!(
-                lin.b,
-                jac.fixed_columns::<4>(8).into_owned(),
-                epsilon = 1e-13 * scale
-            );
+            assert_blocks(&lin.a, &lin.b, &jac, 1e-13);
         }
     }
 }
@@ -346,13 +369,7 @@ fn prediction_model_linearization_matches_dual_numbers_through_rk4() {
             }
         });
         let u = SVector::<f64, 4>::from_fn(|_, _| 24.0 * (uniform(&mut seed) - 0.5));
-        let z = SVector::<f64, 12>::from_fn(|i, _| if i < 8 { x[i] } else { u[i - 8] });
-        let step = |z: SVector<num_dual::DualSVec64<12>, 12>| {
-            let x = SVector::<_, 8>::from_fn(|i, _| z[i]);
-            let u = SVector::<_, 4>::from_fn(|i, _| z[i + 8]);
-            model.predict(&x, &u)
-        };
-        let (_, jac): (SVector<f64, 8>, SMatrix<f64, 8, 12>) = num_dual::jacobian(step, &z);
+        let jac = twelve_directions(|x, u| model.predict(x, u), &x, &u);
         let lin = model.linearize(&x, &u);
         assert_relative_eq!(
             lin.next,
@@ -360,17 +377,7 @@ fn prediction_model_linearization_matches_dual_numbers_through_rk4() {
             epsilon = 1e-14,
             max_relative = 1e-14
         );
-        let scale = jac.amax();
-        assert_relative_eq!(
-            lin.a,
-            jac.fixed_columns::<8>(0).into_owned(),
-            epsilon = 1e-12 * scale
-        );
-        assert_relative_eq!(
-            lin.b,
-            jac.fixed_columns::<4>(8).into_owned(),
-            epsilon = 1e-12 * scale
-        );
+        assert_blocks(&lin.a, &lin.b, &jac, 1e-12);
     }
 }
 
