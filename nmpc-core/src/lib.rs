@@ -54,7 +54,10 @@
 //! The pieces:
 //! - [`Model`]: the predictor `x(k+1) = F(x(k), u(k))` and its Jacobians,
 //!   usually derived (`#[derive(Model)]`, feature `derive`, on by default), or
-//!   [`Discretized`] from continuous [`Dynamics`] and an [`Integrator`].
+//!   [`Discretized`] from continuous [`Dynamics`] and an [`Integrator`]; a
+//!   model may hand its continuous Jacobians ([`ContinuousLinearization`])
+//!   to [`rk4_linearization`] or [`euler_linearization`] (the derive's
+//!   `jacobian` key) when they are cheaper by hand than by dual numbers.
 //! - [`Cost`]: stage and terminal costs with weights that a
 //!   [`WeightScheduler`] chooses once per step ([`Fixed`] for constants).
 //!   Each stage sees a [`Stage`]: its index and time, the predicted state,
