@@ -835,6 +835,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let ro = self.row_off[k];
             let rows = self.dims[k].rows;
             self.row_w[ro..ro + rows].fill(0.0);
+            // The dense rows' terms, on the lower triangles only, mirrored
+            // and added once: the stage's own blocks are used as given.
+            let mut rows_q = SMatrix::<f64, NX, NX>::zeros();
+            let mut rows_r = SMatrix::<f64, NU, NU>::zeros();
             for sd in &mut self.sides[self.side_off[k]..self.side_off[k + 1]] {
                 sd.omega = if sd.soft() {
                     1.0 / (sd.t / sd.lam + sd.s / sd.mu)
@@ -862,13 +866,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 match self.row_shape[ro + j] {
                     RowShape::Empty => {}
                     RowShape::Unit(i, c) => q[(i, i)] += w * c * c,
-                    // In place, and the symmetric blocks' lower triangles
-                    // only (mirrored below).
                     RowShape::Dense => {
-                        q.syger(w, &cx, &cx, 1.0);
+                        rows_q.syger(w, &cx, &cx, 1.0);
                         if k < n {
                             s.ger(w, &cu, &cx, 1.0);
-                            r.syger(w, &cu, &cu, 1.0);
+                            rows_r.syger(w, &cu, &cu, 1.0);
                         }
                     }
                 }
@@ -890,11 +892,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     }
                 }
             }
-            q.fill_upper_triangle_with_lower_triangle();
-            r.fill_upper_triangle_with_lower_triangle();
-            ric.q[k] = q;
+            rows_q.fill_upper_triangle_with_lower_triangle();
+            rows_r.fill_upper_triangle_with_lower_triangle();
+            ric.q[k] = q + rows_q;
             ric.s[k] = s;
-            ric.r[k] = r;
+            ric.r[k] = r + rows_r;
         }
         ric.factorize(&self.a[..n], &self.b[..n], regularization)
     }
