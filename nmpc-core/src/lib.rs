@@ -130,7 +130,7 @@ mod transcription;
 
 pub use qp::ocp_qp;
 
-pub use ad::number::Number;
+pub use ad::number::{Number, sin_cos};
 pub use controller::{Controller, ControllerBuilder, Step};
 pub use error::Error;
 pub use iterations::IterationRecord;

@@ -17,7 +17,7 @@ use nalgebra::{SMatrix, SVector};
 use std::ops::Mul;
 
 use nmpc_core::dual::{Fwd64, seed_at};
-use nmpc_core::{ContinuousLinearization, Dynamics, Number};
+use nmpc_core::{ContinuousLinearization, Dynamics, Number, sin_cos};
 
 use crate::ArmParams;
 
@@ -65,11 +65,11 @@ impl<D: Number> Trig<D> {
 
 fn trig<D: Number>(params: &ArmParams, q: &Vector4<D>) -> Trig<D> {
     let [_, l2, l3, _] = params.link_lengths;
-    // Three sin_cos and the angle-sum identities for the rest: in the
-    // prediction's inner loop the libm calls were a fifth of the time.
-    let (s2, c2) = q[1].sin_cos();
-    let (s3, c3) = q[2].sin_cos();
-    let (s4, c4) = q[3].sin_cos();
+    // Three sin_cos and the angle-sum identities for the rest: the
+    // trigonometry is a large part of a prediction's inner loop.
+    let (s2, c2) = sin_cos(q[1]);
+    let (s3, c3) = sin_cos(q[2]);
+    let (s4, c4) = sin_cos(q[3]);
     let (s23, c23) = (s2 * c3 + c2 * s3, c2 * c3 - s2 * s3);
     let (s234, c234) = (s23 * c4 + c23 * s4, c23 * c4 - s23 * s4);
     let (s34, c34) = (s3 * c4 + c3 * s4, c3 * c4 - s3 * s4);

@@ -5,7 +5,7 @@
 //! positions (`f64`) and their exact derivatives (dual numbers).
 
 use nalgebra::{SVector, Vector3};
-use nmpc_core::Number;
+use nmpc_core::{Number, sin_cos};
 
 use crate::ArmParams;
 use crate::error::Error;
@@ -36,9 +36,9 @@ fn chain<D: Number>(params: &ArmParams, q: &SVector<D, 4>, last: usize) -> [Vect
     if last < 2 {
         return p;
     }
-    let (s1, c1) = q[0].sin_cos();
+    let (s1, c1) = sin_cos(q[0]);
     let along = |phi: D, l: f64| {
-        let (s, c) = phi.sin_cos();
+        let (s, c) = sin_cos(phi);
         Vector3::new(c1 * c * l, s1 * c * l, s * l)
     };
     let mut phi = q[1];
@@ -56,10 +56,10 @@ fn chain<D: Number>(params: &ArmParams, q: &SVector<D, 4>, last: usize) -> [Vect
 /// The end-effector position `p = (c1 rho, s1 rho, h)` of the paper's Eq. 1, m.
 pub fn end_effector<D: Number>(params: &ArmParams, q: &SVector<D, 4>) -> Vector3<D> {
     let [_, l2, l3, l4] = params.link_lengths;
-    let (s1, c1) = q[0].sin_cos();
-    let (s2, c2) = q[1].sin_cos();
-    let (s23, c23) = (q[1] + q[2]).sin_cos();
-    let (s234, c234) = (q[1] + q[2] + q[3]).sin_cos();
+    let (s1, c1) = sin_cos(q[0]);
+    let (s2, c2) = sin_cos(q[1]);
+    let (s23, c23) = sin_cos(q[1] + q[2]);
+    let (s234, c234) = sin_cos(q[1] + q[2] + q[3]);
     let rho = c2 * l2 + c23 * l3 + c234 * l4;
     let h = s2 * l2 + s23 * l3 + s234 * l4;
     Vector3::new(c1 * rho, s1 * rho, h)
