@@ -11,6 +11,7 @@ use crate::problem::scheduler::SchedulerContext;
 use crate::report::Report;
 use crate::sqp::driver::{self, Plan};
 use crate::sqp::{Problem, RowPrices};
+use crate::team::Team;
 use crate::transcription::Prediction;
 use crate::transcription::multiple::{Job, MultipleShooting, Threads, run_threaded};
 use crate::transcription::single::SingleShooting;
@@ -485,7 +486,7 @@ where
             solver_state_bounds,
             user_states: vec![SVector::repeat(f64::NAN); user_len],
             user_inputs: vec![SVector::repeat(f64::NAN); user_len],
-            pool: None,
+            helpers: None,
         })
     }
 }
@@ -579,15 +580,15 @@ where
     /// The last predictions in user units when scaled (empty otherwise).
     user_states: Vec<SVector<f64, NX>>,
     user_inputs: Vec<SVector<f64, NU>>,
-    /// Multiple shooting's thread pool, when [`Controller::set_threads`]
+    /// Multiple shooting's helper threads, when [`Controller::set_threads`]
     /// asked for more than one thread.
-    pool: Option<Pool<NX, NU, M, C, G, P>>,
+    helpers: Option<Helpers<NX, NU, M, C, G, P>>,
 }
 
 /// The threaded per-stage work for the solver's view of a controller's
 /// model, cost and constraints, whatever the lifetimes of a step's borrows.
 type ScaledRun<const NX: usize, const NU: usize, M, C, G, P> = for<'x, 'y> fn(
-    &rayon::ThreadPool,
+    &Team,
     &ScaledProblem<'x, 'y, NX, NU, M, C, G, P>,
     &mut MultipleShooting<NX, NU>,
     Job,
@@ -604,9 +605,9 @@ type ScaledProblem<'x, 'y, const NX: usize, const NU: usize, M, C, G, P> = Probl
     ScaledConstraints<'y, (&'y G, &'y InputRate<NU>), NX, NU>,
 >;
 
-/// A pool of threads for multiple shooting's per-stage work.
-struct Pool<const NX: usize, const NU: usize, M, C, G, P> {
-    pool: rayon::ThreadPool,
+/// Helper threads for multiple shooting's per-stage work.
+struct Helpers<const NX: usize, const NU: usize, M, C, G, P> {
+    team: Team,
     threads: usize,
     run: ScaledRun<NX, NU, M, C, G, P>,
 }
@@ -614,7 +615,7 @@ struct Pool<const NX: usize, const NU: usize, M, C, G, P> {
 /// [`run_threaded`] for the solver's view of the user's parts, with the
 /// step's lifetimes left free so that one function pointer serves every step.
 fn run_scaled<'x, 'y, const NX: usize, const NU: usize, M, C, G, P>(
-    pool: &rayon::ThreadPool,
+    team: &Team,
     p: &ScaledProblem<'x, 'y, NX, NU, M, C, G, P>,
     ms: &mut MultipleShooting<NX, NU>,
     job: Job,
@@ -626,7 +627,7 @@ where
     G: Constraint<NX, NU> + Sync,
     P: CostParts<NX, NU, C> + Sync,
 {
-    run_threaded(pool, p, ms, job)
+    run_threaded(team, p, ms, job)
 }
 
 /// The result of one control step. Borrowed from the controller, so that a
@@ -748,11 +749,13 @@ where
             t0: t,
             dt: self.sample_time,
             last_input: &parts.previous_input,
-            threads: self.pool.as_ref().map(|t| Threads {
-                pool: &t.pool,
+            threads: self.helpers.as_ref().map(|t| Threads {
+                team: &t.team,
                 run: t.run,
             }),
         };
+        // The helpers spin until the solve is over.
+        let _active = self.helpers.as_ref().map(|t| t.team.active());
         let x = &scale.map_or(*x, |s| s.x_to_solver(x));
         let split = self.settings.mode == IterationMode::RealTimeIteration;
         let mut preparation = Duration::ZERO;
@@ -866,11 +869,13 @@ where
             t0: t,
             dt: self.sample_time,
             last_input: &parts.previous_input,
-            threads: self.pool.as_ref().map(|t| Threads {
-                pool: &t.pool,
+            threads: self.helpers.as_ref().map(|t| Threads {
+                team: &t.team,
                 run: t.run,
             }),
         };
+        // The helpers spin until the solve is over.
+        let _active = self.helpers.as_ref().map(|t| t.team.active());
         // A second call replaces the first one's preparation without
         // shifting the plan again.
         ms.discard_preparation();
@@ -966,7 +971,7 @@ where
     /// The threads multiple shooting's per-stage work runs on (1 unless
     /// [`Controller::set_threads`] asked for more).
     pub fn threads(&self) -> usize {
-        self.pool.as_ref().map_or(1, |t| t.threads)
+        self.helpers.as_ref().map_or(1, |t| t.threads)
     }
 }
 
@@ -980,8 +985,8 @@ where
     P: CostParts<NX, NU, C> + Sync,
 {
     /// Spreads multiple shooting's per-stage work over `threads` threads:
-    /// the calling thread and `threads - 1` of a pool the controller owns.
-    /// The work that splits by stages is the dynamics' Jacobians, the
+    /// the calling thread and `threads - 1` helper threads the controller
+    /// owns. The work that splits by stages is the dynamics' Jacobians, the
     /// stage-wise cost models and constraint rows, and the merit's terms
     /// (the defects' predictions, costs and violations, in the line search
     /// and the real-time feedback); each thread takes one contiguous range
@@ -991,8 +996,13 @@ where
     /// recursion runs stage after stage) and the simulation of the returned
     /// plan stay on the calling thread.
     ///
-    /// It pays where a stage's work outweighs handing it to another
-    /// thread, and only with cores to spare: a core busy with other work
+    /// The helpers spin while a step (or a real-time preparation) is under
+    /// way, so that handing them a range takes about a microsecond rather
+    /// than a thread's wake-up; between calls they sleep. The calling
+    /// thread runs every range no helper has started, so a late helper
+    /// delays no range's start. It pays where a stage's work outweighs
+    /// handing it over, and only with cores to spare: the helpers keep
+    /// their cores busy during a step, and a core busy with other work
     /// makes a step slower, not faster. The README gives the arm's figures
     /// (`bench --threads 2`).
     ///
@@ -1000,7 +1010,7 @@ where
     /// to be `Sync`, which is why it is a method here rather than a
     /// [`Settings`] field. One thread (the default) runs everything on the
     /// calling thread and allocates nothing in a step; with more, each
-    /// split hands rayon a small job, which allocates.
+    /// split allocates its table of ranges.
     ///
     /// ```
     /// use nmpc_core::nalgebra::{SVector, Vector2};
@@ -1041,7 +1051,7 @@ where
     /// # Errors
     /// [`Error::InvalidSetting`] named `threads` for zero threads, for more
     /// than one under single shooting (its horizon is one sequential
-    /// simulation), or when the pool's threads cannot be started.
+    /// simulation), or when the helper threads cannot be started.
     pub fn set_threads(&mut self, threads: usize) -> Result<(), Error> {
         let refuse = |reason| Error::InvalidSetting {
             name: "threads",
@@ -1061,19 +1071,16 @@ where
             };
         };
         if threads == 1 {
-            self.pool = None;
+            self.helpers = None;
             ms.set_pieces(1);
             return Ok(());
         }
-        // The calling thread works on the first range of stages itself.
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads - 1)
-            .thread_name(|i| format!("nmpc-stages-{i}"))
-            .build()
-            .map_err(|_| refuse("the thread pool could not be started"))?;
+        // The calling thread works on the ranges of stages itself.
+        let team = Team::new(threads - 1)
+            .map_err(|_| refuse("the helper threads could not be started"))?;
         ms.set_pieces(threads);
-        self.pool = Some(Pool {
-            pool,
+        self.helpers = Some(Helpers {
+            team,
             threads,
             run: run_scaled::<NX, NU, M, C, G, P>,
         });

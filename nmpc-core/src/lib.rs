@@ -126,6 +126,7 @@ mod settings;
 pub mod simulate;
 mod sqp;
 pub mod stats;
+mod team;
 mod transcription;
 
 pub use qp::ocp_qp;

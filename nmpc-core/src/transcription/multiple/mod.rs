@@ -575,7 +575,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         }
         match p.threads {
             Some(t) => {
-                (t.run)(t.pool, p, self, Job::Merit { at });
+                (t.run)(t.team, p, self, Job::Merit { at });
             }
             None => {
                 let np = self.lay.np;
@@ -662,7 +662,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         p: &Problem<'_, NX, NU, M, C, G>,
     ) -> bool {
         if let Some(t) = p.threads {
-            return (t.run)(t.pool, p, self, Job::Dynamics);
+            return (t.run)(t.team, p, self, Job::Dynamics);
         }
         let np = self.lay.np;
         let out = DynamicsOut {
@@ -680,7 +680,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     ) -> bool {
         match p.threads {
             Some(t) => {
-                (t.run)(t.pool, p, self, Job::Stages);
+                (t.run)(t.team, p, self, Job::Stages);
             }
             None => {
                 let lay = self.lay;
@@ -733,7 +733,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
     }
 
     /// Splits the per-stage work into `pieces` ranges (one per thread of a
-    /// pool; 1 for none).
+    /// team; 1 for none).
     pub fn set_pieces(&mut self, pieces: usize) {
         let pieces = pieces.max(1);
         let lay = self.lay;

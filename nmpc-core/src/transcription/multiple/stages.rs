@@ -3,14 +3,14 @@
 //! stage-wise second-order cost models with the constraint rows. Each
 //! stage's result depends on that stage's point alone, so a range runs the
 //! same on any thread; [`fork`] spreads the ranges over the calling thread
-//! and a pool.
+//! and a team of helpers.
 
 use std::ops::Range;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::Dual2SVec64;
-use rayon::ThreadPool;
 
 use super::{Layout, Point};
 use crate::ad::fwd::{self, Fwd64};
@@ -21,6 +21,7 @@ use crate::ad::second_order::{
 use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
 use crate::sqp::{Pricing, Problem};
+use crate::team::Team;
 use crate::{Constraint, Model, Stage};
 
 /// Outputs that split at a stage into two disjoint ranges.
@@ -31,11 +32,10 @@ pub(super) trait Split: Sized + Send {
 
 /// Runs `job` over `count` stages from `first`, as `pieces` contiguous
 /// ranges of about equal length, each with its own scratch
-/// (`scratch.len() >= pieces`): the first range on the calling thread, the
-/// others spawned on `pool` before it starts. Returns whether every
-/// range's job did.
+/// (`scratch.len() >= pieces`), on the calling thread and `team`'s helpers.
+/// Returns whether every range's job did.
 pub(super) fn fork<O, S, F>(
-    pool: &ThreadPool,
+    team: &Team,
     pieces: usize,
     first: usize,
     count: usize,
@@ -52,28 +52,30 @@ where
     if pieces == 1 {
         return job(first..first + count, out, &mut scratch[0]);
     }
-    let all = AtomicBool::new(true);
-    let all = &all;
     let len = |piece: usize| count * (piece + 1) / pieces - count * piece / pieces;
-    let (mine, mut rest) = out.split_at(len(0));
-    let (my_scratch, mut rest_scratch) = scratch.split_at_mut(1);
-    pool.in_place_scope(|s| {
-        let mut start = first + len(0);
-        for piece in 1..pieces {
-            let n = len(piece);
-            let (this, tail) = rest.split_at(n);
-            rest = tail;
-            let (sc, tail) = std::mem::take(&mut rest_scratch).split_at_mut(1);
-            rest_scratch = tail;
-            let range = start..start + n;
-            s.spawn(move |_| {
-                if !job(range, this, &mut sc[0]) {
-                    all.store(false, Ordering::Relaxed);
-                }
-            });
-            start += n;
-        }
-        if !job(first..first + len(0), mine, &mut my_scratch[0]) {
+    // Each piece's range, outputs and scratch, taken once by whichever
+    // thread claims the piece.
+    let mut parts = Vec::with_capacity(pieces);
+    let (mut rest, mut rest_scratch) = (out, scratch);
+    let mut start = first;
+    for piece in 0..pieces {
+        let n = len(piece);
+        let (this, tail) = rest.split_at(n);
+        rest = tail;
+        let (sc, tail) = std::mem::take(&mut rest_scratch).split_at_mut(1);
+        rest_scratch = tail;
+        parts.push(Mutex::new(Some((start..start + n, this, &mut sc[0]))));
+        start += n;
+    }
+    let all = AtomicBool::new(true);
+    team.run(pieces, &|piece| {
+        let part = parts[piece]
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .take();
+        if let Some((range, out, sc)) = part
+            && !job(range, out, sc)
+        {
             all.store(false, Ordering::Relaxed);
         }
     });

@@ -1,4 +1,4 @@
-//! Multiple shooting's per-stage work on a thread pool.
+//! Multiple shooting's per-stage work on a team of helper threads.
 //!
 //! The stages' Jacobians, cost models and merit terms are independent, so
 //! they split into contiguous ranges, one per thread, each writing its own
@@ -9,12 +9,11 @@
 //! [`run_threaded`] is instantiated where it is known, and reaches the
 //! transcription as a function pointer in [`Threads`].
 
-use rayon::ThreadPool;
-
 use super::stages::{self, DynamicsOut, fork};
 use super::{MultipleShooting, Point};
 use crate::problem::cost::Objective;
 use crate::sqp::Problem;
+use crate::team::Team;
 use crate::{Constraint, Model};
 
 /// One part of a control step's per-stage work.
@@ -28,15 +27,15 @@ pub(crate) enum Job {
     Merit { at: Point },
 }
 
-/// Runs one [`Job`] of a multiple-shooting transcription on a pool; returns
+/// Runs one [`Job`] of a multiple-shooting transcription on a team; returns
 /// what the job's sequential form does (whether the Jacobians are finite,
 /// for [`Job::Dynamics`]; true otherwise).
 pub(crate) type RunFn<const NX: usize, const NU: usize, M, C, G> =
-    fn(&ThreadPool, &Problem<'_, NX, NU, M, C, G>, &mut MultipleShooting<NX, NU>, Job) -> bool;
+    fn(&Team, &Problem<'_, NX, NU, M, C, G>, &mut MultipleShooting<NX, NU>, Job) -> bool;
 
-/// The pool a step's per-stage work runs on, and the function that runs it.
+/// The team a step's per-stage work runs on, and the function that runs it.
 pub(crate) struct Threads<'a, const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> {
-    pub pool: &'a ThreadPool,
+    pub team: &'a Team,
     pub run: RunFn<NX, NU, M, C, G>,
 }
 
@@ -55,10 +54,10 @@ impl<const NX: usize, const NU: usize, M, C: Objective<NX, NU>, G> Copy
 }
 
 /// The threaded form of `job`: the stages split into as many ranges as the
-/// transcription has scratch for ([`MultipleShooting::set_pieces`]), the
-/// first on the calling thread and the others on `pool`.
+/// transcription has scratch for ([`MultipleShooting::set_pieces`]),
+/// claimed by the calling thread and `team`'s helpers.
 pub(crate) fn run_threaded<const NX: usize, const NU: usize, M, C, G>(
-    pool: &ThreadPool,
+    team: &Team,
     p: &Problem<'_, NX, NU, M, C, G>,
     ms: &mut MultipleShooting<NX, NU>,
     job: Job,
@@ -82,7 +81,7 @@ where
             let model = p.model;
             // The dynamics need no scratch: each range ignores its own.
             fork(
-                pool,
+                team,
                 pieces,
                 0,
                 np,
@@ -93,7 +92,7 @@ where
         }
         Job::Merit { at } => {
             let (m, out, scratch) = ms.merit_parts(at);
-            fork(pool, pieces, 1, np, out, scratch, &|range, out, sc| {
+            fork(team, pieces, 1, np, out, scratch, &|range, out, sc| {
                 stages::merit(p, &m, range, out, sc);
                 true
             })
@@ -101,7 +100,7 @@ where
         Job::Stages => {
             let lay = ms.lay;
             let (out, xs, us, scratch) = ms.stage_parts();
-            fork(pool, pieces, 1, np, out, scratch, &|range, out, sc| {
+            fork(team, pieces, 1, np, out, scratch, &|range, out, sc| {
                 stages::stages(p, &lay, xs, us, range, out, sc);
                 true
             })
