@@ -57,7 +57,8 @@
 //!   [`Discretized`] from continuous [`Dynamics`] and an [`Integrator`]; a
 //!   model may hand its continuous Jacobians ([`ContinuousLinearization`])
 //!   to [`rk4_linearization`] or [`euler_linearization`] (the derive's
-//!   `jacobian` key) when they are cheaper by hand than by dual numbers.
+//!   `jacobian` key) when they are cheaper by hand than by dual numbers;
+//!   [`sin_cos`] is a faster `sin_cos` for the inner loops of dynamics.
 //! - [`Cost`]: stage and terminal costs with weights that a
 //!   [`WeightScheduler`] chooses once per step ([`Fixed`] for constants).
 //!   Each stage sees a [`Stage`]: its index and time, the predicted state,
