@@ -84,8 +84,10 @@ impl Drop for Active<'_> {
     }
 }
 
-fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
-    // A panic is never raised while these locks are held.
+/// Locks `m`, poisoned or not: the team's locks (and the regions' tables
+/// of pieces) are held only to copy or take a value, never while a panic
+/// can be raised, so a poisoned lock's value is whole.
+pub(crate) fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 

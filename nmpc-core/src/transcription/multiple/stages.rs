@@ -6,8 +6,8 @@
 //! and a team of helpers.
 
 use std::ops::Range;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Mutex, PoisonError};
 
 use nalgebra::{SMatrix, SVector};
 use num_dual::Dual2SVec64;
@@ -21,7 +21,7 @@ use crate::ad::second_order::{
 use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
 use crate::sqp::{Pricing, Problem};
-use crate::team::Team;
+use crate::team::{Team, lock};
 use crate::{Constraint, Model, Stage};
 
 /// Outputs that split at a stage into two disjoint ranges.
@@ -69,10 +69,7 @@ where
     }
     let all = AtomicBool::new(true);
     team.run(pieces, &|piece| {
-        let part = parts[piece]
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take();
+        let part = lock(&parts[piece]).take();
         if let Some((range, out, sc)) = part
             && !job(range, out, sc)
         {
