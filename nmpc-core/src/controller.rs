@@ -608,7 +608,6 @@ type ScaledProblem<'x, 'y, const NX: usize, const NU: usize, M, C, G, P> = Probl
 /// Helper threads for multiple shooting's per-stage work.
 struct Helpers<const NX: usize, const NU: usize, M, C, G, P> {
     team: Team,
-    threads: usize,
     run: ScaledRun<NX, NU, M, C, G, P>,
 }
 
@@ -971,7 +970,7 @@ where
     /// The threads multiple shooting's per-stage work runs on (1 unless
     /// [`Controller::set_threads`] asked for more).
     pub fn threads(&self) -> usize {
-        self.helpers.as_ref().map_or(1, |t| t.threads)
+        self.helpers.as_ref().map_or(1, |t| t.team.threads())
     }
 }
 
@@ -1081,7 +1080,6 @@ where
         ms.set_pieces(threads);
         self.helpers = Some(Helpers {
             team,
-            threads,
             run: run_scaled::<NX, NU, M, C, G, P>,
         });
         Ok(())

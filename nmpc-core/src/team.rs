@@ -169,6 +169,11 @@ impl Team {
         Ok(team)
     }
 
+    /// The threads a region runs on: the caller's and the helpers'.
+    pub(crate) fn threads(&self) -> usize {
+        self.helpers.len() + 1
+    }
+
     /// Marks a step under way until the guard drops: the helpers are woken
     /// and spin between regions instead of sleeping.
     pub(crate) fn active(&self) -> Active<'_> {
