@@ -127,6 +127,86 @@ where
     state
 }
 
+/// One RK4 stage's sensitivity update over the columns of `p` (`C` of
+/// them): with the slope `k_j = A p_j` (plus `b_j` for the inputs'
+/// columns), `n_j += wn k_j` and `p_j = s_j + wp k_j`, each `p_j`
+/// overwritten once its slope is known.
+///
+/// The columns go in groups of four whose sums run side by side along
+/// `A`'s columns, so that no addition waits on the one before (a column
+/// at a time, every addition waits on the last). Each sum takes `A`'s
+/// columns in order and then `b_j`, the order of nalgebra's `A * P + B`,
+/// so the results are the same bits.
+#[inline(always)]
+fn stage_sensitivity<const NX: usize, const C: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: Option<&SMatrix<f64, NX, C>>,
+    p: &mut SMatrix<f64, NX, C>,
+    s: &SMatrix<f64, NX, C>,
+    n: &mut SMatrix<f64, NX, C>,
+    [wn, wp]: [f64; 2],
+) {
+    const GROUP: usize = 4;
+    let full = C / GROUP * GROUP;
+    for first in (0..full).step_by(GROUP) {
+        columns::<NX, C, GROUP>(a, b, p, s, n, [wn, wp], first);
+    }
+    for first in full..C {
+        columns::<NX, C, 1>(a, b, p, s, n, [wn, wp], first);
+    }
+}
+
+/// [`stage_sensitivity`] over the `G` columns from `first`.
+#[inline(always)]
+fn columns<const NX: usize, const C: usize, const G: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: Option<&SMatrix<f64, NX, C>>,
+    p: &mut SMatrix<f64, NX, C>,
+    s: &SMatrix<f64, NX, C>,
+    n: &mut SMatrix<f64, NX, C>,
+    [wn, wp]: [f64; 2],
+    first: usize,
+) {
+    let a = a.as_slice();
+    let p = p.as_mut_slice();
+    let (s, n) = (s.as_slice(), n.as_mut_slice());
+    let mut acc = [[0.0; NX]; G];
+    // The group's columns, read before any of them is overwritten.
+    let pg: [[f64; NX]; G] = std::array::from_fn(|c| {
+        p[(first + c) * NX..(first + c + 1) * NX]
+            .try_into()
+            .expect("a column")
+    });
+    for m in 0..NX {
+        let am: &[f64; NX] = a[m * NX..(m + 1) * NX].try_into().expect("a column");
+        for (sum, pc) in acc.iter_mut().zip(&pg) {
+            let pm = pc[m];
+            for r in 0..NX {
+                sum[r] += am[r] * pm;
+            }
+        }
+    }
+    for (c, sum) in acc.iter_mut().enumerate() {
+        let j = first + c;
+        let col = j * NX..(j + 1) * NX;
+        if let Some(b) = b {
+            let bj: &[f64; NX] = b.as_slice()[col.clone()].try_into().expect("a column");
+            for r in 0..NX {
+                sum[r] += bj[r];
+            }
+        }
+        let nj: &mut [f64; NX] = (&mut n[col.clone()]).try_into().expect("a column");
+        for r in 0..NX {
+            nj[r] += sum[r] * wn;
+        }
+        let sj: &[f64; NX] = s[col.clone()].try_into().expect("a column");
+        let pj: &mut [f64; NX] = (&mut p[col]).try_into().expect("a column");
+        for r in 0..NX {
+            pj[r] = sj[r] + sum[r] * wp;
+        }
+    }
+}
+
 /// Explicit Euler over `substeps` steps with its exact Jacobians, from the
 /// continuous dynamics' value and Jacobians at each step: the sensitivities
 /// `S = d x / d (x0, u)` follow `S <- S + h (A S + [0 B])`.
@@ -199,14 +279,11 @@ where
             .enumerate()
         {
             let l = f(&point, u);
-            let (kx, ku) = (l.a * px, l.a * pu + l.b);
-            let wh = w * h / 6.0;
-            nx += kx * wh;
-            nu += ku * wh;
+            let (wh, ch) = (w * h / 6.0, c * h);
+            stage_sensitivity(&l.a, None, &mut px, &sx, &mut nx, [wh, ch]);
+            stage_sensitivity(&l.a, Some(&l.b), &mut pu, &su, &mut nu, [wh, ch]);
             k[i] = l.derivative;
-            point = SVector::from_fn(|r, _| state[r] + l.derivative[r] * (c * h));
-            px = sx + kx * (c * h);
-            pu = su + ku * (c * h);
+            point = SVector::from_fn(|r, _| state[r] + l.derivative[r] * ch);
         }
         // The value by the same operations as `rk4`: with `f`'s values the
         // dynamics' own, the two agree bit for bit.

@@ -20,13 +20,18 @@
 //!   through the sensitivities (more).
 //! - RK4 is fourth order and Euler first order, and both reproduce their
 //!   stability polynomials exactly on `x' = -x`.
+//! - [`rk4_linearization`] and [`euler_linearization`] give the exact
+//!   transition matrices of a linear system, `x' = A x + B u`, whose
+//!   6 + 3 columns of sensitivities fill neither the propagation's groups of
+//!   four columns nor a whole number of them.
 
 use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector1, Vector2, Vector4};
 use nmpc_core::num_dual::{Dual2SVec64, DualSVec64, HyperDualSVec64};
 use nmpc_core::{
-    Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Integrator, LeastSquares, Model,
-    Number, Settings, Stage, euler, jacobian_rows, rk4, seed_vector, seed_vector_at,
+    Constraint, ContinuousLinearization, Controller, Cost, Discretized, Dynamics, Fixed,
+    Integrator, LeastSquares, Model, Number, Settings, Stage, euler, euler_linearization,
+    jacobian_rows, rk4, rk4_linearization, seed_vector, seed_vector_at,
 };
 use proptest::prelude::*;
 
@@ -599,5 +604,60 @@ fn integrators_reproduce_their_stability_polynomials() {
         );
         assert!((lin.a[(0, 0)] - factor).abs() < 1e-14, "{integrator:?}");
         assert_eq!(lin.b[(0, 0)], 0.0);
+    }
+}
+
+#[test]
+fn hand_linearizations_of_a_linear_system_are_its_step_polynomials() {
+    // One step of size h of x' = A x + B u (u held) is x <- P(hA) x +
+    // Q(hA) h B u, with RK4's P(Z) = I + Z + Z^2/2 + Z^3/6 + Z^4/24 and
+    // Q(Z) = I + Z/2 + Z^2/6 + Z^3/24, and Euler's P = I + Z, Q = I; the
+    // steps compose.
+    let a = SMatrix::<f64, 6, 6>::from_fn(|r, c| {
+        ((r * 7 + c * 3) % 11) as f64 / 5.0 - 1.0 + if r == c { -1.5 } else { 0.0 }
+    });
+    let b = SMatrix::<f64, 6, 3>::from_fn(|r, c| ((r * 5 + c * 2) % 7) as f64 / 3.0 - 1.0);
+    let x = SVector::<f64, 6>::from_fn(|r, _| 0.3 * r as f64 - 0.7);
+    let u = SVector::<f64, 3>::new(0.4, -1.1, 2.0);
+    let f = |x: &SVector<f64, 6>, u: &SVector<f64, 3>| ContinuousLinearization {
+        derivative: a * x + b * u,
+        a,
+        b,
+    };
+    let (duration, substeps) = (0.35, 3);
+    let h = duration / substeps as f64;
+    let z = a * h;
+    let i6 = SMatrix::<f64, 6, 6>::identity();
+    for (name, p, q) in [
+        (
+            "rk4",
+            i6 + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0,
+            i6 + z / 2.0 + z * z / 6.0 + z * z * z / 24.0,
+        ),
+        ("euler", i6 + z, i6),
+    ] {
+        let step_b = q * b * h;
+        let (mut phi, mut gamma) = (i6, SMatrix::<f64, 6, 3>::zeros());
+        for _ in 0..substeps {
+            phi = p * phi;
+            gamma = p * gamma + step_b;
+        }
+        let lin = if name == "rk4" {
+            rk4_linearization(f, &x, &u, duration, substeps)
+        } else {
+            euler_linearization(f, &x, &u, duration, substeps)
+        };
+        assert!(
+            (lin.a - phi).amax() < 1e-13,
+            "{name}: A off by {:e}",
+            (lin.a - phi).amax()
+        );
+        assert!(
+            (lin.b - gamma).amax() < 1e-13,
+            "{name}: B off by {:e}",
+            (lin.b - gamma).amax()
+        );
+        let next = phi * x + gamma * u;
+        assert!((lin.next - next).amax() < 1e-13, "{name}: value off");
     }
 }
