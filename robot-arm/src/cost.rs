@@ -98,8 +98,33 @@ pub struct ArmCost {
     path: Path,
     obstacles: Vec<Obstacle>,
     ranges: DistanceRanges,
+    /// The ranges' exponentials, which every evaluation needs.
+    normalization: Normalization,
     tracking_smoothing: f64,
     obstacle_term: ObstacleTerm,
+}
+
+/// The constants of the two terms' normalisation: `e^{Dp_min}`,
+/// `e^{Dp_max} - e^{Dp_min}`, `e^{-Do_max}` and `e^{-Do_min} - e^{-Do_max}`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Normalization {
+    path_low: f64,
+    path_span: f64,
+    obstacle_low: f64,
+    obstacle_span: f64,
+}
+
+impl Normalization {
+    fn of(ranges: &DistanceRanges) -> Self {
+        let [p_lo, p_hi] = ranges.path;
+        let [o_lo, o_hi] = ranges.obstacle;
+        Self {
+            path_low: p_lo.exp(),
+            path_span: p_hi.exp() - p_lo.exp(),
+            obstacle_low: (-o_hi).exp(),
+            obstacle_span: (-o_lo).exp() - (-o_hi).exp(),
+        }
+    }
 }
 
 /// How the obstacle term reaches the solver.
@@ -121,6 +146,7 @@ impl ArmCost {
             path,
             obstacles,
             ranges: DistanceRanges::default(),
+            normalization: Normalization::of(&DistanceRanges::default()),
             tracking_smoothing: 1e-3,
             obstacle_term: ObstacleTerm::default(),
         }
@@ -134,8 +160,8 @@ impl ArmCost {
 
     /// `R` times the normalised obstacle penalty of a clearance `d`.
     fn obstacle_penalty<D: Number>(&self, d: D, r: f64) -> D {
-        let [o_lo, o_hi] = self.ranges.obstacle;
-        ((-d).exp() - (-o_hi).exp()) * (r / ((-o_lo).exp() - (-o_hi).exp()))
+        let n = &self.normalization;
+        ((-d).exp() - n.obstacle_low) * (r / n.obstacle_span)
     }
 
     /// Other normalisation ranges.
@@ -145,6 +171,7 @@ impl ArmCost {
     pub fn with_ranges(mut self, ranges: DistanceRanges) -> Result<Self, Error> {
         ranges.validate()?;
         self.ranges = ranges;
+        self.normalization = Normalization::of(&ranges);
         Ok(self)
     }
 
@@ -203,13 +230,11 @@ impl ArmCost {
     /// weights: `(tracking, obstacle)`; the obstacle term is `None` without
     /// obstacles.
     pub fn terms<D: Number>(&self, t: f64, q: &SVector<D, 4>) -> (D, Option<D>) {
-        let [p_lo, p_hi] = self.ranges.path;
+        let n = &self.normalization;
         let dp = self.tracking_distance(t, q);
-        let tracking = (dp.exp() - p_lo.exp()) / (p_hi.exp() - p_lo.exp());
-        let obstacle = min_clearance(&self.params, q, &self.obstacles, t).map(|c| {
-            let [o_lo, o_hi] = self.ranges.obstacle;
-            ((-c.distance).exp() - (-o_hi).exp()) / ((-o_lo).exp() - (-o_hi).exp())
-        });
+        let tracking = (dp.exp() - n.path_low) / n.path_span;
+        let obstacle = min_clearance(&self.params, q, &self.obstacles, t)
+            .map(|c| ((-c.distance).exp() - n.obstacle_low) / n.obstacle_span);
         (tracking, obstacle)
     }
 }
@@ -220,9 +245,9 @@ impl Cost<8, 4> for ArmCost {
     fn stage<D: Number>(&self, s: &Stage<'_, D, 8, 4>, weights: &CostWeights) -> D {
         let (t, x) = (s.t, s.x);
         let q = SVector::<D, 4>::from_fn(|i, _| x[i]);
-        let [p_lo, p_hi] = self.ranges.path;
+        let n = &self.normalization;
         let dp = self.tracking_distance(t, &q);
-        let mut cost = (dp.exp() - p_lo.exp()) * (weights.q / (p_hi.exp() - p_lo.exp()));
+        let mut cost = (dp.exp() - n.path_low) * (weights.q / n.path_span);
         if self.obstacle_term == ObstacleTerm::Min
             && weights.r != 0.0
             && let Some(c) = min_clearance(&self.params, &q, &self.obstacles, t)
