@@ -323,6 +323,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         // The best iterate within every tolerance widened by `NEAR`, by its
         // largest residual relative to its tolerance.
         let mut near: Option<f64> = None;
+        let count = self.sides.len() + self.sides.iter().filter(|s| s.soft()).count();
         loop {
             let (stat, feas, mu) = self.residuals(qp);
             if !(stat.is_finite() && feas.is_finite() && mu.is_finite()) {
@@ -364,17 +365,12 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 status = OcpQpStatus::NumericalError;
                 break;
             }
-            // Predictor: the affine-scaling step.
-            for sd in &mut self.sides {
-                sd.rc = sd.t * sd.lam;
-                sd.rm = sd.s * sd.mu;
-            }
+            // Predictor: the affine-scaling step (`residuals` set its
+            // complementarity residuals).
             // Far from the solution a step's rounding does not matter: refine
             // only once the complementarity is small.
             let refine = mu <= 1e-6 * scale_d;
-            self.direction(qp, refine);
-            let alpha = self.max_step().min(1.0);
-            let count = self.sides.len() + self.sides.iter().filter(|s| s.soft()).count();
+            let alpha = self.direction(qp, refine, None).min(1.0);
             let mut mu_aff = 0.0;
             for sd in &self.sides {
                 mu_aff += (sd.t + alpha * sd.dt) * (sd.lam + alpha * sd.dlam);
@@ -389,14 +385,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 0.0
             };
             // Corrector: centred, with the second-order term of the predictor.
-            for sd in &mut self.sides {
-                sd.rc = sd.t * sd.lam + sd.dt * sd.dlam - centring * mu;
-                if sd.soft() {
-                    sd.rm = sd.s * sd.mu + sd.ds * sd.dmu - centring * mu;
-                }
-            }
-            self.direction(qp, refine);
-            let alpha = (tol.step_fraction * self.max_step()).min(1.0);
+            let alpha =
+                (tol.step_fraction * self.direction(qp, refine, Some(centring * mu))).min(1.0);
             self.update(alpha);
         }
         // Near the solution the barrier weights span so many orders that
@@ -737,6 +727,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         for sd in &mut self.sides {
             sd.rp = sd.sigma * sd.az - sd.beta + sd.s - sd.t;
             feas = feas.max(sd.rp.abs());
+            // The predictor's complementarity residuals.
+            sd.rc = sd.t * sd.lam;
+            sd.rm = sd.s * sd.mu;
             comp += sd.t * sd.lam;
             count += 1;
             if sd.soft() {
@@ -901,8 +894,12 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         ric.factorize(&self.a[..n], &self.b[..n], regularization)
     }
 
-    /// The Newton step for the current `rc`, `rm` of every side.
-    fn direction(&mut self, qp: &OcpQp<NX, NU>, refine: bool) {
+    /// The Newton step for the current `rc`, `rm` of every side; with
+    /// `centred = Some(sigma mu)`, the corrector's, whose `rc`, `rm` (the
+    /// predictor's step's second-order term, less `sigma mu`) are set
+    /// first. Returns the longest step that keeps every slack and
+    /// multiplier non-negative (infinite when none limits it).
+    fn direction(&mut self, qp: &OcpQp<NX, NU>, refine: bool, centred: Option<f64>) -> f64 {
         let n = self.dims.len() - 1;
         for k in 0..=n {
             let st = &qp.stages[k];
@@ -915,7 +912,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let ro = self.row_off[k];
             let rows = self.dims[k].rows;
             self.row_g[ro..ro + rows].fill(0.0);
-            for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
+            for sd in &mut self.sides[self.side_off[k]..self.side_off[k + 1]] {
+                if let Some(sm) = centred {
+                    sd.rc = sd.t * sd.lam + sd.dt * sd.dlam - sm;
+                    if sd.soft() {
+                        sd.rm = sd.s * sd.mu + sd.ds * sd.dmu - sm;
+                    }
+                }
                 let c = sd.sigma * sd.omega * nu(sd);
                 match sd.target {
                     Target::X(i) => gx[i] -= c,
@@ -955,14 +958,25 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             }
         }
         self.side_values(qp, true);
+        let mut alpha = f64::INFINITY;
+        let mut limit = |v: f64, dv: f64| {
+            if dv < 0.0 {
+                alpha = alpha.min(-v / dv);
+            }
+        };
         for sd in &mut self.sides {
             sd.dlam = sd.omega * (nu(sd) - sd.sigma * sd.az);
             sd.dt = -(sd.rc + sd.t * sd.dlam) / sd.lam;
+            limit(sd.t, sd.dt);
+            limit(sd.lam, sd.dlam);
             if sd.soft() {
                 sd.ds = sd.s / sd.mu * (sd.dlam - sd.rs) - sd.rm / sd.mu;
                 sd.dmu = sd.rs - sd.dlam;
+                limit(sd.s, sd.ds);
+                limit(sd.mu, sd.dmu);
             }
         }
+        alpha
     }
 
     /// One step of iterative refinement of the Newton system (the barrier
@@ -1062,26 +1076,6 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         ric.ge.copy_from_slice(&self.keep_ge);
         ric.f[..n].copy_from_slice(&self.keep_f[..n]);
         needed
-    }
-
-    /// The longest step that keeps every slack and multiplier non-negative
-    /// (infinite when none limits it).
-    fn max_step(&self) -> f64 {
-        let mut alpha = f64::INFINITY;
-        let mut limit = |v: f64, dv: f64| {
-            if dv < 0.0 {
-                alpha = alpha.min(-v / dv);
-            }
-        };
-        for sd in &self.sides {
-            limit(sd.t, sd.dt);
-            limit(sd.lam, sd.dlam);
-            if sd.soft() {
-                limit(sd.s, sd.ds);
-                limit(sd.mu, sd.dmu);
-            }
-        }
-        alpha
     }
 
     fn update(&mut self, alpha: f64) {
