@@ -309,19 +309,21 @@ pub fn friction<D: Number>(params: &ArmParams, qd: &Vector4<D>, law: FrictionLaw
     qd.map(|v| {
         let sign = match law {
             FrictionLaw::Smooth => smooth_sign(v / params.friction_smoothing),
-            FrictionLaw::Sign => {
-                let re = v.re();
-                D::from(if re > 0.0 {
-                    1.0
-                } else if re < 0.0 {
-                    -1.0
-                } else {
-                    0.0
-                })
-            }
+            FrictionLaw::Sign => D::from(sign_of(v.re())),
         };
         v * params.viscous_friction + sign * params.coulomb_friction
     })
+}
+
+/// `sgn(v)`, with `sgn(0) = 0`.
+fn sign_of(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
 }
 
 /// `tanh(x)` as `(1 - e) / (1 + e)` with `e = exp(-2 |x|)`: exact for any
@@ -335,6 +337,40 @@ fn smooth_sign<D: Number>(x: D) -> D {
         let e = (x * 2.0).exp();
         (e - 1.0) / (e + 1.0)
     }
+}
+
+/// One joint's friction torque at velocity `v` and its slope `dD/dv`, in
+/// plain `f64` (the sign law's slope is its viscous part, as a dual number
+/// gives it). Each joint's friction depends on its own velocity alone, so
+/// the Jacobian needs only these diagonal slopes, not dual numbers over all
+/// four velocities.
+fn friction_slope(params: &ArmParams, v: f64, law: FrictionLaw) -> (f64, f64) {
+    let (sign, dsign) = match law {
+        FrictionLaw::Smooth => {
+            let eps = params.friction_smoothing;
+            let (sign, slope) = smooth_sign_slope(v / eps);
+            (sign, slope / eps)
+        }
+        FrictionLaw::Sign => (sign_of(v), 0.0),
+    };
+    (
+        v * params.viscous_friction + sign * params.coulomb_friction,
+        params.viscous_friction + dsign * params.coulomb_friction,
+    )
+}
+
+/// [`smooth_sign`] in `f64` with its derivative `1 - tanh^2 = 4 e / (1 + e)^2`,
+/// `e = exp(-2 |x|)` (the same operations for the value).
+fn smooth_sign_slope(x: f64) -> (f64, f64) {
+    let (e, sign) = if x >= 0.0 {
+        let e = (x * -2.0).exp();
+        (e, (-e + 1.0) / (e + 1.0))
+    } else {
+        let e = (x * 2.0).exp();
+        (e, (e - 1.0) / (e + 1.0))
+    };
+    let d = e + 1.0;
+    (sign, 4.0 * e / (d * d))
 }
 
 /// The centrifugal and Coriolis torques from the pitch block's constant
@@ -577,14 +613,15 @@ impl ArmDynamics {
         let block = pitch.block(&t);
         let coriolis = coriolis_terms(&pitch, &t, &dm11, &qd.map(F4::from_re));
         let gravity = gravity_from_trig(p, &t);
-        // The velocities seeded, at plain angles: Coriolis and friction.
+        // The velocities seeded, at plain angles: Coriolis (friction has
+        // its per-joint slopes).
         let t0 = t.re();
         let dm11_0 = dm11.map(|v| v.re);
         let w = seed_at::<4, 4>(&qd, 0);
         let coriolis_w = coriolis_terms(&pitch, &t0, &dm11_0, &w);
-        let f = friction(p, &w, self.friction);
+        let f: [(f64, f64); 4] = std::array::from_fn(|i| friction_slope(p, qd[i], self.friction));
         let rhs: [F4; 4] = std::array::from_fn(|i| {
-            F4::from_re(u[i] * kv[i] - qd[i] * br[i]) - coriolis[i] - gravity[i] - f[i].re
+            F4::from_re(u[i] * kv[i] - qd[i] * br[i]) - coriolis[i] - gravity[i] - f[i].0
         });
         let by_q = solve_mass(m11, block, &jr, rhs);
         let mass = MassFactor::new(m11.re, block.map(|v| v.re), &jr);
@@ -603,8 +640,8 @@ impl ArmDynamics {
             // Column j of d rhs / d q' and of d rhs / d v, through the mass
             // matrix.
             let drhs: [f64; 4] = std::array::from_fn(|i| {
-                let own = if i == j { br[i] } else { 0.0 };
-                -own - coriolis_w[i].eps.0[j] - f[i].eps.0[j]
+                let own = if i == j { br[i] + f[i].1 } else { 0.0 };
+                -own - coriolis_w[i].eps.0[j]
             });
             let col = mass.solve(drhs);
             let mut unit = [0.0; 4];

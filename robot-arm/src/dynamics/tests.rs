@@ -244,6 +244,22 @@ fn friction_laws() {
 }
 
 #[test]
+fn friction_slopes_match_the_friction_laws_by_dual_numbers() {
+    let p = ArmParams::default();
+    // Across the smooth law's knee (eps = 0.01 rad/s) and far out.
+    for v in [
+        -3.0, -0.02, -0.004, -1e-12, 0.0, 1e-12, 0.003, 0.01, 0.5, 40.0,
+    ] {
+        for law in [FrictionLaw::Smooth, FrictionLaw::Sign] {
+            let d = friction(&p, &Vector4::repeat(Dual64::from_re(v).derivative()), law)[0];
+            let (value, slope) = friction_slope(&p, v, law);
+            assert_relative_eq!(value, d.re, epsilon = 1e-15, max_relative = 1e-14);
+            assert_relative_eq!(slope, d.eps, epsilon = 1e-14, max_relative = 1e-13);
+        }
+    }
+}
+
+#[test]
 fn dynamics_jacobian_matches_finite_differences() {
     let dynamics = ArmDynamics::model(ArmParams::default());
     let mut seed = 29;
