@@ -586,9 +586,11 @@ impl ArmDynamics {
     /// `x' = f(x, u)` and its Jacobians, by the arm's structure: `q''`
     /// depends on the voltages linearly and on the velocities only through
     /// the centrifugal, Coriolis and friction torques, so dual numbers run
-    /// over the four joint angles alone (through everything) and over the
-    /// four velocities through those torques; the mass matrix is solved for
-    /// the rest in plain `f64`. The prediction model's derive carries it
+    /// over the three pitch angles alone (through everything; nothing
+    /// depends on the yaw angle) and over the four velocities through the
+    /// centrifugal and Coriolis torques (each joint's friction slope is
+    /// taken in plain `f64`); the mass matrix is solved for the rest in
+    /// plain `f64`. The prediction model's derive carries it
     /// through RK4 ([`nmpc_core::rk4_linearization`]); a test checks it
     /// against dual numbers over all twelve directions. Its value is
     /// [`ArmDynamics::ode`]'s to rounding (a dual number divides by
@@ -598,7 +600,7 @@ impl ArmDynamics {
         x: &SVector<f64, 8>,
         u: &SVector<f64, 4>,
     ) -> ContinuousLinearization<8, 4> {
-        type F4 = Fwd64<4>;
+        type F3 = Fwd64<3>;
         let p = &self.params;
         let q = Vector4::from_fn(|i, _| x[i]);
         let qd = Vector4::from_fn(|i, _| x[i + 4]);
@@ -606,12 +608,17 @@ impl ArmDynamics {
         let jr = p.reflected_inertia();
         let br = p.reflected_damping();
         let kv = p.voltage_gain();
-        // The angles seeded: the mass matrix, gravity and the Coriolis
-        // terms move; the velocities' own torques do not.
-        let t = trig(p, &seed_at::<4, 4>(&q, 0));
+        // The pitch angles q2..q4 seeded (nothing depends on the yaw
+        // angle): the mass matrix, gravity and the Coriolis terms move; the
+        // velocities' own torques do not.
+        let qs = Vector4::from_fn(|i, _| match i {
+            0 => F3::from_re(q[0]),
+            _ => F3::seeded(q[i], i - 1),
+        });
+        let t = trig(p, &qs);
         let (m11, dm11) = yaw_inertia(p, &t);
         let block = pitch.block(&t);
-        let coriolis = coriolis_terms(&pitch, &t, &dm11, &qd.map(F4::from_re));
+        let coriolis = coriolis_terms(&pitch, &t, &dm11, &qd.map(F3::from_re));
         let gravity = gravity_from_trig(p, &t);
         // The velocities seeded, at plain angles: Coriolis (friction has
         // its per-joint slopes).
@@ -620,8 +627,8 @@ impl ArmDynamics {
         let w = seed_at::<4, 4>(&qd, 0);
         let coriolis_w = coriolis_terms(&pitch, &t0, &dm11_0, &w);
         let f: [(f64, f64); 4] = std::array::from_fn(|i| friction_slope(p, qd[i], self.friction));
-        let rhs: [F4; 4] = std::array::from_fn(|i| {
-            F4::from_re(u[i] * kv[i] - qd[i] * br[i]) - coriolis[i] - gravity[i] - f[i].0
+        let rhs: [F3; 4] = std::array::from_fn(|i| {
+            F3::from_re(u[i] * kv[i] - qd[i] * br[i]) - coriolis[i] - gravity[i] - f[i].0
         });
         let by_q = solve_mass(m11, block, &jr, rhs);
         let mass = MassFactor::new(m11.re, block.map(|v| v.re), &jr);
@@ -632,8 +639,8 @@ impl ArmDynamics {
             a[(i, i + 4)] = 1.0;
             derivative[i] = qd[i];
             derivative[i + 4] = by_q[i].re;
-            for j in 0..4 {
-                a[(i + 4, j)] = by_q[i].eps.0[j];
+            for j in 1..4 {
+                a[(i + 4, j)] = by_q[i].eps.0[j - 1];
             }
         }
         for j in 0..4 {
