@@ -55,6 +55,9 @@ struct Side {
     rs: f64,
     rc: f64,
     rm: f64,
+    /// The Newton step's barrier right-hand side ([`nu`]), kept between
+    /// its two uses in [`OcpQpSolver::direction`].
+    nu: f64,
 }
 
 impl Side {
@@ -226,6 +229,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             rs: 0.0,
             rc: 0.0,
             rm: 0.0,
+            nu: 0.0,
         };
         let mut sides = Vec::with_capacity(capacity);
         sides.push(zero_side);
@@ -586,6 +590,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         rs: 0.0,
                         rc: 0.0,
                         rm: 0.0,
+                        nu: 0.0,
                     });
                 }
             }
@@ -919,7 +924,8 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         sd.rm = sd.s * sd.mu + sd.ds * sd.dmu - sm;
                     }
                 }
-                let c = sd.sigma * sd.omega * nu(sd);
+                sd.nu = nu(sd);
+                let c = sd.sigma * sd.omega * sd.nu;
                 match sd.target {
                     Target::X(i) => gx[i] -= c,
                     Target::U(i) => gu[i] -= c,
@@ -965,7 +971,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             }
         };
         for sd in &mut self.sides {
-            sd.dlam = sd.omega * (nu(sd) - sd.sigma * sd.az);
+            sd.dlam = sd.omega * (sd.nu - sd.sigma * sd.az);
             sd.dt = -(sd.rc + sd.t * sd.dlam) / sd.lam;
             limit(sd.t, sd.dt);
             limit(sd.lam, sd.dlam);
