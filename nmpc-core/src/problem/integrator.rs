@@ -139,34 +139,44 @@ where
 /// so the results are the same bits.
 #[inline(always)]
 fn stage_sensitivity<const NX: usize, const C: usize>(
-    a: &SMatrix<f64, NX, NX>,
-    b: Option<&SMatrix<f64, NX, C>>,
+    stage: &Slope<'_, NX, C>,
     p: &mut SMatrix<f64, NX, C>,
-    s: &SMatrix<f64, NX, C>,
     n: &mut SMatrix<f64, NX, C>,
-    [wn, wp]: [f64; 2],
 ) {
     const GROUP: usize = 4;
     let full = C / GROUP * GROUP;
     for first in (0..full).step_by(GROUP) {
-        columns::<NX, C, GROUP>(a, b, p, s, n, [wn, wp], first);
+        columns::<NX, C, GROUP>(stage, p, n, first);
     }
     for first in full..C {
-        columns::<NX, C, 1>(a, b, p, s, n, [wn, wp], first);
+        columns::<NX, C, 1>(stage, p, n, first);
     }
+}
+
+/// What one RK4 stage's sensitivity update reads: `A`, the inputs' `B`
+/// (none for the states' columns), the step's sensitivity `s` and the
+/// weights `[wn, wp]`.
+struct Slope<'a, const NX: usize, const C: usize> {
+    a: &'a SMatrix<f64, NX, NX>,
+    b: Option<&'a SMatrix<f64, NX, C>>,
+    s: &'a SMatrix<f64, NX, C>,
+    weights: [f64; 2],
 }
 
 /// [`stage_sensitivity`] over the `G` columns from `first`.
 #[inline(always)]
 fn columns<const NX: usize, const C: usize, const G: usize>(
-    a: &SMatrix<f64, NX, NX>,
-    b: Option<&SMatrix<f64, NX, C>>,
+    stage: &Slope<'_, NX, C>,
     p: &mut SMatrix<f64, NX, C>,
-    s: &SMatrix<f64, NX, C>,
     n: &mut SMatrix<f64, NX, C>,
-    [wn, wp]: [f64; 2],
     first: usize,
 ) {
+    let Slope {
+        a,
+        b,
+        s,
+        weights: [wn, wp],
+    } = *stage;
     let a = a.as_slice();
     let p = p.as_mut_slice();
     let (s, n) = (s.as_slice(), n.as_mut_slice());
@@ -280,8 +290,21 @@ where
         {
             let l = f(&point, u);
             let (wh, ch) = (w * h / 6.0, c * h);
-            stage_sensitivity(&l.a, None, &mut px, &sx, &mut nx, [wh, ch]);
-            stage_sensitivity(&l.a, Some(&l.b), &mut pu, &su, &mut nu, [wh, ch]);
+            let weights = [wh, ch];
+            let states = Slope {
+                a: &l.a,
+                b: None,
+                s: &sx,
+                weights,
+            };
+            stage_sensitivity(&states, &mut px, &mut nx);
+            let inputs = Slope {
+                a: &l.a,
+                b: Some(&l.b),
+                s: &su,
+                weights,
+            };
+            stage_sensitivity(&inputs, &mut pu, &mut nu);
             k[i] = l.derivative;
             point = SVector::from_fn(|r, _| state[r] + l.derivative[r] * ch);
         }
