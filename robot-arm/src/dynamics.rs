@@ -330,12 +330,17 @@ fn sign_of(v: f64) -> f64 {
 /// [`Number`] and one exponential instead of the `sinh / cosh` (four) of the
 /// generic `tanh`, which dominated the dual-number dynamics.
 fn smooth_sign<D: Number>(x: D) -> D {
+    tanh_parts(x).1
+}
+
+/// `(e, tanh(x))` with `e = exp(-2 |x|)`, as [`smooth_sign`] computes them.
+fn tanh_parts<D: Number>(x: D) -> (D, D) {
     if x.re() >= 0.0 {
         let e = (x * -2.0).exp();
-        (-e + 1.0) / (e + 1.0)
+        (e, (-e + 1.0) / (e + 1.0))
     } else {
         let e = (x * 2.0).exp();
-        (e - 1.0) / (e + 1.0)
+        (e, (e - 1.0) / (e + 1.0))
     }
 }
 
@@ -360,15 +365,9 @@ fn friction_slope(params: &ArmParams, v: f64, law: FrictionLaw) -> (f64, f64) {
 }
 
 /// [`smooth_sign`] in `f64` with its derivative `1 - tanh^2 = 4 e / (1 + e)^2`,
-/// `e = exp(-2 |x|)` (the same operations for the value).
+/// `e = exp(-2 |x|)`, accurate where `tanh` is near one.
 fn smooth_sign_slope(x: f64) -> (f64, f64) {
-    let (e, sign) = if x >= 0.0 {
-        let e = (x * -2.0).exp();
-        (e, (-e + 1.0) / (e + 1.0))
-    } else {
-        let e = (x * 2.0).exp();
-        (e, (e - 1.0) / (e + 1.0))
-    };
+    let (e, sign) = tanh_parts(x);
     let d = e + 1.0;
     (sign, 4.0 * e / (d * d))
 }
