@@ -18,8 +18,8 @@ use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
 use nmpc_core::stats::median;
 use nmpc_core::{
-    Bounds, Controller, DefectPricing, Fixed, Formulation, HessianApproximation, IterationMode,
-    QpMethod, Report, Settings,
+    Bounds, Controller, Convexification, DefectPricing, Fixed, Formulation, HessianApproximation,
+    IterationMode, QpMethod, Report, Settings,
 };
 use robot_arm::report::RunSummary;
 use robot_arm::{Scenario, SchedulerKind, build_controller, run_scenario};
@@ -54,6 +54,19 @@ struct Args {
     /// uniform or per-stage (`Settings::defect_pricing`).
     #[arg(long, value_name = "PRICING", default_value = "uniform", value_parser = parse_pricing)]
     defect_pricing: DefectPricing,
+    /// How the Hessian model is made convex in the arm's multiple-shooting
+    /// rows: auto, clip or mirror (`Settings::convexification`).
+    #[arg(long, value_name = "HOW", default_value = "auto", value_parser = parse_convexification)]
+    convexification: Convexification,
+}
+
+fn parse_convexification(s: &str) -> Result<Convexification, String> {
+    match s {
+        "auto" => Ok(Convexification::Auto),
+        "clip" => Ok(Convexification::Clip),
+        "mirror" => Ok(Convexification::Mirror),
+        _ => Err(format!("{s:?}: give auto, clip or mirror")),
+    }
 }
 
 fn parse_pricing(s: &str) -> Result<DefectPricing, String> {
@@ -86,8 +99,10 @@ struct Row {
     objective_mean: f64,
     tracking: Option<(f64, f64)>,
     threads: usize,
-    /// Multiple shooting's defect pricing (reported on its rows only).
+    /// Multiple shooting's defect pricing and convexification (reported on
+    /// its rows only).
     defect_pricing: DefectPricing,
+    convexification: Convexification,
 }
 
 impl Row {
@@ -127,6 +142,11 @@ impl Row {
             v["defect_pricing"] = json!(match self.defect_pricing {
                 DefectPricing::PerStage => "per-stage",
                 _ => "uniform",
+            });
+            v["convexification"] = json!(match self.convexification {
+                Convexification::Clip => "clip",
+                Convexification::Mirror => "mirror",
+                _ => "auto",
             });
         }
         if let Some((rms, clearance)) = self.tracking {
@@ -187,6 +207,7 @@ fn arm_paper(
         tracking: Some((summary.rms_tracking_error_m, summary.min_clearance_m)),
         threads: 1,
         defect_pricing: DefectPricing::Uniform,
+        convexification: Convexification::Auto,
     })
 }
 
@@ -215,13 +236,14 @@ fn arm_long(
     steps: usize,
     formulation: Formulation,
     mode: IterationMode,
-    (qp, threads, pricing): (QpMethod, usize, DefectPricing),
+    (qp, threads, pricing, convexification): (QpMethod, usize, DefectPricing, Convexification),
 ) -> Result<Row, Box<dyn std::error::Error>> {
     let mut scenario = obstacles_near()?;
     // Single shooting's QP is dense: the choice is multiple shooting's.
     if formulation == Formulation::MultipleShooting {
         scenario.controller.solver.qp_method = qp;
         scenario.controller.solver.defect_pricing = pricing;
+        scenario.controller.solver.convexification = convexification;
     }
     scenario.controller.prediction_horizon = horizon;
     scenario.controller.control_horizon = horizon;
@@ -263,6 +285,7 @@ fn arm_long(
         tracking: None,
         threads,
         defect_pricing: pricing,
+        convexification,
     })
 }
 
@@ -299,6 +322,7 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
         tracking: None,
         threads: 1,
         defect_pricing: DefectPricing::Uniform,
+        convexification: Convexification::Auto,
     })
 }
 
@@ -317,6 +341,7 @@ fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
         tracking: None,
         threads: 1,
         defect_pricing: DefectPricing::Uniform,
+        convexification: Convexification::Auto,
     })
 }
 
@@ -327,8 +352,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ms = Formulation::MultipleShooting;
     let sqp = IterationMode::Sqp;
     let rti = IterationMode::RealTimeIteration;
-    // Multiple shooting's QP solver and threads, for the arm's rows.
-    let ms_options = (args.qp, args.threads, args.defect_pricing);
+    // Multiple shooting's QP solver, threads, pricing and convexification,
+    // for the arm's rows.
+    let ms_options = (
+        args.qp,
+        args.threads,
+        args.defect_pricing,
+        args.convexification,
+    );
     let cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",

@@ -98,8 +98,9 @@ pub enum HessianApproximation {
     /// The exact Hessian of the cost with respect to states and inputs (second
     /// order dual numbers), chained through the exact first-order
     /// sensitivities of the dynamics (generalised Gauss-Newton: the dynamics'
-    /// curvature is left out), then made positive definite by clipping its
-    /// eigenvalues at `regularization`.
+    /// curvature is left out), then made positive definite with its
+    /// eigenvalues at least `regularization` ([`Settings::convexification`]:
+    /// clipped, or mirrored).
     #[default]
     #[cfg_attr(feature = "serde", serde(rename = "exact"))]
     Exact,
@@ -135,11 +136,75 @@ pub enum DefectPricing {
     /// ten along it: priced uniformly, every stage's defects pay for the
     /// few stages with the largest, and the line search cuts the one step a
     /// real-time iteration takes to a few per cent. Meant for real-time
-    /// iteration over long horizons: on the arm it tracks better at Np =
-    /// 80, worse at 20, about as well at 5, 10 and 40 (README, "Multiple
+    /// iteration over long horizons with clipped curvature
+    /// ([`Convexification::Clip`]): on the arm it then tracks better at Np =
+    /// 80, worse at 20, about as well at 5, 10 and 40. With the curvature
+    /// mirrored (the default under real-time iteration) the steps are long
+    /// already, and it tracks a little worse (README, "Multiple
     /// shooting").
     #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
     PerStage,
+}
+
+/// How the Hessian model is made positive semi-definite for the QP: each
+/// stage's block in multiple shooting, the condensed matrix in single
+/// shooting. Where the model's eigenvalues all lie above the floor (0 in
+/// multiple shooting, whose regularisation comes on the diagonal, and
+/// [`Settings::regularization`] in single shooting), every choice leaves it
+/// as it is; they differ only in the directions of negative curvature.
+///
+/// With the `serde` feature it reads and writes as `"auto"`, `"clip"` or
+/// `"mirror"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum Convexification {
+    /// [`Convexification::Mirror`] under real-time iteration in multiple
+    /// shooting, [`Convexification::Clip`] otherwise
+    /// ([`Convexification::mirrors`]).
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "auto"))]
+    Auto,
+    /// Each eigenvalue below the floor is raised to it (the projection onto
+    /// the positive semi-definite matrices): the model is the exact Hessian
+    /// wherever it is convex, and flat along negative curvature. An SQP that
+    /// iterates to convergence wants it.
+    #[cfg_attr(feature = "serde", serde(rename = "clip"))]
+    Clip,
+    /// Each eigenvalue below the floor is replaced by its magnitude (at
+    /// least the floor), as acados's `MIRROR` regularisation: negative
+    /// curvature becomes as much positive curvature. The model is no longer
+    /// flat along it, so a QP step does not run far along a direction whose
+    /// cost bends away; the one step a real-time iteration takes is then
+    /// longer and more often accepted whole.
+    #[cfg_attr(feature = "serde", serde(rename = "mirror"))]
+    Mirror,
+}
+
+impl Convexification {
+    /// Whether the model's negative curvature is mirrored under this
+    /// formulation and iteration mode.
+    ///
+    /// ```
+    /// use nmpc_core::{Convexification, Formulation, IterationMode};
+    ///
+    /// let (ms, rti) = (Formulation::MultipleShooting, IterationMode::RealTimeIteration);
+    /// assert!(Convexification::Auto.mirrors(ms, rti));
+    /// assert!(!Convexification::Auto.mirrors(ms, IterationMode::Sqp));
+    /// assert!(!Convexification::Auto.mirrors(Formulation::SingleShooting, rti));
+    /// assert!(Convexification::Mirror.mirrors(Formulation::SingleShooting, IterationMode::Sqp));
+    /// assert!(!Convexification::Clip.mirrors(ms, rti));
+    /// ```
+    pub fn mirrors(self, formulation: Formulation, mode: IterationMode) -> bool {
+        match self {
+            Convexification::Auto => {
+                formulation == Formulation::MultipleShooting
+                    && mode == IterationMode::RealTimeIteration
+            }
+            Convexification::Clip => false,
+            Convexification::Mirror => true,
+        }
+    }
 }
 
 /// How many SQP iterations a control step takes.
@@ -273,6 +338,8 @@ pub struct Settings {
     pub qp_method: QpMethod,
     /// How multiple shooting's merit function prices the defects.
     pub defect_pricing: DefectPricing,
+    /// How the Hessian model is made positive semi-definite.
+    pub convexification: Convexification,
     /// The cap on SQP iterations per control step (at least 1).
     pub max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
@@ -325,6 +392,7 @@ impl Default for Settings {
             mode: IterationMode::default(),
             qp_method: QpMethod::default(),
             defect_pricing: DefectPricing::default(),
+            convexification: Convexification::default(),
             max_iterations: 20,
             kkt_tolerance: 1.0e-6,
             objective_tolerance: 0.0,
@@ -551,6 +619,8 @@ setters! {
     qp_method: QpMethod;
     /// [`Settings::defect_pricing`].
     defect_pricing: DefectPricing;
+    /// [`Settings::convexification`].
+    convexification: Convexification;
     /// [`Settings::max_iterations`].
     max_iterations: usize;
     /// [`Settings::kkt_tolerance`].

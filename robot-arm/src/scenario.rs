@@ -115,8 +115,9 @@ pub struct ControllerConfig {
     pub tracking_smoothing: f64,
     /// The SQP solver's settings (`hessian`, `iteration`, `max_iterations`,
     /// `kkt_tolerance`, `regularization`, `formulation`, `qp_method`,
-    /// `defect_pricing`; defaults: damped BFGS in single shooting, full SQP,
-    /// 20, 1e-6, 1e-6, single shooting, automatic, uniform).
+    /// `defect_pricing`, `convexification`; defaults: damped BFGS in single
+    /// shooting, full SQP, 20, 1e-6, 1e-6, single shooting, automatic,
+    /// uniform, automatic).
     pub solver: SolverConfig,
 }
 
@@ -145,6 +146,11 @@ pub struct SolverConfig {
     /// How multiple shooting's merit prices the defects (`defect_pricing =
     /// "uniform" | "per-stage"`, default `"uniform"`).
     pub defect_pricing: nmpc_core::DefectPricing,
+    /// How the Hessian model is made positive semi-definite
+    /// (`convexification = "auto" | "clip" | "mirror"`, default `"auto"`:
+    /// mirrored under real-time iteration in multiple shooting, clipped
+    /// otherwise).
+    pub convexification: nmpc_core::Convexification,
 }
 
 /// The default relative objective tolerance of the arm's SQP: a full step
@@ -172,6 +178,7 @@ impl Default for SolverConfig {
             formulation: nmpc_core::Formulation::SingleShooting,
             qp_method: nmpc_core::QpMethod::Auto,
             defect_pricing: nmpc_core::DefectPricing::Uniform,
+            convexification: nmpc_core::Convexification::Auto,
         }
     }
 }
@@ -294,6 +301,7 @@ struct RawController {
     formulation: Option<nmpc_core::Formulation>,
     qp_method: Option<nmpc_core::QpMethod>,
     defect_pricing: Option<nmpc_core::DefectPricing>,
+    convexification: Option<nmpc_core::Convexification>,
 }
 
 #[derive(Clone, Copy, Deserialize)]
@@ -969,6 +977,7 @@ impl Scenario {
             formulation,
             qp_method: c.qp_method.unwrap_or(d.qp_method),
             defect_pricing: c.defect_pricing.unwrap_or(d.defect_pricing),
+            convexification: c.convexification.unwrap_or(d.convexification),
         };
         Ok(ControllerConfig {
             solver,
@@ -1204,6 +1213,7 @@ impl Scenario {
         s.formulation = self.controller.solver.formulation;
         s.qp_method = self.controller.solver.qp_method;
         s.defect_pricing = self.controller.solver.defect_pricing;
+        s.convexification = self.controller.solver.convexification;
         s
     }
 

@@ -1,7 +1,10 @@
 //! Small dense linear algebra on column-major slices, without allocation.
 
 /// Makes the symmetric `n x n` column-major matrix `h` positive definite by
-/// clipping its eigenvalues from below at `floor`: `h <- V max(L, floor) V'`.
+/// clipping its eigenvalues from below at `floor`: `h <- V max(L, floor) V'`,
+/// or with `mirror` by replacing each below `floor` by its magnitude:
+/// `h <- V max(|L|, floor) V'` for those (an eigenvalue above the floor is
+/// kept either way).
 ///
 /// `work` must hold `2 n^2 + n` values. Cyclic Jacobi for small matrices
 /// (allocation-free, accurate to rounding); nalgebra's symmetric eigensolver
@@ -9,14 +12,20 @@
 /// Hessian whose inputs do not meet its states, or states without curvature)
 /// is clipped block by block: the eigenvalues of a block-diagonal matrix are
 /// its blocks', and a block of one is a scalar.
-pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [f64]) {
+pub(crate) fn clip_eigenvalues(
+    h: &mut [f64],
+    n: usize,
+    floor: f64,
+    mirror: bool,
+    work: &mut [f64],
+) {
     if n == 0 {
         return;
     }
     if n > JACOBI_LIMIT {
         let m = nalgebra::DMatrix::from_column_slice(n, n, h);
         let eig = nalgebra::SymmetricEigen::new(m);
-        let lam = eig.eigenvalues.map(|l| l.max(floor));
+        let lam = eig.eigenvalues.map(|l| convexified(l, floor, mirror));
         let v = &eig.eigenvectors;
         let r = v * nalgebra::DMatrix::from_diagonal(&lam) * v.transpose();
         h.copy_from_slice(r.as_slice());
@@ -55,7 +64,7 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
         }
         let idx = &members[..m];
         if m == 1 {
-            h[r * n + r] = h[r * n + r].max(floor);
+            h[r * n + r] = convexified(h[r * n + r], floor, mirror);
             continue;
         }
         let (a, rest) = work.split_at_mut(m * m);
@@ -73,7 +82,7 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
         }
         jacobi_eigen(a, v, m);
         for i in 0..m {
-            lam[i] = a[i * m + i].max(floor);
+            lam[i] = convexified(a[i * m + i], floor, mirror);
         }
         for bj in 0..m {
             for bi in bj..m {
@@ -86,6 +95,15 @@ pub(crate) fn clip_eigenvalues(h: &mut [f64], n: usize, floor: f64, work: &mut [
                 h[i * n + j] = s;
             }
         }
+    }
+}
+
+/// One eigenvalue `l` of the model, clipped at `floor` or mirrored.
+fn convexified(l: f64, floor: f64, mirror: bool) -> f64 {
+    if mirror && l < floor {
+        l.abs().max(floor)
+    } else {
+        l.max(floor)
     }
 }
 
@@ -196,14 +214,14 @@ mod tests {
         // [[2, 1], [1, 2]] has eigenvalues 1 and 3: unchanged by a floor of 0.5.
         let mut h = vec![2.0, 1.0, 1.0, 2.0];
         let mut work = vec![0.0; 2 * 4 + 2];
-        clip_eigenvalues(&mut h, 2, 0.5, &mut work);
+        clip_eigenvalues(&mut h, 2, 0.5, false, &mut work);
         for (a, b) in h.iter().zip([2.0, 1.0, 1.0, 2.0]) {
             assert!((a - b).abs() < 1e-12);
         }
         // [[1, 2], [2, 1]] has eigenvalues -1 (vector (1,-1)/sqrt2) and 3
         // (vector (1,1)/sqrt2); clipping -1 to 1 gives [[2, 1], [1, 2]].
         let mut h = vec![1.0, 2.0, 2.0, 1.0];
-        clip_eigenvalues(&mut h, 2, 1.0, &mut work);
+        clip_eigenvalues(&mut h, 2, 1.0, false, &mut work);
         for (a, b) in h.iter().zip([2.0, 1.0, 1.0, 2.0]) {
             assert!((a - b).abs() < 1e-12, "{h:?}");
         }
@@ -216,18 +234,18 @@ mod tests {
         let mut work = vec![0.0; 2 * 4 + 2];
         let original = [1.0, 0.999, 0.999, 1.0];
         let mut h = original.to_vec();
-        clip_eigenvalues(&mut h, 2, 0.0005, &mut work);
+        clip_eigenvalues(&mut h, 2, 0.0005, false, &mut work);
         assert_eq!(h, original);
         // Floor 0.01 lifts 0.001: (1.999 + 0.01) / 2 on the diagonal,
         // (1.999 - 0.01) / 2 off it.
-        clip_eigenvalues(&mut h, 2, 0.01, &mut work);
+        clip_eigenvalues(&mut h, 2, 0.01, false, &mut work);
         for (a, b) in h.iter().zip([1.0045, 0.9945, 0.9945, 1.0045]) {
             assert!((a - b).abs() < 1e-12, "{h:?}");
         }
         // A semi-definite block (eigenvalue 0 at floor 0) is not definite
         // above the floor; clipping leaves it as it is up to rounding.
         let mut h = vec![1.0, 1.0, 1.0, 1.0];
-        clip_eigenvalues(&mut h, 2, 0.0, &mut work);
+        clip_eigenvalues(&mut h, 2, 0.0, false, &mut work);
         for a in &h {
             assert!((a - 1.0).abs() < 1e-12, "{h:?}");
         }
@@ -244,7 +262,7 @@ mod tests {
         }
         let mut big = h.clone();
         let mut work = vec![0.0; 2 * n * n + n];
-        clip_eigenvalues(&mut big, n, 0.1, &mut work);
+        clip_eigenvalues(&mut big, n, 0.1, false, &mut work);
         let mut small = h.clone();
         let (a, rest) = work.split_at_mut(n * n);
         let (v, _) = rest.split_at_mut(n * n);
@@ -287,12 +305,87 @@ mod tests {
         let v = &eig.eigenvectors;
         let expected = v * nalgebra::DMatrix::from_diagonal(&lam) * v.transpose();
         let mut work = vec![0.0; 2 * n * n + n];
-        clip_eigenvalues(&mut h, n, 0.25, &mut work);
+        clip_eigenvalues(&mut h, n, 0.25, false, &mut work);
         for (x, y) in h.iter().zip(expected.iter()) {
             assert!((x - y).abs() < 1e-12, "{x} vs {y}");
         }
         // The blocks stay decoupled.
         assert_eq!(h[n + 2], 0.0);
         assert_eq!(h[4 * n + 4], 0.25);
+    }
+
+    #[test]
+    fn mirroring_replaces_negative_eigenvalues_by_their_magnitude() {
+        // [[1, 2], [2, 1]] = 3 u u' - w w' with u = (1, 1)/sqrt2, w = (1, -1)/sqrt2;
+        // mirrored, 3 u u' + w w' = [[2, 1], [1, 2]]; at a floor of 1.5 the
+        // -1 becomes 1.5: [[2.25, 0.75], [0.75, 2.25]].
+        let mut work = vec![0.0; 2 * 4 + 2];
+        let mut h = vec![1.0, 2.0, 2.0, 1.0];
+        clip_eigenvalues(&mut h, 2, 0.0, true, &mut work);
+        for (a, b) in h.iter().zip([2.0, 1.0, 1.0, 2.0]) {
+            assert!((a - b).abs() < 1e-12, "{h:?}");
+        }
+        let mut h = vec![1.0, 2.0, 2.0, 1.0];
+        clip_eigenvalues(&mut h, 2, 1.5, true, &mut work);
+        for (a, b) in h.iter().zip([2.25, 0.75, 0.75, 2.25]) {
+            assert!((a - b).abs() < 1e-12, "{h:?}");
+        }
+        // A scalar block: -4 becomes 4; a positive definite block is kept.
+        let mut h = vec![-4.0];
+        clip_eigenvalues(&mut h, 1, 0.0, true, &mut work);
+        assert_eq!(h, [4.0]);
+        let original = [2.0, 1.0, 1.0, 2.0];
+        let mut h = original.to_vec();
+        clip_eigenvalues(&mut h, 2, 0.5, true, &mut work);
+        assert_eq!(h, original);
+    }
+
+    #[test]
+    fn mirroring_by_blocks_and_by_nalgebra_agree_with_the_full_decomposition() {
+        // The decoupled matrix of the test above, and a dense one above
+        // the Jacobi limit: V max(|L|, floor) V' from nalgebra's
+        // decomposition of the whole matrix.
+        let floor = 0.25;
+        let reference = |h: &[f64], n: usize| {
+            let eig = nalgebra::SymmetricEigen::new(nalgebra::DMatrix::from_column_slice(n, n, h));
+            let lam = eig
+                .eigenvalues
+                .map(|l| if l < floor { l.abs().max(floor) } else { l });
+            let v = &eig.eigenvectors;
+            v * nalgebra::DMatrix::from_diagonal(&lam) * v.transpose()
+        };
+        let n = 7;
+        let mut h = vec![0.0; n * n];
+        for (i, j, v) in [
+            (0, 0, 1.0),
+            (3, 3, -2.0),
+            (5, 5, 0.5),
+            (0, 3, 1.5),
+            (3, 5, -0.7),
+            (1, 1, 2.0),
+            (6, 6, 1.0),
+            (1, 6, 3.0),
+            (2, 2, -4.0),
+        ] {
+            h[j * n + i] = v;
+            h[i * n + j] = v;
+        }
+        let expected = reference(&h, n);
+        let mut work = vec![0.0; 2 * n * n + n];
+        clip_eigenvalues(&mut h, n, floor, true, &mut work);
+        for (x, y) in h.iter().zip(expected.iter()) {
+            assert!((x - y).abs() < 1e-12, "{x} vs {y}");
+        }
+        assert_eq!(h[2 * n + 2], 4.0);
+        let n = JACOBI_LIMIT + 1;
+        let mut h: Vec<f64> = (0..n * n)
+            .map(|k| ((k % n) * 7 + (k / n) * 7) as f64 % 11.0 - 5.0)
+            .collect();
+        let expected = reference(&h, n);
+        let mut work = vec![0.0; 2 * n * n + n];
+        clip_eigenvalues(&mut h, n, floor, true, &mut work);
+        for (x, y) in h.iter().zip(expected.iter()) {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        }
     }
 }

@@ -13,6 +13,7 @@ mod ocp_qp_support;
 mod bounds;
 mod box_bounds;
 mod cart_pole;
+mod convexification;
 mod derivatives;
 mod diagnostics;
 mod errors;

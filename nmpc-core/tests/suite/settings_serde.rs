@@ -4,7 +4,8 @@
 use std::time::Duration;
 
 use nmpc_core::{
-    DefectPricing, Error, Formulation, HessianApproximation, IterationMode, Settings, Softening,
+    Convexification, DefectPricing, Error, Formulation, HessianApproximation, IterationMode,
+    Settings, Softening,
 };
 
 #[test]
@@ -117,4 +118,28 @@ fn deserialised_settings_are_validated() {
         err.contains("GaussNewton") && err.contains("MultipleShooting"),
         "{err}"
     );
+}
+
+#[test]
+fn convexification_reads_by_name() {
+    for (name, value) in [
+        ("auto", Convexification::Auto),
+        ("clip", Convexification::Clip),
+        ("mirror", Convexification::Mirror),
+    ] {
+        let s: Settings = toml::from_str(&format!("convexification = \"{name}\"\n")).unwrap();
+        assert_eq!(s.convexification, value);
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(
+            json.contains(&format!("\"convexification\":\"{name}\"")),
+            "{json}"
+        );
+        assert_eq!(serde_json::from_str::<Settings>(&json).unwrap(), s);
+    }
+    assert_eq!(Settings::default().convexification, Convexification::Auto);
+    let err = toml::from_str::<Settings>("convexification = \"project\"\n").unwrap_err();
+    let text = err.to_string();
+    for part in ["project", "clip", "mirror"] {
+        assert!(text.contains(part), "{text}");
+    }
 }

@@ -271,6 +271,17 @@ fn nonsense_horizons_and_times_are_refused() {
         ],
     );
     assert_contains(
+        &with("[controller]\nconvexification = \"project\""),
+        &[
+            "unknown variant",
+            "project",
+            "auto",
+            "clip",
+            "mirror",
+            "line",
+        ],
+    );
+    assert_contains(
         &with("[controller]\niteration = \"fast\""),
         &["unknown variant", "fast", "sqp", "rti"],
     );
@@ -418,6 +429,7 @@ regularization = 1e-7
 formulation = "multiple"
 qp_method = "clarabel"
 defect_pricing = "per-stage"
+convexification = "clip"
 [path]
 kind = "polyline"
 closed = false
@@ -468,7 +480,12 @@ fn every_field_loads_and_is_documented() {
             formulation: nmpc_core::Formulation::MultipleShooting,
             qp_method: nmpc_core::QpMethod::Clarabel,
             defect_pricing: nmpc_core::DefectPricing::PerStage,
+            convexification: nmpc_core::Convexification::Clip,
         }
+    );
+    assert_eq!(
+        s.settings().convexification,
+        nmpc_core::Convexification::Clip
     );
     assert_eq!(
         s.settings().defect_pricing,

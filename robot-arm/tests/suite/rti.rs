@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::simulate::{IntegratedPlant, Plant};
-use nmpc_core::{DefectPricing, Formulation, IterationMode, Model};
+use nmpc_core::{Convexification, DefectPricing, Formulation, IterationMode, Model};
 use robot_arm::{
     RunSummary, Scenario, SchedulerKind, build_controller, end_effector, min_clearance,
     run_scenario,
@@ -242,28 +242,37 @@ fn two_threads_follow_the_one_thread_loop_bit_for_bit() {
     }
 }
 
+/// Ten real-time steps at Np = Nc = 80 from the start pose of
+/// obstacles-near: the mean step length and the mean objective.
+fn long_horizon_real_time_steps(
+    pricing: DefectPricing,
+    convexification: Convexification,
+) -> (f64, f64) {
+    let mut s = scenario("obstacles-near-path.toml", IterationMode::RealTimeIteration);
+    s.controller.prediction_horizon = 80;
+    s.controller.control_horizon = 80;
+    s.controller.solver.defect_pricing = pricing;
+    s.controller.solver.convexification = convexification;
+    s.simulation.duration = 10.0 * s.controller.sample_time;
+    let label = format!("{pricing:?}, {convexification:?}");
+    let trace = run_scenario(&s, &SchedulerKind::Fixed, |_, _| {})
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let n = trace.rows.len() as f64;
+    assert!(n >= 10.0, "{label}: {n} steps");
+    let step = trace.rows.iter().map(|r| r.step_length).sum::<f64>() / n;
+    let objective = trace.rows.iter().map(|r| r.objective).sum::<f64>() / n;
+    (step, objective)
+}
+
 /// Over a long horizon the dynamics' multipliers vary by a factor of ten:
 /// every stage's defects priced at the horizon's largest multiplier cut
 /// each real-time step to a few per cent; priced at their own stage's, the
-/// steps are longer and the plans better. Ten steps at Np = Nc = 80 from
-/// the start pose (measured: mean step 0.049 against 0.22, mean objective
-/// 113.9 against 92.2).
+/// steps are longer and the plans better. With the stage Hessians clipped
+/// (measured: mean step 0.049 against 0.22, mean objective 113.9 against
+/// 92.2).
 #[test]
 fn per_stage_defect_prices_lengthen_the_long_horizon_real_time_steps() {
-    let run = |pricing| {
-        let mut s = scenario("obstacles-near-path.toml", IterationMode::RealTimeIteration);
-        s.controller.prediction_horizon = 80;
-        s.controller.control_horizon = 80;
-        s.controller.solver.defect_pricing = pricing;
-        s.simulation.duration = 10.0 * s.controller.sample_time;
-        let trace = run_scenario(&s, &SchedulerKind::Fixed, |_, _| {})
-            .unwrap_or_else(|e| panic!("{pricing:?}: {e}"));
-        let n = trace.rows.len() as f64;
-        assert!(n >= 10.0, "{pricing:?}: {n} steps");
-        let step = trace.rows.iter().map(|r| r.step_length).sum::<f64>() / n;
-        let objective = trace.rows.iter().map(|r| r.objective).sum::<f64>() / n;
-        (step, objective)
-    };
+    let run = |pricing| long_horizon_real_time_steps(pricing, Convexification::Clip);
     let (uniform_step, uniform_objective) = run(DefectPricing::Uniform);
     let (staged_step, staged_objective) = run(DefectPricing::PerStage);
     println!(
@@ -277,5 +286,37 @@ fn per_stage_defect_prices_lengthen_the_long_horizon_real_time_steps() {
     assert!(
         staged_objective < uniform_objective,
         "mean objective {staged_objective} per stage, {uniform_objective} uniform"
+    );
+}
+
+/// The stage Hessians' negative curvature (the arm's tracking and clearance
+/// terms along its self-motion) clipped to zero leaves the QP's model flat
+/// there: over a long horizon the real-time step runs far along it and the
+/// line search cuts it to a few per cent. Mirrored (the default under
+/// real-time iteration), the steps are longer and the plans better
+/// (measured: mean step 0.049 against 0.66, mean objective 113.9 against
+/// 106.3).
+#[test]
+fn mirrored_curvature_lengthens_the_long_horizon_real_time_steps() {
+    let run =
+        |convexification| long_horizon_real_time_steps(DefectPricing::Uniform, convexification);
+    let (clip_step, clip_objective) = run(Convexification::Clip);
+    let (mirror_step, mirror_objective) = run(Convexification::Mirror);
+    assert_eq!(
+        run(Convexification::Auto),
+        (mirror_step, mirror_objective),
+        "Auto mirrors under real-time iteration"
+    );
+    println!(
+        "mean step {clip_step:.3} against {mirror_step:.3}, mean objective \
+         {clip_objective:.2} against {mirror_objective:.2}"
+    );
+    assert!(
+        mirror_step > 4.0 * clip_step,
+        "mean step {mirror_step} mirrored, {clip_step} clipped"
+    );
+    assert!(
+        mirror_objective < clip_objective,
+        "mean objective {mirror_objective} mirrored, {clip_objective} clipped"
     );
 }

@@ -22,7 +22,7 @@ use crate::problem::cost::Objective;
 use crate::qp::dense::clip_eigenvalues;
 use crate::sqp::{Pricing, Problem};
 use crate::team::{Team, lock};
-use crate::{Constraint, Model, Stage};
+use crate::{Constraint, Formulation, Model, Stage};
 
 /// Outputs that split at a stage into two disjoint ranges.
 pub(super) trait Split: Sized + Send {
@@ -404,6 +404,10 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
     } = *p;
     let k = lay.kh;
     let pr = NX + NU;
+    let mirror = p
+        .settings
+        .convexification
+        .mirrors(Formulation::MultipleShooting, p.settings.mode);
     for (o, j) in range.enumerate() {
         let t = t0 + j as f64 * dt;
         let (x, u) = (xs[j], us[j - 1]);
@@ -534,6 +538,6 @@ pub(super) fn stages<const NX: usize, const NU: usize, M, C, G>(
             }
         }
         // Positive semi-definite per stage (the floor comes on the diagonal).
-        clip_eigenvalues(h, k, 0.0, &mut sc.work);
+        clip_eigenvalues(h, k, 0.0, mirror, &mut sc.work);
     }
 }

@@ -27,7 +27,7 @@ use crate::sqp::{Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
 
 mod roles;
-use crate::{Bounds, Constraint, HessianApproximation, Model, Settings, Stage};
+use crate::{Bounds, Constraint, Formulation, HessianApproximation, Model, Settings, Stage};
 
 /// Which side of a bound a QP row encodes.
 #[derive(Clone, Copy, Debug)]
@@ -1091,10 +1091,14 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
             }
             _ => {}
         }
+        let mirror = settings
+            .convexification
+            .mirrors(Formulation::SingleShooting, settings.mode);
         clip_eigenvalues(
             &mut self.ws.hess,
             n,
             settings.regularization,
+            mirror,
             &mut self.ws.work,
         );
         if settings.hessian == HessianApproximation::DampedBfgs {
