@@ -5,10 +5,39 @@
 #![allow(dead_code)]
 
 use nmpc_core::nalgebra::{SMatrix, SVector};
-use nmpc_core::{Model, Number};
+use nmpc_core::{Discretized, Dynamics, Integrator, Model, Number};
 
 mod cart_pole;
 pub use cart_pole::{CartPole, SwingUpCost};
+
+/// A damped pendulum driven by a torque: `theta'' = -(g/l) sin(theta) - b
+/// theta' + u`, with `g/l = 9.81 / 0.8` and `b = 0.3`.
+#[derive(Clone, Copy, Debug)]
+pub struct Pendulum;
+
+impl Dynamics<2, 1> for Pendulum {
+    fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+        SVector::from([x[1], -(x[0].sin() * (9.81 / 0.8)) - x[1] * 0.3 + u[0]])
+    }
+}
+
+/// The pendulum sampled at `dt` by RK4 with two substeps.
+pub fn pendulum(dt: f64) -> Discretized<Pendulum> {
+    Discretized::new(Pendulum, Integrator::Rk4 { substeps: 2 }, dt).expect("model")
+}
+
+/// The largest entry of the central-difference gradient (step `h`) of
+/// `objective` at `plan`.
+pub fn fd_gradient_norm(objective: impl Fn(&[f64]) -> f64, plan: &[f64], h: f64) -> f64 {
+    (0..plan.len())
+        .map(|k| {
+            let (mut plus, mut minus) = (plan.to_vec(), plan.to_vec());
+            plus[k] += h;
+            minus[k] -= h;
+            ((objective(&plus) - objective(&minus)) / (2.0 * h)).abs()
+        })
+        .fold(0.0, f64::max)
+}
 
 /// A linear discrete-time predictor `x+ = A x + B u`, written by hand.
 #[derive(Clone, Copy, Debug)]

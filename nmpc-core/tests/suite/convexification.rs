@@ -6,27 +6,18 @@
 //! objective, summed here); `Auto` is `Mirror` under real-time iteration in
 //! multiple shooting and `Clip` everywhere else, bit for bit.
 
+use crate::common::{Pendulum, fd_gradient_norm, pendulum};
 use nmpc_core::nalgebra::{SVector, Vector1, Vector2};
 use nmpc_core::{
-    Controller, Convexification, Cost, Discretized, Dynamics, Fixed, Formulation, Integrator,
-    IterationMode, Model, Number, Settings, Stage,
+    Controller, Convexification, Cost, Discretized, Fixed, Formulation, IterationMode, Model,
+    Number, Settings, Stage,
 };
 
 const NP: usize = 10;
 const DT: f64 = 0.1;
 
-/// `theta'' = -(g/l) sin(theta) - b theta' + u`.
-#[derive(Clone, Copy, Debug)]
-struct Pendulum;
-
-impl Dynamics<2, 1> for Pendulum {
-    fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
-        SVector::from([x[1], -(x[0].sin() * (9.81 / 0.8)) - x[1] * 0.3 + u[0]])
-    }
-}
-
 fn model() -> Discretized<Pendulum> {
-    Discretized::new(Pendulum, Integrator::Rk4 { substeps: 2 }, DT).expect("model")
+    pendulum(DT)
 }
 
 /// `3 (theta - 1.2)^2 + 0.8 cos(3 theta) + 0.4 omega^2 + 0.05 u^2`, terminal
@@ -62,19 +53,6 @@ fn objective(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
         j += c.stage(&Stage::new(k + 1, (k + 1) as f64 * DT, &x, &u, &u), &());
     }
     j + c.terminal(NP as f64 * DT, &x, &())
-}
-
-/// The largest entry of the objective's central-difference gradient.
-fn fd_gradient_norm(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
-    let h = 1e-6;
-    (0..plan.len())
-        .map(|k| {
-            let (mut plus, mut minus) = (plan.to_vec(), plan.to_vec());
-            plus[k] += h;
-            minus[k] -= h;
-            ((objective(x0, &plus) - objective(x0, &minus)) / (2.0 * h)).abs()
-        })
-        .fold(0.0, f64::max)
 }
 
 fn controller(
@@ -136,7 +114,7 @@ fn sqp_reaches_the_same_stationary_plan_whichever_convexification() {
                 step.report.status
             );
             let plan: Vec<f64> = step.predicted_inputs.iter().map(|u| u[0]).collect();
-            let g = fd_gradient_norm(&x0, &plan);
+            let g = fd_gradient_norm(|p| objective(&x0, p), &plan, 1e-6);
             assert!(g < 1e-5, "{label}: gradient {g:e} at {plan:?}");
             plans.push((label, plan));
         }

@@ -8,29 +8,18 @@
 use std::cell::Cell;
 use std::rc::Rc;
 
-use crate::common::quadratic_form;
+use crate::common::{Pendulum, fd_gradient_norm, pendulum, quadratic_form};
 use nmpc_core::nalgebra::{Matrix2, SVector, Vector1, Vector2};
 use nmpc_core::{
-    Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, HessianApproximation,
-    Integrator, IterationMode, LeastSquares, Model, Number, SchedulerContext, Settings, Softening,
-    Stage, Status,
+    Bounds, Constraint, Controller, Cost, Discretized, Fixed, HessianApproximation, IterationMode,
+    LeastSquares, Model, Number, SchedulerContext, Settings, Softening, Stage, Status,
 };
 
 const NP: usize = 10;
 const DT: f64 = 0.1;
 
-/// `theta'' = -(g/l) sin(theta) - b theta' + u`.
-#[derive(Clone, Copy, Debug)]
-struct Pendulum;
-
-impl Dynamics<2, 1> for Pendulum {
-    fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
-        SVector::from([x[1], -(x[0].sin() * (9.81 / 0.8)) - x[1] * 0.3 + u[0]])
-    }
-}
-
 fn model() -> Discretized<Pendulum> {
-    Discretized::new(Pendulum, Integrator::Rk4 { substeps: 2 }, DT).expect("model")
+    pendulum(DT)
 }
 
 /// `(x - r)' Q (x - r) + rho u^2` with the least-squares form
@@ -98,17 +87,8 @@ fn objective(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
 }
 
 /// The largest entry of the objective's central-difference gradient.
-fn fd_gradient_norm(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
-    let h = 1e-5;
-    (0..plan.len())
-        .map(|k| {
-            let mut plus = plan.to_vec();
-            let mut minus = plan.to_vec();
-            plus[k] += h;
-            minus[k] -= h;
-            ((objective(x0, &plus) - objective(x0, &minus)) / (2.0 * h)).abs()
-        })
-        .fold(0.0, f64::max)
+fn fd_gradient(x0: &Vector2<f64>, plan: &[f64]) -> f64 {
+    fd_gradient_norm(|p| objective(x0, p), plan, 1e-5)
 }
 
 fn plan_of(inputs: &[SVector<f64, 1>], nc: usize) -> Vec<f64> {
@@ -151,7 +131,7 @@ fn every_hessian_approximation_reaches_the_same_stationary_plan() {
         let (exact, status) = solve(HessianApproximation::Exact, &x0, NP, 50);
         assert!(status.is_converged(), "exact: {status}");
         // First-order optimality, computed independently of the solver.
-        let g = fd_gradient_norm(&x0, &exact);
+        let g = fd_gradient(&x0, &exact);
         assert!(g < 2e-6, "x0 = {x0:?}: |dJ/dU| = {g:.2e}");
         for hessian in [
             HessianApproximation::GaussNewton,
@@ -159,7 +139,7 @@ fn every_hessian_approximation_reaches_the_same_stationary_plan() {
         ] {
             let (plan, status) = solve(hessian, &x0, NP, 200);
             assert!(status.is_converged(), "{hessian:?}: {status}");
-            let g = fd_gradient_norm(&x0, &plan);
+            let g = fd_gradient(&x0, &plan);
             assert!(g < 2e-6, "{hessian:?}, x0 = {x0:?}: |dJ/dU| = {g:.2e}");
             let diff = plan
                 .iter()
