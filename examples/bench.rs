@@ -29,6 +29,8 @@ use serde_json::json;
 mod cart_pole;
 use cart_pole::{CART_POLE, SwingUpCost};
 
+#[path = "support/convexification.rs"]
+mod convexification;
 #[path = "support/cstr.rs"]
 mod cstr;
 
@@ -56,17 +58,8 @@ struct Args {
     defect_pricing: DefectPricing,
     /// How the Hessian model is made convex in the arm's multiple-shooting
     /// rows: auto, clip or mirror (`Settings::convexification`).
-    #[arg(long, value_name = "HOW", default_value = "auto", value_parser = parse_convexification)]
+    #[arg(long, value_name = "HOW", default_value = "auto", value_parser = convexification::parse)]
     convexification: Convexification,
-}
-
-fn parse_convexification(s: &str) -> Result<Convexification, String> {
-    match s {
-        "auto" => Ok(Convexification::Auto),
-        "clip" => Ok(Convexification::Clip),
-        "mirror" => Ok(Convexification::Mirror),
-        _ => Err(format!("{s:?}: give auto, clip or mirror")),
-    }
 }
 
 fn parse_pricing(s: &str) -> Result<DefectPricing, String> {
@@ -143,11 +136,7 @@ impl Row {
                 DefectPricing::PerStage => "per-stage",
                 _ => "uniform",
             });
-            v["convexification"] = json!(match self.convexification {
-                Convexification::Clip => "clip",
-                Convexification::Mirror => "mirror",
-                _ => "auto",
-            });
+            v["convexification"] = json!(convexification::name(self.convexification));
         }
         if let Some((rms, clearance)) = self.tracking {
             v["rms_tracking_error_m"] = json!(rms);

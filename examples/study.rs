@@ -8,7 +8,8 @@
 //! for multiple shooting the line search (mean accepted step, share of full
 //! steps, trials per iteration, penalty raises), the largest-max-term
 //! switches and the QP's active-set changes per iteration.
-//! `--history N` prints every iteration of the first step at Np = N.
+//! `--history N` prints every iteration of the first step at Np = N;
+//! `--convexification clip|mirror` sets `Settings::convexification`.
 //!
 //! Run with `cargo run --release --example study`.
 
@@ -16,8 +17,11 @@ use std::path::Path;
 
 use clap::Parser;
 use nmpc_core::simulate::{IntegratedPlant, Plant};
-use nmpc_core::{Formulation, HessianApproximation, IterationRecord, Report};
+use nmpc_core::{Convexification, Formulation, HessianApproximation, IterationRecord, Report};
 use robot_arm::{Scenario, SchedulerKind, build_controller};
+
+#[path = "support/convexification.rs"]
+mod convexification;
 
 /// Convergence study of the arm's long-horizon SQP.
 #[derive(Parser, Debug)]
@@ -39,6 +43,10 @@ struct Args {
     /// Only the multiple-shooting part.
     #[arg(long)]
     multiple_only: bool,
+    /// How the Hessian model is made convex: auto, clip or mirror
+    /// (`Settings::convexification`; under SQP `auto` clips).
+    #[arg(long, value_name = "HOW", default_value = "auto", value_parser = convexification::parse)]
+    convexification: Convexification,
 }
 
 struct Config {
@@ -46,6 +54,7 @@ struct Config {
     formulation: Formulation,
     hessian: HessianApproximation,
     regularization: f64,
+    convexification: Convexification,
     steps: usize,
 }
 
@@ -63,6 +72,7 @@ fn scenario(c: &Config, cap: usize) -> Result<Scenario, Box<dyn std::error::Erro
     s.controller.solver.formulation = c.formulation;
     s.controller.solver.hessian = Some(c.hessian);
     s.controller.solver.regularization = c.regularization;
+    s.controller.solver.convexification = c.convexification;
     Ok(s)
 }
 
@@ -164,12 +174,17 @@ fn print_row(c: &Config, o: &Outcome) {
     println!("{line}");
 }
 
-fn history(horizon: usize, cap: usize) -> Result<(), Box<dyn std::error::Error>> {
+fn history(
+    horizon: usize,
+    cap: usize,
+    convexification: Convexification,
+) -> Result<(), Box<dyn std::error::Error>> {
     let c = Config {
         horizon,
         formulation: Formulation::MultipleShooting,
         hessian: HessianApproximation::Exact,
         regularization: 1e-6,
+        convexification,
         steps: 1,
     };
     let o = run(&c, cap)?;
@@ -201,7 +216,7 @@ fn history(horizon: usize, cap: usize) -> Result<(), Box<dyn std::error::Error>>
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     if let Some(np) = args.history {
-        return history(np, args.cap);
+        return history(np, args.cap, args.convexification);
     }
     let ms = Formulation::MultipleShooting;
     let ss = Formulation::SingleShooting;
@@ -221,8 +236,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!(
-        "iteration cap {}; the arm's cost has no least-squares residuals, so no Gauss-Newton",
-        args.cap
+        "iteration cap {}, convexification {}; the arm's cost has no least-squares residuals, \
+         so no Gauss-Newton",
+        args.cap,
+        convexification::name(args.convexification)
     );
     println!(
         "| form | Np | Hessian | reg | it/step | max | conv | <=10 | objective | step | full | trials | raises | switches | active changes | ms/it | lin/QP/LS % |"
@@ -234,6 +251,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             formulation,
             hessian,
             regularization,
+            convexification: args.convexification,
             steps,
         };
         let o = run(&c, args.cap)?;
