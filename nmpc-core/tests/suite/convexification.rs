@@ -76,7 +76,8 @@ fn controller(
         .expect("build")
 }
 
-/// Every step's input over a closed loop of `steps` on the model itself.
+/// Every step's input over an eight-step closed loop on the model itself,
+/// from rest at the bottom.
 fn closed_loop(mut ctrl: Controller<2, 1, Discretized<Pendulum>, Ripple, Fixed<()>>) -> Vec<f64> {
     let m = model();
     let mut x = Vector2::zeros();
