@@ -428,8 +428,6 @@ where
         let structure = crate::transcription::multiple::riccati_structure(
             self.settings.prediction_horizon,
             self.settings.control_horizon,
-            cost_prev,
-            g_prev,
         );
         let riccati = match self.settings.qp_method {
             QpMethod::Clarabel => false,

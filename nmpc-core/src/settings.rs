@@ -70,17 +70,16 @@ pub enum Formulation {
 #[non_exhaustive]
 pub enum QpMethod {
     /// The Riccati interior point wherever multiple shooting's QP has its
-    /// stage structure (`Nc = Np`, and neither the cost nor the constraints
-    /// read the previous input); Clarabel elsewhere. Single shooting ignores
-    /// the choice: its condensed QP is dense.
+    /// stage structure (`Nc = Np`; terms of the previous input, such as
+    /// input-move penalties and rate bounds, keep it); Clarabel elsewhere.
+    /// Single shooting ignores the choice: its condensed QP is dense.
     #[default]
     Auto,
     /// Clarabel, the general sparse interior point, always.
     Clarabel,
     /// The stage-structured interior point of [`crate::ocp_qp`], whose
     /// Newton systems are solved by a Riccati recursion in time linear in the
-    /// horizon. Needs multiple shooting with `Nc = Np`, and a cost and
-    /// constraints that do not read the previous input: settings and
+    /// horizon. Needs multiple shooting with `Nc = Np`: settings and
     /// controllers without them are refused, naming which is missing.
     Riccati,
 }

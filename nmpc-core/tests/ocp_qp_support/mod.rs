@@ -63,6 +63,11 @@ pub struct Options {
     /// Make the first max term of every epigraph a constant, `d <= e`: a
     /// row on the local alone (a max term's constant branch).
     pub constant_branches: bool,
+    /// Stages from 1 on read the previous input: cross blocks `s_vx`,
+    /// `s_uv` (the joint Hessian over `(x_k, u_k, u_{k-1})` drawn positive
+    /// definite, its `u_{k-1}` block added to stage `k - 1`'s `r_uu`) and
+    /// rows' coefficients `rows_v`; some rows are rate bounds `u_k - u_{k-1}`.
+    pub previous: bool,
 }
 
 /// A random QP with strictly convex stage costs.
@@ -85,10 +90,31 @@ pub fn random_qp<const NX: usize, const NU: usize>(
     for i in 0..NX {
         qp.initial_state[i] = rng.sym();
     }
-    let nz = NX + NU;
+    let prev = |k: usize| o.previous && k > 0;
     for k in 0..=n {
+        let nz = NX + NU + if prev(k) { NU } else { 0 };
         let g = DMatrix::from_fn(nz, nz, |_, _| rng.sym());
         let h = &g * g.transpose() / nz as f64 + DMatrix::identity(nz, nz) * 0.1;
+        if prev(k) {
+            let pr = NX + NU;
+            let before = &mut qp.stages[k - 1];
+            for c in 0..NU {
+                for r in 0..NU {
+                    before.r_uu[(r, c)] += h[(pr + r, pr + c)];
+                }
+            }
+            let st = &mut qp.stages[k];
+            for c in 0..NX {
+                for r in 0..NU {
+                    st.s_vx[(r, c)] = h[(pr + r, c)];
+                }
+            }
+            for c in 0..NU {
+                for r in 0..NU {
+                    st.s_uv[(r, c)] = h[(NX + r, pr + c)];
+                }
+            }
+        }
         let st = &mut qp.stages[k];
         for c in 0..NX {
             for r in 0..NX {
@@ -180,6 +206,18 @@ pub fn random_qp<const NX: usize, const NU: usize>(
                 st.rows_x[r] = SVector::zeros();
                 st.rows_x[r][i] = c;
                 st.rows_u[r] = SVector::zeros();
+            }
+            if prev(k) {
+                st.rows_v[r] = SVector::from_fn(|_, _| rng.sym());
+                // A rate bound on one input component, where the stage has
+                // inputs.
+                if k < n && r < NU && rng.chance(0.5) {
+                    st.rows_x[r] = SVector::zeros();
+                    st.rows_u[r] = SVector::zeros();
+                    st.rows_v[r] = SVector::zeros();
+                    st.rows_u[r][r] = 1.0;
+                    st.rows_v[r][r] = -1.0;
+                }
             }
             if r < plain {
                 let lo = -0.5 - rng.unit();
@@ -351,6 +389,20 @@ pub fn clarabel_setup<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> C
                 }
             }
         }
+        if k > 0 {
+            for c in 0..NX {
+                for r in 0..NU {
+                    put_p(col_x(k) + c, col_u(k - 1) + r, st.s_vx[(r, c)]);
+                }
+            }
+            if k < n {
+                for c in 0..NU {
+                    for r in 0..NU {
+                        put_p(col_u(k - 1) + c, col_u(k) + r, st.s_uv[(r, c)]);
+                    }
+                }
+            }
+        }
         for (j, c) in st.local_cost.iter().enumerate() {
             q[col_e(k, j)] = *c;
         }
@@ -417,6 +469,11 @@ pub fn clarabel_setup<const NX: usize, const NU: usize>(qp: &OcpQp<NX, NU>) -> C
                 if k < n {
                     for c in 0..NU {
                         coef.push((col_u(k) + c, st.rows_u[i][c]));
+                    }
+                }
+                if k > 0 {
+                    for c in 0..NU {
+                        coef.push((col_u(k - 1) + c, st.rows_v[i][c]));
                     }
                 }
                 for j in 0..ne {

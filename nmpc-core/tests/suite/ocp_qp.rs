@@ -130,6 +130,39 @@ fn state_boxes_rows_and_one_sided() {
     cases::<8, 4>(8, 40, o, 2);
 }
 
+/// Stages that read the previous input (cross blocks, rows on it, rate
+/// bounds), with boxes, general rows, soft sides and epigraph locals.
+#[test]
+fn previous_input_blocks() {
+    let o = Options {
+        previous: true,
+        ..Options::default()
+    };
+    cases::<3, 1>(21, 4, o, 3);
+    cases::<4, 2>(22, 20, o, 3);
+    let o = Options {
+        previous: true,
+        input_boxes: true,
+        state_boxes: true,
+        rows: 3,
+        one_sided: true,
+        soft: true,
+        epigraph: true,
+        ..Options::default()
+    };
+    cases::<3, 2>(23, 8, o, 4);
+    cases::<5, 2>(
+        24,
+        25,
+        Options {
+            unstable: true,
+            ..o
+        },
+        3,
+    );
+    cases::<6, 3>(25, 40, o, 2);
+}
+
 #[test]
 fn epigraph_locals() {
     let o = Options {

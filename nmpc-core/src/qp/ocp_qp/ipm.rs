@@ -20,6 +20,10 @@ const NEAR: f64 = 10.0;
 /// active in the next QP within a few iterations.
 const WARM_FLOOR: f64 = 1e-2;
 
+/// The relative rounding of a coupled recursion's blocks (see
+/// [`OcpQpSolver::factorize`]'s last retry), times the largest barrier weight.
+const COUPLED_ROUNDING: f64 = 1e-13;
+
 /// What a side bounds.
 #[derive(Clone, Copy, Debug)]
 enum Target {
@@ -80,13 +84,15 @@ enum RowShape {
 }
 
 impl RowShape {
-    /// The row's shape at a stage with (`inputs`) or without its inputs.
+    /// The row's shape at a stage with (`inputs`) or without its inputs;
+    /// a row that reads the previous input (`previous`) is dense.
     fn of<const NX: usize, const NU: usize>(
         cx: &SVector<f64, NX>,
         cu: &SVector<f64, NU>,
         inputs: bool,
+        previous: bool,
     ) -> Self {
-        if inputs && cu.iter().any(|v| *v != 0.0) {
+        if previous || (inputs && cu.iter().any(|v| *v != 0.0)) {
             return Self::Dense;
         }
         let mut nonzero = cx.iter().enumerate().filter(|(_, v)| **v != 0.0);
@@ -157,8 +163,12 @@ pub struct OcpQpSolver<const NX: usize, const NU: usize> {
     /// barrier weight and the summed right-hand side coefficient.
     row_off: Vec<usize>,
     row_shape: Vec<RowShape>,
+    /// Per general row, whether it reads the previous input (`rows_v`).
+    row_v: Vec<bool>,
     row_val: Vec<f64>,
     row_w: Vec<f64>,
+    /// The largest barrier weight of the last factorisation.
+    omega_max: f64,
     row_g: Vec<f64>,
     ric: Riccati<NX, NU>,
     /// Iterative refinement: the Newton system's right-hand side and the
@@ -247,8 +257,10 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             rze: vec![0.0; nloc],
             row_off,
             row_shape: vec![RowShape::Dense; rows],
+            row_v: vec![false; rows],
             row_val: vec![0.0; rows],
             row_w: vec![0.0; rows],
+            omega_max: 0.0,
             row_g: vec![0.0; rows],
             ric: Riccati::new(&locals),
             keep_gx: vec![SVector::zeros(); stages],
@@ -363,8 +375,16 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             // Near the solution the barrier weights span many orders of
             // magnitude: a factorisation that fails is retried with a
             // stronger regularisation, which the refinement then corrects.
+            //
+            // Where rows couple an input with the previous one (a rate
+            // bound), an active row's weight enters two stages' blocks that
+            // the recursion then subtracts from each other, losing digits in
+            // proportion to the weight: the last retry regularises at that
+            // rounding level.
             if !self.factorize(qp, tol.regularization)
                 && !self.factorize(qp, tol.regularization.max(1e-8) * 1e2)
+                && !(self.ric.coupled
+                    && self.factorize(qp, (COUPLED_ROUNDING * self.omega_max).max(1e-6)))
             {
                 status = OcpQpStatus::NumericalError;
                 break;
@@ -494,6 +514,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         for (k, (st, d)) in qp.stages.iter().zip(&self.dims).enumerate() {
             shape(k, "rows_x", d.rows, st.rows_x.len())?;
             shape(k, "rows_u", d.rows, st.rows_u.len())?;
+            shape(k, "rows_v", d.rows, st.rows_v.len())?;
             shape(k, "rows_e", d.rows * d.locals, st.rows_e.len())?;
             shape(k, "local_cost", d.locals, st.local_cost.len())?;
             for (what, b, len) in [
@@ -518,6 +539,13 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             finite("rows_x", st.rows_x.iter().all(|r| all(r.as_slice())))?;
             finite("rows_e", all(&st.rows_e))?;
             finite("local_cost", all(&st.local_cost))?;
+            if k > 0 {
+                finite("s_vx", all(st.s_vx.as_slice()))?;
+                finite("rows_v", st.rows_v.iter().all(|r| all(r.as_slice())))?;
+            }
+            if k > 0 && k < n {
+                finite("s_uv", all(st.s_uv.as_slice()))?;
+            }
             if k < n {
                 finite("s_ux", all(st.s_ux.as_slice()))?;
                 finite("r_uu", all(st.r_uu.as_slice()))?;
@@ -595,11 +623,19 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 }
             }
         };
+        let nonzero = |m: &[f64]| m.iter().any(|v| *v != 0.0);
+        let mut coupled = false;
         for (k, st) in qp.stages.iter().enumerate() {
             let ro = self.row_off[k];
             for r in 0..self.dims[k].rows {
-                self.row_shape[ro + r] = RowShape::of(&st.rows_x[r], &st.rows_u[r], k < n);
+                let previous = k > 0 && nonzero(st.rows_v[r].as_slice());
+                coupled |= previous;
+                self.row_v[ro + r] = previous;
+                self.row_shape[ro + r] =
+                    RowShape::of(&st.rows_x[r], &st.rows_u[r], k < n, previous);
             }
+            coupled |= k > 0 && nonzero(st.s_vx.as_slice());
+            coupled |= k > 0 && k < n && nonzero(st.s_uv.as_slice());
             self.side_off[k] = self.sides.len();
             let bx = &st.x_bounds;
             for i in 0..NX {
@@ -649,6 +685,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             }
         }
         self.side_off[n + 1] = self.sides.len();
+        self.ric.coupled = coupled;
     }
 
     /// A cold start: states and inputs zero (but `x_0`), slacks at least
@@ -705,6 +742,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let ro = self.row_off[k];
             for r in 0..self.dims[k].rows {
                 let mut v = self.row_shape[ro + r].dot(&st.rows_x[r], &st.rows_u[r], &x, &u, k < n);
+                if self.row_v[ro + r] {
+                    let up = if step {
+                        &self.ric.du[k - 1]
+                    } else {
+                        &self.u[k - 1]
+                    };
+                    v += st.rows_v[r].dot(up);
+                }
                 for j in 0..ne {
                     v += st.rows_e[r * ne + j] * e[j];
                 }
@@ -757,6 +802,19 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 feas = feas.max(d.amax());
                 self.ric.f[k] = d;
             }
+            // The previous input's cross terms: on this stage's gradients,
+            // and (through `v_k = u_{k-1}`) on stage `k - 1`'s input.
+            let coupled = self.ric.coupled && k > 0;
+            let mut gv = SVector::<f64, NU>::zeros();
+            if coupled {
+                let v = self.u[k - 1];
+                gx += st.s_vx.tr_mul(&v);
+                gv = st.s_vx * x;
+                if k < n {
+                    gu += st.s_uv * v;
+                    gv += st.s_uv.tr_mul(&u);
+                }
+            }
             let lo = self.ric.loc_off[k];
             let ne = self.dims[k].locals;
             let ge = &mut self.rze[lo..lo + ne];
@@ -783,6 +841,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         &mut gu,
                         k < n,
                     );
+                    if self.row_v[ro + r] {
+                        gv.axpy(-c, &st.rows_v[r], 1.0);
+                    }
                     for j in 0..ne {
                         ge[j] -= st.rows_e[r * ne + j] * c;
                     }
@@ -790,6 +851,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             }
             self.rzx[k] = gx;
             self.rzu[k] = gu;
+            if coupled {
+                self.rzu[k - 1] += gv;
+            }
             for &g in ge.iter() {
                 stat = stat.max(g.abs());
             }
@@ -800,8 +864,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 }
                 stat = stat.max(full.amax());
             }
-            if k < n {
-                stat = stat.max((gu + st.b.tr_mul(&self.pi[k])).amax());
+            // Stage `k - 1`'s input stationarity is complete once stage `k`
+            // added its previous-input terms.
+            if k > 0 {
+                let prev = &qp.stages[k - 1];
+                stat = stat.max((self.rzu[k - 1] + prev.b.tr_mul(&self.pi[k - 1])).amax());
             }
         }
         let mu = if count > 0 { comp / count as f64 } else { 0.0 };
@@ -813,6 +880,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
     fn factorize(&mut self, qp: &OcpQp<NX, NU>, regularization: f64) -> bool {
         let n = self.dims.len() - 1;
         let ric = &mut self.ric;
+        let mut omega_max: f64 = 0.0;
         for k in 0..=n {
             let st = &qp.stages[k];
             let mut q = st.q_xx;
@@ -829,7 +897,15 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             for j in 0..ne {
                 ric.hex[lo + j] = SVector::zeros();
                 ric.heu[lo + j] = SVector::zeros();
+                ric.hev[lo + j] = SVector::zeros();
             }
+            let coupled = ric.coupled && k > 0;
+            if coupled {
+                ric.mvx[k] = st.s_vx;
+                ric.muv[k] = if k < n { st.s_uv } else { SMatrix::zeros() };
+            }
+            // The rows' `v v'` terms belong to stage `k - 1`'s input block.
+            let mut rows_vv = SMatrix::<f64, NU, NU>::zeros();
             let ro = self.row_off[k];
             let rows = self.dims[k].rows;
             self.row_w[ro..ro + rows].fill(0.0);
@@ -843,6 +919,7 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 } else {
                     sd.lam / sd.t
                 };
+                omega_max = omega_max.max(sd.omega);
                 match sd.target {
                     Target::X(i) => q[(i, i)] += sd.omega,
                     Target::U(i) => r[(i, i)] += sd.omega,
@@ -872,6 +949,15 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         }
                     }
                 }
+                let previous = self.row_v[ro + j];
+                if previous {
+                    let cv = st.rows_v[j];
+                    ric.mvx[k].ger(w, &cv, &cx, 1.0);
+                    if k < n {
+                        ric.muv[k].ger(w, &cu, &cv, 1.0);
+                    }
+                    rows_vv.syger(w, &cv, &cv, 1.0);
+                }
                 for a in 0..ne {
                     let ca = st.rows_e[j * ne + a] * w;
                     if ca == 0.0 {
@@ -885,6 +971,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         &mut ric.heu[lo + a],
                         k < n,
                     );
+                    if previous {
+                        ric.hev[lo + a].axpy(ca, &st.rows_v[j], 1.0);
+                    }
                     for b in 0..ne {
                         hee[b * ne + a] += ca * st.rows_e[j * ne + b];
                     }
@@ -895,7 +984,12 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             ric.q[k] = q + rows_q;
             ric.s[k] = s;
             ric.r[k] = r + rows_r;
+            if coupled {
+                rows_vv.fill_upper_triangle_with_lower_triangle();
+                ric.r[k - 1] += rows_vv;
+            }
         }
+        self.omega_max = omega_max;
         ric.factorize(&self.a[..n], &self.b[..n], regularization)
     }
 
@@ -946,6 +1040,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     &mut gu,
                     k < n,
                 );
+                if self.row_v[ro + j] {
+                    self.ric.gu[k - 1].axpy(-c, &st.rows_v[j], 1.0);
+                }
                 for a in 0..ne {
                     ge[a] -= st.rows_e[j * ne + a] * c;
                 }
@@ -1002,9 +1099,20 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             let mut rx = st.q_xx * dx + ric.gx[k];
             let mut ru = SVector::<f64, NU>::zeros();
             scale = scale.max(ric.gx[k].amax());
+            let coupled = ric.coupled && k > 0;
+            let mut rv = SVector::<f64, NU>::zeros();
+            if coupled {
+                let dv = ric.du[k - 1];
+                rx += st.s_vx.tr_mul(&dv);
+                rv = st.s_vx * dx;
+                if k < n {
+                    ru += st.s_uv * dv;
+                    rv += st.s_uv.tr_mul(&du);
+                }
+            }
             if k < n {
                 rx += st.s_ux.tr_mul(&du) + st.a.tr_mul(&ric.pi[k]);
-                ru = st.s_ux * dx + st.r_uu * du + ric.gu[k] + st.b.tr_mul(&ric.pi[k]);
+                ru += st.s_ux * dx + st.r_uu * du + ric.gu[k] + st.b.tr_mul(&ric.pi[k]);
                 scale = scale.max(ric.gu[k].amax());
                 let rf = st.a * dx + st.b * du + ric.f[k] - ric.dx[k + 1];
                 worst = worst.max(rf.amax());
@@ -1045,6 +1153,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                     &mut ru,
                     k < n,
                 );
+                if self.row_v[ro + j] {
+                    rv.axpy(c, &st.rows_v[j], 1.0);
+                }
                 for a in 0..ne {
                     ric.ge[lo + a] += st.rows_e[j * ne + a] * c;
                 }
@@ -1055,12 +1166,20 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             if k > 0 {
                 worst = worst.max(rx.amax());
             }
-            worst = worst.max(ru.amax());
             self.keep_gx[k] = ric.gx[k];
             self.keep_gu[k] = ric.gu[k];
             ric.gx[k] = rx;
             ric.gu[k] = ru;
+            // Stage `k - 1`'s input residual is complete once stage `k`
+            // added its previous-input terms.
+            if k > 0 {
+                if coupled {
+                    ric.gu[k - 1] += rv;
+                }
+                worst = worst.max(ric.gu[k - 1].amax());
+            }
         }
+        worst = worst.max(ric.gu[n].amax());
         let needed = worst > 1e-13 * scale.max(1.0);
         if needed {
             self.keep_dx.copy_from_slice(&ric.dx);
@@ -1126,10 +1245,14 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
         let x0 = &qp.initial_state;
         let mut value = 0.0;
         let mut residual = 0.0;
+        // Stage `k - 1`'s input part, completed by stage `k`'s rows on the
+        // previous input.
+        let mut pending = SVector::<f64, NU>::zeros();
         for k in 0..=n {
             let st = &qp.stages[k];
             let mut vx = SVector::<f64, NX>::zeros();
             let mut vu = SVector::<f64, NU>::zeros();
+            let ro = self.row_off[k];
             let ne = self.dims[k].locals;
             for sd in &self.sides[self.side_off[k]..self.side_off[k + 1]] {
                 if sd.soft() {
@@ -1150,6 +1273,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                         vx += st.rows_x[r] * c;
                         if k < n {
                             vu += st.rows_u[r] * c;
+                        }
+                        if self.row_v[ro + r] {
+                            pending += st.rows_v[r] * c;
                         }
                         if k == 0 {
                             beta -= sd.sigma * st.rows_x[r].dot(x0);
@@ -1186,11 +1312,9 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
                 value += self.pi[k].dot(&c);
             }
             if k > 0 {
-                residual += vx.lp_norm(1);
+                residual += vx.lp_norm(1) + pending.lp_norm(1);
             }
-            if k < n {
-                residual += vu.lp_norm(1);
-            }
+            pending = vu;
         }
         value > 0.0 && residual * 1e6 * scale_p < value
     }

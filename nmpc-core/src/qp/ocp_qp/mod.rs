@@ -19,6 +19,17 @@
 //! violated by a slack `s >= 0` that costs `rho * s` (an L1 penalty, as
 //! HPIPM's soft constraints). An infinite penalty makes the side hard.
 //!
+//! A stage may also read the input before it, `v_k = u_{k-1}` (an input
+//! move penalty, a rate bound): a cost cross term `u_k' S_uv v_k + v_k'
+//! S_vx x_k` and row coefficients `F_k v_k`. The solver treats `v_k` as a
+//! state of the recursion (`v_{k+1} = u_k`), as acados users do by hand when
+//! they lift the previous input into the model, but without enlarging the
+//! state: the Riccati matrices carry the blocks of `u_{k-1}` beside those of
+//! `x_k`. Stage 0's previous input is data, not a variable, so those parts of
+//! stage 0 are ignored (fold their constant into `r_u` and the row bounds);
+//! the own Hessian of `u_{k-1}` belongs in stage `k - 1`'s `r_uu`. Stages
+//! that read no previous input cost nothing extra.
+//!
 //! `x_0` is not a decision variable: it is fixed to
 //! [`OcpQp::initial_state`]; bounds on `x_0` and the `x_0` part of stage 0's
 //! rows act on that constant (a violated one makes the QP infeasible).
@@ -147,6 +158,15 @@ pub struct Stage<const NX: usize, const NU: usize> {
     pub rows_u: Vec<SVector<f64, NU>>,
     /// `E`, row-major: `rows_e[row * locals + j]` multiplies `e_j`.
     pub rows_e: Vec<f64>,
+    /// Per general row, its coefficients on the previous input `u_{k-1}`
+    /// (`F`'s rows; ignored at stage 0).
+    pub rows_v: Vec<SVector<f64, NU>>,
+    /// Hessian block coupling this stage's input with the previous one:
+    /// the cost has `u_k' S_uv u_{k-1}` (ignored at stage 0 and `N`).
+    pub s_uv: SMatrix<f64, NU, NU>,
+    /// Hessian block coupling the previous input with the state: the cost
+    /// has `u_{k-1}' S_vx x_k` (ignored at stage 0).
+    pub s_vx: SMatrix<f64, NU, NX>,
     /// Bounds of the general rows.
     pub row_bounds: VecBounds,
     /// Linear cost of the stage-local variables.
@@ -171,6 +191,9 @@ impl<const NX: usize, const NU: usize> Stage<NX, NU> {
             u_bounds: BoxBounds::default(),
             rows_x: vec![SVector::zeros(); dims.rows],
             rows_u: vec![SVector::zeros(); dims.rows],
+            rows_v: vec![SVector::zeros(); dims.rows],
+            s_uv: SMatrix::zeros(),
+            s_vx: SMatrix::zeros(),
             rows_e: vec![0.0; dims.rows * dims.locals],
             row_bounds: VecBounds::unbounded(dims.rows),
             local_cost: vec![0.0; dims.locals],
@@ -263,6 +286,13 @@ impl<const NX: usize, const NU: usize> OcpQp<NX, NU> {
         for (k, (st, so)) in self.stages.iter().zip(&solution.stages).enumerate() {
             let x = &so.x;
             total += 0.5 * x.dot(&(st.q_xx * x)) + st.q_x.dot(x);
+            if k > 0 {
+                let v = &solution.stages[k - 1].u;
+                total += v.dot(&(st.s_vx * x));
+                if k < n {
+                    total += so.u.dot(&(st.s_uv * v));
+                }
+            }
             if k < n {
                 let u = &so.u;
                 total += 0.5 * u.dot(&(st.r_uu * u)) + u.dot(&(st.s_ux * x)) + st.r_u.dot(u);

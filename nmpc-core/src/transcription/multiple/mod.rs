@@ -330,7 +330,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         // solver fills them (it builds Clarabel itself only at a first solve).
         me.solver = SparseQpSolver::new(nvar, m, rows_eq, me.p_asm.entries(), me.a_asm.entries());
         if riccati {
-            debug_assert!(riccati_structure(np, nc, cost_prev, g_prev).is_ok());
+            debug_assert!(riccati_structure(np, nc).is_ok());
             me.structured = Some(Box::new(Structured::new(
                 &me.lay,
                 input_bounds,
@@ -1044,28 +1044,14 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
 }
 
 /// Whether multiple shooting's QP has the stage structure of the Riccati QP
-/// ([`crate::ocp_qp`]); `Err` says what breaks it.
-pub(crate) fn riccati_structure(
-    np: usize,
-    nc: usize,
-    cost_prev: bool,
-    g_prev: bool,
-) -> Result<(), &'static str> {
+/// ([`crate::ocp_qp`]); `Err` says what breaks it. Terms of the previous
+/// input (input-move penalties, rate bounds) are the Riccati QP's
+/// previous-input blocks and keep the structure.
+pub(crate) fn riccati_structure(np: usize, nc: usize) -> Result<(), &'static str> {
     if nc != np {
         Err(
             "held inputs (control_horizon < prediction_horizon) couple stages beyond the \
              Riccati recursion's structure",
-        )
-    } else if cost_prev {
-        Err(
-            "the cost reads the previous input (Cost::uses_previous_input), which couples \
-             each stage to the one before its input",
-        )
-    } else if g_prev {
-        Err(
-            "the constraints or the input-rate bounds read the previous input \
-             (Constraint::uses_previous_input), which couples each stage to the one before its \
-             input",
         )
     } else {
         Ok(())

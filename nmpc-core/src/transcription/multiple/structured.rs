@@ -15,6 +15,13 @@
 //! stationarity, so that the line search and the KKT test read the same
 //! multipliers whichever solver ran.
 //!
+//! A stage that reads the previous input `u_{j-2}` (an input-move
+//! penalty, a rate bound) keeps that part as the Riccati QP's previous-input
+//! blocks at stage `j - 1` (`s_vx`, `s_uv`, `rows_v`): the substitution
+//! rewrites `dx_j' H_xp dv` into `dv' H_px A dx_{j-1} + du' B' H_xp dv + d'
+//! H_xp dv`, and the own block `H_pp` and its gradient go to stage `j - 2`,
+//! whose input `u_{j-2}` is.
+//!
 //! Soft rows keep multiple shooting's pricing: the rows of one class share a
 //! stage-local slack, scaled as in the Clarabel layout (cost 1, coefficient
 //! `-1 / penalty` in each row: with the penalty as its cost the interior
@@ -292,6 +299,27 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         result
     }
 
+    /// The previous-input blocks `(H_px, H_up, H_pp)` of stage `j`'s
+    /// Hessian (rows `p`, columns `x`; rows `u`, columns `p`; `p` square),
+    /// when the cost reads the previous input.
+    fn previous_blocks(
+        hess: &[f64],
+        k: usize,
+        j: usize,
+    ) -> (
+        SMatrix<f64, NU, NX>,
+        SMatrix<f64, NU, NU>,
+        SMatrix<f64, NU, NU>,
+    ) {
+        let h = &hess[(j - 1) * k * k..j * k * k];
+        let pr = NX + NU;
+        (
+            SMatrix::from_fn(|l, c| h[c * k + pr + l]),
+            SMatrix::from_fn(|l, l2| h[(pr + l2) * k + NX + l]),
+            SMatrix::from_fn(|l, l2| h[(pr + l2) * k + pr + l]),
+        )
+    }
+
     /// The stage blocks `(H_xx, H_ux, H_uu)` of stage `j`'s Hessian.
     fn stage_blocks(
         hess: &[f64],
@@ -334,11 +362,16 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             let u = SVector::<f64, NU>::from_column_slice(&self.u[k * NU..j * NU]);
             s.u_bounds.lower = input_bounds.lower() - u;
             s.u_bounds.upper = input_bounds.upper() - u;
+            // The previous input is a variable from the second stage on.
+            let prev = k >= 1;
             for r in 0..lay.ng {
                 let src = (j - 1) * lay.ng + r;
                 let c = self.g_jx[src];
                 s.rows_x[r] = a.tr_mul(&c);
                 s.rows_u[r] = b.tr_mul(&c) + self.g_ju[src];
+                if lay.g_prev && prev {
+                    s.rows_v[r] = self.g_jp[src];
+                }
                 s.row_bounds.upper[r] = b_rhs[self.row_g + src] - c.dot(&d);
             }
             for r in 0..lay.nh {
@@ -346,7 +379,18 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 let c = self.h_jx[src];
                 s.rows_x[o.h_row + r] = a.tr_mul(&c);
                 s.rows_u[o.h_row + r] = b.tr_mul(&c) + self.h_ju[src];
+                if lay.cost_prev && prev {
+                    s.rows_v[o.h_row + r] = self.h_jp[src];
+                }
                 s.row_bounds.upper[o.h_row + r] = b_rhs[self.row_h + src] - c.dot(&d);
+            }
+            if lay.cost_prev && prev {
+                let (hpx, hup, hpp) = Self::previous_blocks(&self.hess, lay.kh, j);
+                s.s_vx = hpx * a;
+                s.s_uv = hup + (hpx * b).transpose();
+                let before = &mut st.qp.stages[k - 1];
+                before.r_uu += hpp;
+                before.r_u += hpx * d;
             }
             // The state's own part of stage `j` sits at stage `j`.
             let s = &mut st.qp.stages[j];
@@ -437,6 +481,10 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             let (hxx, hux, _) = Self::stage_blocks(&self.hess, lay.kh, j);
             let (dx, du) = (sol.stages[j].x, sol.stages[j - 1].u);
             let mut gx = hxx * dx + hux.tr_mul(&du) + dx * reg + self.grad_x[j];
+            if lay.cost_prev && j >= 2 {
+                let (hpx, _, _) = Self::previous_blocks(&self.hess, lay.kh, j);
+                gx += hpx.tr_mul(&sol.stages[j - 2].u);
+            }
             for r in 0..lay.ng {
                 let src = (j - 1) * lay.ng + r;
                 gx += self.g_jx[src] * z[self.row_g + src];
@@ -623,9 +671,13 @@ mod tests {
 
     /// Drives to `(2, 0.3)`; the cross term couples each state with the
     /// input that reached it, the max part penalises the larger of two
-    /// lateral excursions.
+    /// lateral excursions. With `moves`, the cost also penalises input
+    /// moves and the second max term reads the turn rate's move, so that
+    /// stages couple to the previous input.
     #[derive(Clone, Copy)]
-    struct Goal;
+    struct Goal {
+        moves: bool,
+    }
 
     impl Cost<3, 2> for Goal {
         type Weights = f64;
@@ -634,7 +686,14 @@ mod tests {
             let (x, u) = (s.x, s.u);
             let (ex, ey) = (x[0] - 2.0, x[1] - 0.3);
             let cross = x[2] + u[1] * 0.5;
-            ex * ex + ey * ey + cross * cross * 0.2 + (u[0] * u[0] + u[1] * u[1]) * *w
+            let l = ex * ex + ey * ey + cross * cross * 0.2 + (u[0] * u[0] + u[1] * u[1]) * *w;
+            if self.moves {
+                let du = s.du();
+                let turn = du[1] + x[2] * 0.2;
+                l + du[0] * du[0] * 0.3 + turn * turn * 0.1
+            } else {
+                l
+            }
         }
 
         fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 3>, _w: &f64) -> D {
@@ -643,7 +702,7 @@ mod tests {
         }
 
         fn uses_previous_input(&self) -> bool {
-            false
+            self.moves
         }
     }
 
@@ -655,6 +714,9 @@ mod tests {
         fn max_terms<D: Number>(&self, s: &Stage<'_, D, 3, 2>, _w: &f64, out: &mut [D]) {
             out[0] = (s.x[1] - 0.5) * 2.0;
             out[1] = (s.x[2] + s.u[1] * 0.1) * 0.5 - 0.2;
+            if self.moves {
+                out[1] += s.du()[1] * 0.05;
+            }
         }
     }
 
@@ -687,13 +749,16 @@ mod tests {
         }
     }
 
-    /// A closed loop's steps: the input and the step's status.
+    /// A closed loop's steps: the input and the step's status. With
+    /// `moves`, the cost reads the previous input and the turn rate's moves
+    /// are bounded (hard).
     fn controller(
         np: usize,
         qp: QpMethod,
         state: Bounds<3>,
         regularization: f64,
         cap: usize,
+        moves: bool,
     ) -> impl FnMut(&SVector<f64, 3>) -> (SVector<f64, 2>, Status) {
         let settings = Settings::builder()
             .prediction_horizon(np)
@@ -704,8 +769,11 @@ mod tests {
             .regularization(regularization)
             .build()
             .expect("valid settings");
-        let mut c = Controller::builder(Unicycle, Goal, Fixed(0.05))
+        let rate = SVector::from([f64::INFINITY, if moves { 0.4 } else { f64::INFINITY }]);
+        let mut c = Controller::builder(Unicycle, Goal { moves }, Fixed(0.05))
             .max_terms()
+            .input_rate_bounds(rate, Softening::Hard)
+            .expect("valid rate bounds")
             .settings(settings)
             .input_bounds(
                 Bounds::new(
@@ -746,10 +814,11 @@ mod tests {
         state: Bounds<3>,
         regularization: f64,
         tight: bool,
+        moves: bool,
     ) -> Vec<Comparison> {
         COMPARISON.with(|c| *c.borrow_mut() = Some(Vec::new()));
         TIGHT.with(|t| t.set(tight));
-        let mut step = controller(np, QpMethod::Riccati, state, regularization, 8);
+        let mut step = controller(np, QpMethod::Riccati, state, regularization, 8, moves);
         let mut x = SVector::zeros();
         for _ in 0..steps {
             let (u, _) = step(&x);
@@ -765,8 +834,15 @@ mod tests {
         // The residual is computed from the matrices assembled for
         // Clarabel, not from the Riccati QP's data: it checks the rewriting
         // onto the preceding stage and the recovered multipliers.
-        for np in [3, 12, 30] {
-            let log = compared(np, 12, state_bounds(), 1e-6, false);
+        for (np, moves) in [
+            (3, false),
+            (12, false),
+            (30, false),
+            (3, true),
+            (12, true),
+            (30, true),
+        ] {
+            let log = compared(np, 12, state_bounds(), 1e-6, false, moves);
             assert!(log.len() >= 12, "Np {np}: {} QPs", log.len());
             let mut active = 0;
             for (i, c) in log.iter().enumerate() {
@@ -795,9 +871,19 @@ mod tests {
     fn riccati_steps_match_clarabel_on_strictly_complementary_qps() {
         // Well-determined: every direction has curvature 1e-2 at least.
         let mut strict = 0;
-        for np in [3, 12, 30] {
-            for c in compared(np, 12, state_bounds(), 1e-2, true) {
-                assert!(c.clarabel_solved && c.riccati_solved, "Np {np}: {c:?}");
+        for (np, moves) in [
+            (3, false),
+            (12, false),
+            (30, false),
+            (3, true),
+            (12, true),
+            (30, true),
+        ] {
+            for c in compared(np, 12, state_bounds(), 1e-2, true, moves) {
+                assert!(
+                    c.clarabel_solved && c.riccati_solved,
+                    "Np {np}, moves {moves}: {c:?}"
+                );
                 if c.margin >= 1e-2 {
                     strict += 1;
                     // The multipliers are not compared: with more rows
@@ -823,7 +909,7 @@ mod tests {
         .and_then(|b| b.hard(1))
         .and_then(|b| b.hard(2))
         .expect("valid bounds");
-        let log = compared(6, 2, state, 1e-6, false);
+        let log = compared(6, 2, state, 1e-6, false, true);
         assert!(!log.is_empty());
         assert!(log.iter().any(|c| !c.clarabel_solved), "{log:?}");
         for c in &log {
@@ -836,15 +922,28 @@ mod tests {
         // Solved to convergence: the Riccati path's QPs are solved only as
         // accurately as the SQP's progress needs, so the iterates on the
         // way differ from Clarabel's, but both converge to the same plans.
-        let mut a = controller(15, QpMethod::Riccati, state_bounds(), 1e-6, 40);
-        let mut b = controller(15, QpMethod::Clarabel, state_bounds(), 1e-6, 40);
-        let (mut xa, mut xb) = (SVector::<f64, 3>::zeros(), SVector::<f64, 3>::zeros());
-        for k in 0..15 {
-            let ((ua, sa), (ub, sb)) = (a(&xa), b(&xb));
-            assert_eq!((sa, sb), (Status::Converged, Status::Converged), "step {k}");
-            assert!((ua - ub).amax() <= 1e-6, "step {k}: {ua} against {ub}");
-            xa = Unicycle.predict(&xa, &ua);
-            xb = Unicycle.predict(&xb, &ub);
+        for moves in [false, true] {
+            let mut a = controller(15, QpMethod::Riccati, state_bounds(), 1e-6, 40, moves);
+            let mut b = controller(15, QpMethod::Clarabel, state_bounds(), 1e-6, 40, moves);
+            let (mut xa, mut xb) = (SVector::<f64, 3>::zeros(), SVector::<f64, 3>::zeros());
+            for k in 0..15 {
+                let ((ua, sa), (ub, sb)) = (a(&xa), b(&xb));
+                assert_eq!(
+                    (sa, sb),
+                    (Status::Converged, Status::Converged),
+                    "moves {moves}, step {k}"
+                );
+                // Both plans meet the SQP's KKT tolerance (1e-6); with the
+                // move penalty's weaker curvature along slow input changes they
+                // differ by a few times it.
+                let tol = if moves { 1e-5 } else { 1e-6 };
+                assert!(
+                    (ua - ub).amax() <= tol,
+                    "moves {moves}, step {k}: {ua:?} against {ub:?}"
+                );
+                xa = Unicycle.predict(&xa, &ua);
+                xb = Unicycle.predict(&xb, &ub);
+            }
         }
     }
 }
