@@ -158,8 +158,8 @@ impl Constraint<4, 2> for ReactorTemperatureLimit {
         out[0] = s.x[2] - TR_LIMIT;
     }
 
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }
 

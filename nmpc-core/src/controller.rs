@@ -6,6 +6,7 @@ use nalgebra::SVector;
 
 use crate::problem::constraint::InputRate;
 use crate::problem::cost::{Objective, Parted};
+use crate::problem::probe;
 use crate::problem::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::problem::scheduler::SchedulerContext;
 use crate::report::Report;
@@ -420,11 +421,20 @@ where
         } else {
             0
         };
-        // Whether constraint rows exist that read the previous input.
-        let g_prev = (self.constraints.uses_previous_input()
-            || Constraint::<NX, NU>::uses_previous_input(&rate))
-            && self.constraints.count() + Constraint::<NX, NU>::count(&rate) > 0;
-        let cost_prev = self.cost.uses_previous_input();
+        // Whether the cost and the constraint rows read the previous input:
+        // as declared, or assumed until the first step finds out.
+        let cost_declared = self.cost.uses_previous_input();
+        let g_declared = if self.constraints.count() == 0 {
+            Some(false)
+        } else {
+            self.constraints.uses_previous_input()
+        };
+        let previous = Previous {
+            cost: cost_declared.unwrap_or(true),
+            constraints: g_declared.unwrap_or(true),
+            rate: Constraint::<NX, NU>::count(&rate) > 0,
+            probe: cost_declared.is_none() || g_declared.is_none(),
+        };
         let structure = crate::transcription::multiple::riccati_structure(
             self.settings.prediction_horizon,
             self.settings.control_horizon,
@@ -441,27 +451,15 @@ where
                 true
             }
         };
-        let shooting = match self.settings.formulation {
-            Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
-                &self.settings,
-                &solver_input_bounds,
-                &solver_state_bounds,
-                P::residual_count(&self.cost),
-                P::max_term_count(&self.cost),
-                u0_solver,
-                prices,
-            ))),
-            Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
-                &self.settings,
-                &solver_input_bounds,
-                &solver_state_bounds,
-                P::max_term_count(&self.cost),
-                (cost_prev, g_prev),
-                u0_solver,
-                prices,
-                riccati,
-            ))),
-        };
+        let shooting = make_shooting(
+            &self.settings,
+            (&solver_input_bounds, &solver_state_bounds),
+            (P::residual_count(&self.cost), P::max_term_count(&self.cost)),
+            u0_solver,
+            prices,
+            &previous,
+            riccati,
+        );
         Ok(Controller {
             model: self.model,
             cost: self.cost,
@@ -485,7 +483,62 @@ where
             user_states: vec![SVector::repeat(f64::NAN); user_len],
             user_inputs: vec![SVector::repeat(f64::NAN); user_len],
             helpers: None,
+            previous,
+            riccati,
         })
+    }
+}
+
+/// Whether the cost and the constraints read the previous input (the
+/// input-rate rows always do), and whether the first step is still to
+/// find out what was not declared.
+#[derive(Clone, Copy, Debug)]
+struct Previous {
+    cost: bool,
+    constraints: bool,
+    rate: bool,
+    probe: bool,
+}
+
+impl Previous {
+    /// Whether constraint rows read the previous input.
+    fn rows(&self) -> bool {
+        self.constraints || self.rate
+    }
+}
+
+/// The transcription the settings choose, for the given bounds (in the
+/// solver's units), residual and max-term counts, initial input and
+/// prices.
+fn make_shooting<const NX: usize, const NU: usize>(
+    settings: &Settings,
+    (input_bounds, state_bounds): (&Bounds<NU>, &Bounds<NX>),
+    (residuals, max_terms): (usize, usize),
+    u0: SVector<f64, NU>,
+    prices: RowPrices,
+    previous: &Previous,
+    riccati: bool,
+) -> Shooting<NX, NU> {
+    match settings.formulation {
+        Formulation::SingleShooting => Shooting::Single(Box::new(SingleShooting::new(
+            settings,
+            input_bounds,
+            state_bounds,
+            residuals,
+            max_terms,
+            u0,
+            prices,
+        ))),
+        Formulation::MultipleShooting => Shooting::Multiple(Box::new(MultipleShooting::new(
+            settings,
+            input_bounds,
+            state_bounds,
+            max_terms,
+            (previous.cost, previous.rows()),
+            u0,
+            prices,
+            riccati,
+        ))),
     }
 }
 
@@ -506,6 +559,7 @@ impl<'a, const NX: usize, const NU: usize, M, C, G, P> SolverParts<'a, NX, NU, M
         constraints: (&'a G, &'a InputRate<NU>),
         scale: Option<&'a Scaling<NX, NU>>,
         previous_input: &SVector<f64, NU>,
+        previous: &Previous,
     ) -> Self {
         Self {
             model: ScaledModel {
@@ -513,12 +567,13 @@ impl<'a, const NX: usize, const NU: usize, M, C, G, P> SolverParts<'a, NX, NU, M
                 scale,
             },
             cost: ScaledCost {
-                inner: Parted::new(cost),
+                inner: Parted::new(cost, previous.cost),
                 scale,
             },
             constraints: ScaledConstraints {
                 inner: constraints,
                 scale,
+                previous: previous.rows(),
             },
             previous_input: scale.map_or(*previous_input, |s| s.u_to_solver(previous_input)),
         }
@@ -581,6 +636,11 @@ where
     /// Multiple shooting's helper threads, when [`Controller::set_threads`]
     /// asked for more than one thread.
     helpers: Option<Helpers<NX, NU, M, C, G, P>>,
+    /// Whether the cost and constraints read the previous input.
+    previous: Previous,
+    /// Whether multiple shooting solves its QPs by the Riccati interior
+    /// point.
+    riccati: bool,
 }
 
 /// The threaded per-stage work for the solver's view of a controller's
@@ -726,6 +786,7 @@ where
                 self.scheduler.weights(&context).map_err(Error::Scheduler)?
             }
         };
+        self.find_previous_input(t, x, &weights);
         let weights = self.weights.insert(weights);
         let scale = self.scaling.as_ref();
         let parts = SolverParts::<NX, NU, M, C, G, P>::new(
@@ -734,6 +795,7 @@ where
             (&self.constraints, &self.rate),
             scale,
             &self.previous_input,
+            &self.previous,
         );
         let problem = Problem {
             model: &parts.model,
@@ -854,6 +916,7 @@ where
             (&self.constraints, &self.rate),
             scale,
             &self.previous_input,
+            &self.previous,
         );
         let problem = Problem {
             model: &parts.model,
@@ -960,7 +1023,9 @@ where
     }
 
     /// The number of structural non-zeros of the QP's Hessian and constraint
-    /// matrices: fixed when the controller is built, whatever the steps do.
+    /// matrices: fixed from the first step on, whatever the steps do (the
+    /// first step finds out whether the cost and the constraints read the
+    /// previous input, unless they declare it, and sizes the QP for that).
     pub fn qp_pattern_sizes(&self) -> (usize, usize) {
         self.shooting.plan().qp_pattern_sizes()
     }
@@ -969,6 +1034,58 @@ where
     /// [`Controller::set_threads`] asked for more).
     pub fn threads(&self) -> usize {
         self.helpers.as_ref().map_or(1, |t| t.team.threads())
+    }
+
+    /// At the first step, finds out whether the cost and the constraints
+    /// read the previous input where they did not declare it (probing the
+    /// derivatives at the measured state `x`, with this step's weights),
+    /// and rebuilds the transcription for what it found.
+    fn find_previous_input(&mut self, t: f64, x: &SVector<f64, NX>, w: &C::Weights) {
+        if !std::mem::take(&mut self.previous.probe) {
+            return;
+        }
+        let points = probe::points(
+            x,
+            &self.previous_input,
+            (t, self.sample_time, self.settings.prediction_horizon),
+        );
+        let before = self.previous;
+        if self.cost.uses_previous_input().is_none() {
+            self.previous.cost = probe::cost_reads(
+                &Parted::<C, P>::new(&self.cost, true),
+                w,
+                (P::residual_count(&self.cost), P::max_term_count(&self.cost)),
+                &points,
+            );
+        }
+        if self.constraints.count() > 0 && self.constraints.uses_previous_input().is_none() {
+            self.previous.constraints = probe::constraints_read(&self.constraints, &points);
+        }
+        if (self.previous.cost, self.previous.rows()) == (before.cost, before.rows()) {
+            return;
+        }
+        let prices = RowPrices::new(
+            &self.settings,
+            &self.solver_state_bounds,
+            &(&self.constraints, &self.rate),
+        );
+        let u0 = self
+            .scaling
+            .as_ref()
+            .map_or(self.previous_input, |s| s.u_to_solver(&self.previous_input));
+        self.shooting = make_shooting(
+            &self.settings,
+            (&self.solver_input_bounds, &self.solver_state_bounds),
+            (P::residual_count(&self.cost), P::max_term_count(&self.cost)),
+            u0,
+            prices,
+            &self.previous,
+            self.riccati,
+        );
+        let threads = self.threads();
+        if let Shooting::Multiple(ms) = &mut self.shooting {
+            ms.set_pieces(threads);
+        }
     }
 }
 

@@ -60,8 +60,8 @@ impl Constraint<8, 4> for ClearanceConstraint {
     }
 
     /// The clearances depend on the joint angles only.
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 
     fn evaluate<D: Number>(&self, s: &Stage<'_, D, 8, 4>, out: &mut [D]) {

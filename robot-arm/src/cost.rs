@@ -259,8 +259,8 @@ impl Cost<8, 4> for ArmCost {
 
     /// The cost depends on the joint angles only: the solver takes no
     /// derivatives in the previous input.
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }
 

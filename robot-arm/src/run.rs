@@ -88,8 +88,10 @@ impl Constraint<8, 4> for OptionalClearance {
         }
     }
 
-    fn uses_previous_input(&self) -> bool {
-        self.0.as_ref().is_some_and(|c| c.uses_previous_input())
+    fn uses_previous_input(&self) -> Option<bool> {
+        self.0
+            .as_ref()
+            .map_or(Some(false), |c| c.uses_previous_input())
     }
 }
 

@@ -30,8 +30,8 @@ use crate::{Number, Stage};
 ///     fn evaluate<D: Number>(&self, s: &Stage<'_, D, 2, 1>, out: &mut [D]) {
 ///         out[0] = s.x[0] * s.x[0] + s.x[1] * s.x[1] - 1.0;
 ///     }
-///     fn uses_previous_input(&self) -> bool {
-///         false
+///     fn uses_previous_input(&self) -> Option<bool> {
+///         Some(false)
 ///     }
 /// }
 ///
@@ -83,11 +83,14 @@ pub trait Constraint<const NX: usize, const NU: usize> {
     /// `<= 0` is satisfied.
     fn evaluate<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, out: &mut [D]);
 
-    /// Whether the constraints depend on [`Stage::u_prev`]; true by default
-    /// (always correct). False lets the solver treat `u_prev` as a constant
-    /// (no derivatives with respect to it), as for [`crate::Cost`].
-    fn uses_previous_input(&self) -> bool {
-        true
+    /// Whether the constraints depend on [`Stage::u_prev`]: `None` (the
+    /// default) lets the controller find out at its first step by probing
+    /// the rows' derivatives, `Some(..)` declares it, as
+    /// [`crate::Cost::uses_previous_input`] describes. Where they do not
+    /// read it, the solver treats `u_prev` as a constant (no derivatives
+    /// with respect to it).
+    fn uses_previous_input(&self) -> Option<bool> {
+        None
     }
 }
 
@@ -102,8 +105,8 @@ impl<const NX: usize, const NU: usize> Constraint<NX, NU> for NoConstraints {
 
     fn evaluate<D: Number>(&self, _stage: &Stage<'_, D, NX, NU>, _out: &mut [D]) {}
 
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }
 
@@ -120,7 +123,7 @@ impl<G: Constraint<NX, NU>, const NX: usize, const NU: usize> Constraint<NX, NU>
         (**self).softening(row)
     }
 
-    fn uses_previous_input(&self) -> bool {
+    fn uses_previous_input(&self) -> Option<bool> {
         (**self).uses_previous_input()
     }
 }
@@ -150,8 +153,13 @@ where
         self.1.evaluate(stage, second);
     }
 
-    fn uses_previous_input(&self) -> bool {
-        self.0.uses_previous_input() || self.1.uses_previous_input()
+    /// Declared when both are, or when either declares it reads it.
+    fn uses_previous_input(&self) -> Option<bool> {
+        match (self.0.uses_previous_input(), self.1.uses_previous_input()) {
+            (Some(true), _) | (_, Some(true)) => Some(true),
+            (Some(false), Some(false)) => Some(false),
+            _ => None,
+        }
     }
 }
 
@@ -198,7 +206,7 @@ impl<const NX: usize, const NU: usize> Constraint<NX, NU> for InputRate<NU> {
         }
     }
 
-    fn uses_previous_input(&self) -> bool {
-        !self.bounded.is_empty()
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(!self.bounded.is_empty())
     }
 }

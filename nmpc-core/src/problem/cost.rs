@@ -72,13 +72,18 @@ pub trait Cost<const NX: usize, const NU: usize> {
     }
 
     /// Whether the stage cost (and its residuals and max part, if any)
-    /// depends on [`Stage::u_prev`]. True by default, which is always
-    /// correct; a cost that never reads `u_prev` may return false, and the
-    /// solver then treats `u_prev` as a constant: it takes no derivatives
-    /// with respect to it, and multiple shooting keeps the smaller QP
-    /// pattern without the blocks that couple neighbouring inputs.
-    fn uses_previous_input(&self) -> bool {
-        true
+    /// depends on [`Stage::u_prev`]: `None` (the default) lets the
+    /// controller find out at its first step, by probing the derivatives
+    /// with respect to `u_prev` at points around the measured state and the
+    /// initial input (exactly zero at every probe: it does not read it).
+    /// `Some(..)` declares it and skips the probe; declare `Some(true)` for
+    /// a cost that reads `u_prev` only in a region the probes may miss (a
+    /// branch on the state, say). Where the cost does not read `u_prev`,
+    /// the solver treats it as a constant: it takes no derivatives with
+    /// respect to it, and multiple shooting's QP keeps the smaller pattern
+    /// without the blocks that couple neighbouring inputs.
+    fn uses_previous_input(&self) -> Option<bool> {
+        None
     }
 }
 
@@ -391,17 +396,20 @@ pub(crate) trait Objective<const NX: usize, const NU: usize> {
     ) -> Option<D>;
 }
 
-/// A cost seen through the parts `P` that the builder enabled.
+/// A cost seen through the parts `P` that the builder enabled, with
+/// whether it reads the previous input (declared or found out).
 pub(crate) struct Parted<'a, C, P> {
     cost: &'a C,
     parts: PhantomData<P>,
+    previous: bool,
 }
 
 impl<'a, C, P> Parted<'a, C, P> {
-    pub fn new(cost: &'a C) -> Self {
+    pub fn new(cost: &'a C, previous: bool) -> Self {
         Self {
             cost,
             parts: PhantomData,
+            previous,
         }
     }
 }
@@ -422,7 +430,7 @@ where
     }
     #[inline]
     fn uses_previous_input(&self) -> bool {
-        self.cost.uses_previous_input()
+        self.previous
     }
     #[inline]
     fn residuals<D: Number>(&self, stage: &Stage<'_, D, NX, NU>, w: &C::Weights, out: &mut [D]) {

@@ -12,6 +12,7 @@ pub(crate) mod constraint;
 pub(crate) mod cost;
 pub(crate) mod integrator;
 pub(crate) mod model;
+pub(crate) mod probe;
 pub(crate) mod scaling;
 pub(crate) mod scheduler;
 pub(crate) mod stage;

@@ -242,10 +242,12 @@ impl<O: Objective<NX, NU>, const NX: usize, const NU: usize> Objective<NX, NU>
     }
 }
 
-/// The user's constraints at the unscaled arguments.
+/// The user's constraints at the unscaled arguments, with whether they
+/// read the previous input (declared or found out).
 pub(crate) struct ScaledConstraints<'a, G, const NX: usize, const NU: usize> {
     pub inner: G,
     pub scale: Option<&'a Scaling<NX, NU>>,
+    pub previous: bool,
 }
 
 impl<G: Constraint<NX, NU>, const NX: usize, const NU: usize> Constraint<NX, NU>
@@ -263,7 +265,7 @@ impl<G: Constraint<NX, NU>, const NX: usize, const NU: usize> Constraint<NX, NU>
         in_user_units(self.scale, stage, |s| self.inner.evaluate(s, out));
     }
 
-    fn uses_previous_input(&self) -> bool {
-        self.inner.uses_previous_input()
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(self.previous)
     }
 }

@@ -535,7 +535,7 @@ mod tests {
         let bounds = Bounds::<1>::unbounded();
         let problem = Problem {
             model: &Still,
-            cost: &Parted::<_, Plain>::new(&Nothing),
+            cost: &Parted::<_, Plain>::new(&Nothing, true),
             constraints: &NoConstraints,
             w: &(),
             settings,

@@ -79,7 +79,7 @@ impl Cost<4, 1> for SwingUpCost {
         (x[0] * x[0] + upright * upright * 10.0 + x[2] * x[2] + x[3] * x[3]) * 10.0
     }
 
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }

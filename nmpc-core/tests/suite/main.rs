@@ -23,6 +23,7 @@ mod limits;
 mod lqr;
 mod modes;
 mod ocp_qp;
+mod previous_input;
 mod qp_method;
 mod scaling;
 // The settings' Serialize and Deserialize are behind nmpc-core's `serde`

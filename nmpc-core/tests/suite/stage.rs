@@ -278,8 +278,8 @@ impl Cost<1, 1> for FarTarget {
         e * e
     }
 
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }
 

@@ -63,8 +63,8 @@ impl Constraint<4, 1> for TipBelow {
         out[0] = -(s.x[1].cos() * 0.5) - self.0;
     }
 
-    fn uses_previous_input(&self) -> bool {
-        false
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(false)
     }
 }
 

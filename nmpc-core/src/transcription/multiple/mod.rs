@@ -335,8 +335,8 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 &me.lay,
                 input_bounds,
                 &me.state_rows,
-                &me.g_price,
-                &me.x_price,
+                (&me.g_price, &me.x_price),
+                settings.kkt_tolerance,
             )));
         }
         me

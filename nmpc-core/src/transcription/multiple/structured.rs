@@ -107,8 +107,8 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
         lay: &Layout,
         input_bounds: &Bounds<NU>,
         state_rows: &[(usize, bool)],
-        g_price: &Pricing,
-        x_price: &Pricing,
+        (g_price, x_price): (&Pricing, &Pricing),
+        kkt_tolerance: f64,
     ) -> Self {
         let (gc, xc) = (g_price.classes(), x_price.classes());
         let mut soft_side = Vec::with_capacity(state_rows.len());
@@ -169,11 +169,13 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
         // step and multipliers to about that of its own tolerances; tighter
         // ones cost iterations at a complementarity that rounding already
         // limits. [`Self::follow`] coarsens it while the SQP is far from a
-        // solution.
+        // solution. An SQP asked for a KKT residual below them gets a tenth
+        // of its tolerance.
+        let finer = 0.1 * kkt_tolerance;
         let settings = IpmSettings {
-            tol_stationarity: 1e-9,
-            tol_feasibility: 1e-10,
-            tol_complementarity: 1e-10,
+            tol_stationarity: 1e-9f64.min(finer),
+            tol_feasibility: 1e-10f64.min(finer),
+            tol_complementarity: 1e-10f64.min(finer),
             ..IpmSettings::default()
         };
         #[cfg(not(test))]
@@ -701,8 +703,8 @@ mod tests {
             (ex * ex + ey * ey) * 5.0
         }
 
-        fn uses_previous_input(&self) -> bool {
-            self.moves
+        fn uses_previous_input(&self) -> Option<bool> {
+            Some(self.moves)
         }
     }
 
@@ -744,8 +746,8 @@ mod tests {
             })
         }
 
-        fn uses_previous_input(&self) -> bool {
-            false
+        fn uses_previous_input(&self) -> Option<bool> {
+            Some(false)
         }
     }
 

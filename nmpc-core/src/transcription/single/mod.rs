@@ -604,7 +604,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // Constraint rows: G_j = Gx_j S_j + Gu_j E_{j-1}.
         if self.lay.ng > 0 {
             let ng = self.lay.ng;
-            let g_prev = constraints.uses_previous_input();
+            let g_prev = constraints.uses_previous_input() != Some(false);
             for j in 1..=np {
                 let t = t0 + j as f64 * dt;
                 let up = self.previous_input(j, last_input);
@@ -776,7 +776,7 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         // in its block's directions from the second stage on, a constant for
         // the first stage and for a part that does not read it.
         let cost_prev = cost.uses_previous_input();
-        let g_prev = constraints.uses_previous_input();
+        let g_prev = constraints.uses_previous_input() != Some(false);
         let mut u: SVector<Fwd64<N>, NU> = last_input.map(Fwd64::<N>::from);
         let last_const = u;
         for j in 1..=np {
@@ -1681,7 +1681,7 @@ mod tests {
             assert!(ss.rollout(&model, &x0, false));
             let problem = Problem {
                 model: &model,
-                cost: &Parted::<_, WithMaxTerms>::new(&WithMax),
+                cost: &Parted::<_, WithMaxTerms>::new(&WithMax, true),
                 constraints: &NoConstraints,
                 w: &0.5,
                 settings: &settings,
@@ -1779,7 +1779,7 @@ mod tests {
                 for k in 0..6 {
                     let problem = Problem {
                         model: &model,
-                        cost: &Parted::<_, WithMaxTerms>::new(&WithMax),
+                        cost: &Parted::<_, WithMaxTerms>::new(&WithMax, true),
                         constraints: &NoConstraints,
                         w: &0.5,
                         settings: &settings,
@@ -1841,7 +1841,7 @@ mod tests {
             assert!(ss.rollout(&model, &x0, false));
             let problem = Problem {
                 model: &model,
-                cost: &Parted::<_, Plain>::new(&Quartic),
+                cost: &Parted::<_, Plain>::new(&Quartic, true),
                 constraints: &Ring,
                 w: &1.5,
                 settings: &settings,
@@ -1962,7 +1962,7 @@ mod tests {
             let last_input = SVector::from([0.15, -0.25]);
             let problem = Problem {
                 model: &LinearPair,
-                cost: &Parted::<_, Plain>::new(&Quartic),
+                cost: &Parted::<_, Plain>::new(&Quartic, true),
                 constraints: &NoConstraints,
                 w: &1.5,
                 settings: &settings,
