@@ -1,7 +1,7 @@
 //! A command-line evaluator of FCL systems.
 //!
 //! ```text
-//! cargo run --release -p fuzzy --example fis -- SYSTEM.fcl < inputs.csv > outputs.csv
+//! cargo run --release -p nmpc-fuzzy --example fis -- SYSTEM.fcl < inputs.csv > outputs.csv
 //! ```
 //!
 //! Standard input is CSV: a header naming the system's input variables (in
