@@ -7,4 +7,5 @@ mod browser;
 mod cstr;
 mod ocp_qp_arm;
 mod paper_claims;
+mod pendulum;
 mod real_time;
