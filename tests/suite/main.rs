@@ -5,6 +5,7 @@
 
 mod browser;
 mod cstr;
+mod doc_links;
 mod ocp_qp_arm;
 mod paper_claims;
 mod pendulum;
