@@ -1,5 +1,6 @@
 //! Fuzzy inference: Mamdani and Takagi-Sugeno systems, with exact centroids,
 //! IEC 61131-7 FCL files, and (feature `nmpc`) a weight scheduler for nmpc-core.
+//! The package is `nmpc-fuzzy`; the library is imported as `fuzzy`.
 //!
 //! ```
 //! use fuzzy::{Engine, fcl};

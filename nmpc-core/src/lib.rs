@@ -3,8 +3,9 @@
 //! Write the plant's dynamics once, generic over the number type
 //! ([`Number`]: `f64` or a dual number), and the same function serves the
 //! simulation and the solver's exact Jacobians and Hessians. An SQP solver
-//! on the Clarabel QP solver optimises the inputs over the horizon at every
-//! control step.
+//! optimises the inputs over the horizon at every control step, in
+//! condensed single shooting or in multiple shooting, to convergence or by
+//! real-time iteration.
 //!
 // The example uses the derive (the default feature `derive`).
 #![cfg_attr(feature = "derive", doc = "```")]
@@ -85,9 +86,21 @@
 //! `impl Sub<D> for f64`). Write `D::from(C0) - x` and `t.recip() * E`; the
 //! table in [`Number`]'s docs lists the usual cases.
 //!
-//! The solver is condensed single shooting (the decision variables are the
-//! `Nc * nu` free inputs), globalised by a line search on an L1 merit
-//! function; see [`Settings`] and [`HessianApproximation`].
+//! # The solver
+//!
+//! [`Settings::formulation`] chooses the transcription: condensed single
+//! shooting ([`Formulation::SingleShooting`], the default: the decision
+//! variables are the `Nc * nu` free inputs; its dense QPs go to an
+//! active-set method, with Clarabel as the rescue) or multiple shooting
+//! ([`Formulation::MultipleShooting`]: the states are variables too, and
+//! its stage-structured QPs go to the Riccati interior point of
+//! [`ocp_qp`], or to Clarabel, [`QpMethod`]). One SQP driver runs both,
+//! globalised by a line search on an L1 merit function, with the Hessian
+//! of [`HessianApproximation`]; [`IterationMode::RealTimeIteration`] takes
+//! one iteration a step, split in multiple shooting into
+//! [`Controller::prepare`] and the feedback of [`Controller::step`].
+//! [`Controller::set_threads`] spreads multiple shooting's per-stage work
+//! over helper threads.
 //!
 //! # Scaling
 //!
