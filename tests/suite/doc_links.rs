@@ -236,8 +236,7 @@ fn broken_links(
                 broken.push(format!("{at}: empty target"));
                 continue;
             }
-            if target.contains("://") || target.starts_with("mailto:") || target.starts_with("//")
-            {
+            if target.contains("://") || target.starts_with("mailto:") || target.starts_with("//") {
                 continue;
             }
             if target.starts_with('/') {
@@ -263,9 +262,9 @@ fn broken_links(
                 continue;
             }
             if let Some(fragment) = fragment {
-                let Some(target_text) = target_text.filter(|_| {
-                    resolved.extension().and_then(|e| e.to_str()) == Some("md")
-                }) else {
+                let Some(target_text) = target_text
+                    .filter(|_| resolved.extension().and_then(|e| e.to_str()) == Some("md"))
+                else {
                     // Anchors into source files (GitHub's `#L10`) or folders
                     // are not checked.
                     continue;
@@ -328,7 +327,10 @@ fn anchors_follow_githubs_rule() {
         "a-qp-solver-for-the-optimal-control-structure-nmpc_coreocp_qp"
     );
     assert_eq!(slug("`[controller]`"), "controller");
-    assert_eq!(slug("Does fuzzy scheduling beat fixed weights?"), "does-fuzzy-scheduling-beat-fixed-weights");
+    assert_eq!(
+        slug("Does fuzzy scheduling beat fixed weights?"),
+        "does-fuzzy-scheduling-beat-fixed-weights"
+    );
     assert_eq!(slug("The [report](x.md) page"), "the-report-page");
     let text = "# Tests\n\n## Tests\n\n```\n# Not a heading\n```\n<a id=\"choices\"></a>\n";
     let found = anchors(text);

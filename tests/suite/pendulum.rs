@@ -22,8 +22,8 @@ fn the_readmes_show_the_pendulum_example_as_it_is() {
     let example = std::fs::read_to_string(root.join("examples/pendulum.rs")).unwrap();
     for readme in ["README.md", "nmpc-core/README.md"] {
         let text = std::fs::read_to_string(root.join(readme)).unwrap();
-        let block = first_rust_block(&text)
-            .unwrap_or_else(|| panic!("{readme} has no ```rust block"));
+        let block =
+            first_rust_block(&text).unwrap_or_else(|| panic!("{readme} has no ```rust block"));
         assert!(
             block.lines().count() >= 20,
             "{readme}'s first Rust block is not the plant:\n{block}"
