@@ -5,6 +5,8 @@
 
 mod browser;
 mod cstr;
+mod doc_links;
 mod ocp_qp_arm;
 mod paper_claims;
+mod pendulum;
 mod real_time;
