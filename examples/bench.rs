@@ -5,7 +5,9 @@
 //! obstacles-near closed loop with full SQP (the default settings), with two
 //! SQP iterations a step (exact Hessian) and with real-time iteration; the
 //! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
-//! at Np = 20 and 50; do-mpc's CSTR at Np = 20. The long horizons run with single and with multiple
+//! at Np = 20 and 50; a point mass with move penalties, a rate bound and a
+//! soft obstacle at Np = 30 in multiple shooting (on the automatic QP
+//! choice and on Clarabel); do-mpc's CSTR at Np = 20. The long horizons run with single and with multiple
 //! shooting.
 //!
 //! Run with `cargo run --release --example bench -- --json`.
@@ -33,6 +35,8 @@ use cart_pole::{CART_POLE, SwingUpCost};
 mod convexification;
 #[path = "support/cstr.rs"]
 mod cstr;
+#[path = "support/moves.rs"]
+mod moves;
 
 /// Closed-loop solve-time benchmark.
 #[derive(Parser, Debug)]
@@ -315,6 +319,31 @@ fn cart_pole(horizon: usize, steps: usize) -> Result<Row, Box<dyn std::error::Er
     })
 }
 
+/// The point mass with move penalties, a rate bound and a soft obstacle
+/// (`examples/support/moves.rs`), in multiple shooting on the given QP
+/// solver.
+fn moves_row(
+    mode: IterationMode,
+    qp: QpMethod,
+    case: &str,
+) -> Result<Row, Box<dyn std::error::Error>> {
+    let reports = moves::run(Formulation::MultipleShooting, mode, qp)?;
+    Ok(Row {
+        case: case.into(),
+        formulation: Formulation::MultipleShooting,
+        prediction_horizon: moves::HORIZON,
+        control_horizon: moves::HORIZON,
+        states: 4,
+        inputs: 2,
+        objective_mean: mean(reports.iter().map(|r| r.objective)),
+        reports,
+        tracking: None,
+        threads: 1,
+        defect_pricing: DefectPricing::Uniform,
+        convexification: Convexification::Auto,
+    })
+}
+
 /// do-mpc's CSTR (as `examples/cstr.rs`, with its scaling), 50 steps.
 fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
     let run = cstr::run(true, cstr::STEPS)?;
@@ -405,6 +434,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (
             "arm_np80_rti",
             Box::new(move || arm_long(80, 10, ms, rti, ms_options)),
+        ),
+        (
+            "moves_np30_sqp",
+            Box::new(|| moves_row(IterationMode::Sqp, QpMethod::Auto, "moves_np30_sqp")),
+        ),
+        (
+            "moves_np30_sqp_clarabel",
+            Box::new(|| {
+                moves_row(
+                    IterationMode::Sqp,
+                    QpMethod::Clarabel,
+                    "moves_np30_sqp_clarabel",
+                )
+            }),
+        ),
+        (
+            "moves_np30_rti",
+            Box::new(|| {
+                moves_row(
+                    IterationMode::RealTimeIteration,
+                    QpMethod::Auto,
+                    "moves_np30_rti",
+                )
+            }),
+        ),
+        (
+            "moves_np30_rti_clarabel",
+            Box::new(|| {
+                moves_row(
+                    IterationMode::RealTimeIteration,
+                    QpMethod::Clarabel,
+                    "moves_np30_rti_clarabel",
+                )
+            }),
         ),
         ("cart_pole_np20", Box::new(|| cart_pole(20, 120))),
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
