@@ -6,10 +6,14 @@
 //! cargo run --release --example sweep -- scenarios/families/on-path.toml --samples 40
 //! cargo run --release --example sweep -- --scenario scenarios/circle.toml scenarios/obstacle-on-path.toml
 //! cargo run --release --example sweep -- FAMILY.toml --samples 1000 --shard 3/16 --out out/shards
-//! cargo run --release --example sweep -- --merge out/shards/*.csv --out out/merged
+//! cargo run --release --example sweep -- --merge out/shards --out out/merged
 //! ```
 //!
-//! `--help` lists the options.
+//! `--help` lists the options. A shard records the command that reruns it
+//! in `OUT/shards-of-N.json`: the environment variable `SWEEP_RERUN` when
+//! set (a job script's command, `{indices}` standing for the shards' K
+//! separated by commas, or `{index}` for one K), else its own command line.
+//! `cluster/` runs shards as a Slurm job array and a Kubernetes Indexed Job.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -21,7 +25,9 @@ use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use robot_arm::family::{Family, Shard, format_reasons};
 use robot_arm::sweep::{
-    Aggregate, RunRow, SweepCase, SweepScheduler, merge_files, run_all, write_page, write_rows,
+    Aggregate, RunRow, ShardPlan, ShardSet, SweepCase, SweepScheduler, merge_files, merge_inputs,
+    partial_path, run_all, shard_rows_name, short_shards, write_complete, write_page,
+    write_rows_complete,
 };
 use robot_arm::{FuzzySource, RuleBase, Scenario, SchedulerKind};
 
@@ -45,8 +51,10 @@ struct Args {
     #[arg(long = "scenario", value_name = "FILE", num_args = 1.., conflicts_with = "family")]
     scenarios: Vec<PathBuf>,
 
-    /// Merge the rows of shards (CSV files of earlier runs) instead of
-    /// running anything.
+    /// Merge the rows of shards instead of running anything: CSV files of
+    /// earlier runs, or directories of shards (their runs-K-of-N.csv). A
+    /// shard of N that is missing or incomplete stops the merge with the
+    /// command that reruns it.
     #[arg(long, value_name = "CSV", num_args = 1.., conflicts_with_all = ["family", "scenarios"])]
     merge: Vec<PathBuf>,
 
@@ -64,7 +72,9 @@ struct Args {
     fuzzy_system: Vec<PathBuf>,
 
     /// Run only the slice K/N of the sample (0 <= K < N): the samples i with
-    /// i % N == K. Merge the slices' CSV files with --merge.
+    /// i % N == K. Its rows go to OUT/runs-K-of-N.csv, written under
+    /// runs-K-of-N.csv.part until the last row; merge the slices with
+    /// --merge OUT.
     #[arg(long, value_name = "K/N", value_parser = Shard::parse)]
     shard: Option<Shard>,
 
@@ -137,7 +147,24 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             .build_global()?;
     }
     if !args.merge.is_empty() {
-        let rows = merge_files(&args.merge)?;
+        let inputs = merge_inputs(&args.merge)?;
+        let gaps: Vec<String> = inputs
+            .sets
+            .iter()
+            .filter(|s| !s.complete())
+            .map(|s| gaps_report(s, &[]))
+            .collect();
+        if !gaps.is_empty() {
+            return Err(gaps.join("\n").into());
+        }
+        let rows = merge_files(&inputs.files)?;
+        // Rows are told apart by shard only when they come from one sharding.
+        if let [set] = inputs.sets.as_slice() {
+            let short = short_shards(set, &rows);
+            if !short.is_empty() {
+                return Err(gaps_report(set, &short).into());
+            }
+        }
         let out = args
             .out
             .clone()
@@ -202,6 +229,18 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             "give a family file, --scenario FILES or --merge CSV files (see --help)".into(),
         );
     };
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/sweep").join(&name));
+    if shard != Shard::ALL {
+        let samples = if args.family.is_some() {
+            args.samples
+        } else {
+            args.scenarios.len()
+        };
+        start_shard(&out, shard, samples, schedulers.len())?;
+    }
     let runs = cases.len() * schedulers.len();
     let bar = if args.quiet {
         ProgressBar::hidden()
@@ -223,12 +262,105 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
             runs as f64 / seconds
         );
     }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out/sweep").join(&name));
     let sharded = shard != Shard::ALL;
     finish(args, &out, rows, !sharded, sharded.then_some(shard))
+}
+
+/// Records a shard's start in its output directory: the sweep's plan (the
+/// rows each shard owes and the command that reruns shards) and the shard's
+/// rows file under its temporary name, until the rows replace it.
+///
+/// The rerun command is `SWEEP_RERUN` when set (a job script's own command,
+/// with `{indices}` or `{index}`), else this process's command line.
+fn start_shard(
+    out: &std::path::Path,
+    shard: Shard,
+    samples: usize,
+    schedulers: usize,
+) -> Result<(), Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(out)?;
+    let rerun = match std::env::var("SWEEP_RERUN") {
+        Ok(cmd) if !cmd.trim().is_empty() => cmd,
+        _ => {
+            let argv: Vec<String> = std::env::args_os()
+                .map(|a| a.to_string_lossy().into_owned())
+                .collect();
+            ShardPlan::rerun_of_args(&argv, shard)
+        }
+    };
+    let plan = ShardPlan {
+        shards: shard.count,
+        samples,
+        schedulers,
+        rerun,
+        workdir: std::env::current_dir()?,
+    };
+    plan.write(out)?;
+    std::fs::write(partial_path(&out.join(shard_rows_name(shard))), "")?;
+    Ok(())
+}
+
+/// What a merge lacks of a sharded sweep, and the commands that run it.
+fn gaps_report(set: &ShardSet, short: &[(usize, usize, usize)]) -> String {
+    let name = |k: usize| {
+        shard_rows_name(Shard {
+            index: k,
+            count: set.shards,
+        })
+    };
+    let mut lines = Vec::new();
+    for &k in &set.started {
+        lines.push(format!(
+            "  shard {k}/{}: incomplete: it started and has not finished (stopped, or still running): {} and no {}",
+            set.shards,
+            partial_path(std::path::Path::new(&name(k))).display(),
+            name(k)
+        ));
+    }
+    for &k in &set.missing {
+        lines.push(format!(
+            "  shard {k}/{}: missing: no {} and no trace of a run",
+            set.shards,
+            name(k)
+        ));
+    }
+    for &(k, have, owed) in short {
+        lines.push(format!(
+            "  shard {k}/{}: incomplete: {} has {have} rows of {owed}",
+            set.shards,
+            name(k)
+        ));
+    }
+    let mut rerun: Vec<usize> = set.to_rerun();
+    rerun.extend(short.iter().map(|s| s.0));
+    rerun.sort_unstable();
+    let dirs = set
+        .dirs
+        .iter()
+        .map(|d| d.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let mut text = format!(
+        "{dirs}: {} of {} shards not complete:\n{}\n",
+        rerun.len(),
+        set.shards,
+        lines.join("\n")
+    );
+    match &set.plan {
+        Some(plan) => {
+            text.push_str("rerun with:\n");
+            for c in plan.rerun_commands(&rerun) {
+                text.push_str(&format!("  {c}\n"));
+            }
+        }
+        None => text.push_str(&format!(
+            "rerun each with the other shards' options and --shard K/{} ({} is not there to name the command)\n",
+            set.shards,
+            ShardPlan::file_name(set.shards)
+        )),
+    }
+    text.push_str("then merge again");
+    text
 }
 
 /// The largest relative difference of the plant's link masses and friction
@@ -257,15 +389,16 @@ fn finish(
     std::fs::create_dir_all(out)?;
     let (csv, json) = match shard {
         Some(s) => (
-            out.join(format!("runs-{}-of-{}.csv", s.index, s.count)),
+            out.join(shard_rows_name(s)),
             out.join(format!("aggregate-{}-of-{}.json", s.index, s.count)),
         ),
         None => (out.join("runs.csv"), out.join("aggregate.json")),
     };
-    write_rows(&csv, &rows)?;
     let aggregate = Aggregate::from_rows(&rows);
     let text = serde_json::to_string_pretty(&aggregate)?;
-    std::fs::write(&json, &text)?;
+    write_complete(&json, text.as_bytes())?;
+    // The rows go last: their file is what tells a merge the shard is done.
+    write_rows_complete(&csv, &rows)?;
     for r in rows.iter().filter(|r| !r.ok()) {
         eprintln!("failed: {} / {}: {}", r.scenario, r.scheduler, r.error);
     }

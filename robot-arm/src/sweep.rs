@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::Error;
+use crate::family::Shard;
 use crate::report::RunSummary;
 use crate::run::run_scenario;
 use crate::scenario::{Scenario, SchedulerKind};
@@ -244,6 +245,369 @@ pub fn merge_files(paths: &[PathBuf]) -> Result<Vec<RunRow>, Error> {
         });
     }
     Ok(rows)
+}
+
+/// The name of shard K/N's rows in its output directory: `runs-K-of-N.csv`.
+pub fn shard_rows_name(shard: Shard) -> String {
+    format!("runs-{}-of-{}.csv", shard.index, shard.count)
+}
+
+/// The shard a file name of [`shard_rows_name`]'s form names.
+pub fn parse_shard_rows_name(name: &str) -> Option<Shard> {
+    let (k, n) = name
+        .strip_prefix("runs-")?
+        .strip_suffix(".csv")?
+        .split_once("-of-")?;
+    // Digits only: `runs-1-of-4.csv` and not `runs-+1-of-4.csv`.
+    let number = |s: &str| {
+        (!s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()))
+            .then(|| s.parse::<usize>().ok())
+            .flatten()
+    };
+    Shard::parse(&format!("{}/{}", number(k)?, number(n)?)).ok()
+}
+
+/// The name a file is written under until it is complete: `NAME.part`.
+pub fn partial_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_owned();
+    name.push(".part");
+    PathBuf::from(name)
+}
+
+/// Writes a file under its [`partial_path`] and renames it when written, so
+/// that `path` either holds all of `contents` or does not exist.
+///
+/// # Errors
+/// [`Error::Report`] when the file cannot be written or renamed.
+pub fn write_complete(path: &Path, contents: &[u8]) -> Result<(), Error> {
+    let part = partial_path(path);
+    fs::write(&part, contents)?;
+    fs::rename(&part, path)?;
+    Ok(())
+}
+
+/// Writes rows as [`write_rows`] does, under the file's [`partial_path`]
+/// until the last row is written: a run stopped on the way leaves no file
+/// at `path` that a merge would take for complete.
+///
+/// # Errors
+/// [`Error::Report`] when the file cannot be written or renamed.
+pub fn write_rows_complete(path: &Path, rows: &[RunRow]) -> Result<(), Error> {
+    let part = partial_path(path);
+    write_rows(&part, rows)?;
+    fs::rename(&part, path)?;
+    Ok(())
+}
+
+/// What every shard of a sharded sweep records in its output directory
+/// when it starts (`shards-of-N.json`): how many rows each shard owes the
+/// merge, and the command that reruns shards.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ShardPlan {
+    /// The number of shards, N.
+    pub shards: usize,
+    /// The samples of the whole sweep (of all shards together).
+    pub samples: usize,
+    /// The schedulers each sample runs with (a row per sample and
+    /// scheduler).
+    pub schedulers: usize,
+    /// The command that reruns shards: `{index}` stands for one shard's K
+    /// (one command per shard), `{indices}` for the comma-separated K of
+    /// all shards to rerun (one command for all).
+    pub rerun: String,
+    /// The directory the command runs in.
+    pub workdir: PathBuf,
+}
+
+impl ShardPlan {
+    /// The plan's file name for `shards` shards: `shards-of-N.json`.
+    pub fn file_name(shards: usize) -> String {
+        format!("shards-of-{shards}.json")
+    }
+
+    /// The rerun command of a shard started as `args` (a program and its
+    /// arguments, `--shard K/N` among them): the arguments shell-quoted,
+    /// with `{index}` for K.
+    pub fn rerun_of_args(args: &[String], shard: Shard) -> String {
+        let value = format!("{{index}}/{}", shard.count);
+        let mut words = Vec::with_capacity(args.len());
+        let mut next_is_shard = false;
+        for a in args {
+            if next_is_shard {
+                words.push(value.clone());
+                next_is_shard = false;
+            } else if a == "--shard" {
+                words.push(a.clone());
+                next_is_shard = true;
+            } else if a.starts_with("--shard=") {
+                words.push(format!("--shard={value}"));
+            } else {
+                words.push(shell_word(a));
+            }
+        }
+        words.join(" ")
+    }
+
+    /// The rows shard `index` writes.
+    pub fn rows_of(&self, index: usize) -> usize {
+        Shard {
+            index,
+            count: self.shards,
+        }
+        .indices(self.samples)
+        .count()
+            * self.schedulers
+    }
+
+    /// The commands that rerun the shards `indices` (each run in
+    /// [`ShardPlan::workdir`], which they `cd` into).
+    pub fn rerun_commands(&self, indices: &[usize]) -> Vec<String> {
+        let cd = format!("cd {} && ", shell_word(&self.workdir.display().to_string()));
+        let list = |k: &[usize]| {
+            k.iter()
+                .map(|i| i.to_string())
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        if self.rerun.contains("{indices}") {
+            vec![format!(
+                "{cd}{}",
+                self.rerun.replace("{indices}", &list(indices))
+            )]
+        } else {
+            indices
+                .iter()
+                .map(|i| format!("{cd}{}", self.rerun.replace("{index}", &i.to_string())))
+                .collect()
+        }
+    }
+
+    /// Writes the plan into `dir` (whole, under a name of this process's
+    /// until written, as every shard writes it).
+    ///
+    /// # Errors
+    /// [`Error::Report`] when the file cannot be written.
+    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+        let path = dir.join(Self::file_name(self.shards));
+        let tmp = dir.join(format!(
+            ".{}.{}",
+            Self::file_name(self.shards),
+            std::process::id()
+        ));
+        let text = serde_json::to_string_pretty(self).map_err(io::Error::other)?;
+        fs::write(&tmp, text)?;
+        fs::rename(&tmp, &path)?;
+        Ok(())
+    }
+
+    /// The plan of `shards` shards in `dir`, if one is there.
+    ///
+    /// # Errors
+    /// [`Error::Rows`] naming the file when it is there but unreadable.
+    pub fn read(dir: &Path, shards: usize) -> Result<Option<ShardPlan>, Error> {
+        let path = dir.join(Self::file_name(shards));
+        let text = match fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => {
+                return Err(Error::Rows {
+                    file: path.display().to_string(),
+                    problem: e.to_string(),
+                });
+            }
+        };
+        serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| Error::Rows {
+                file: path.display().to_string(),
+                problem: format!("not a shard plan: {e}"),
+            })
+    }
+}
+
+/// A word as a POSIX shell reads it back: as it is when it holds only
+/// characters without a meaning to the shell, else in single quotes.
+fn shell_word(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_-./:=,@%+".contains(&b));
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+/// One sharded sweep among a merge's inputs: the shards of one count N.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShardSet {
+    /// The number of shards, N.
+    pub shards: usize,
+    /// The directories its files are in.
+    pub dirs: Vec<PathBuf>,
+    /// The shards whose rows are among the inputs.
+    pub present: Vec<usize>,
+    /// The shards without rows whose run started (their `.part` file is
+    /// there): stopped before they finished, or still running.
+    pub started: Vec<usize>,
+    /// The shards without rows and without a trace of a run.
+    pub missing: Vec<usize>,
+    /// The plan the shards recorded, if one is in their directories.
+    pub plan: Option<ShardPlan>,
+}
+
+impl ShardSet {
+    /// Whether every shard's rows are there.
+    pub fn complete(&self) -> bool {
+        self.started.is_empty() && self.missing.is_empty()
+    }
+
+    /// The shards to run again: started and missing ones, in order.
+    pub fn to_rerun(&self) -> Vec<usize> {
+        let mut k: Vec<usize> = self.started.iter().chain(&self.missing).copied().collect();
+        k.sort_unstable();
+        k
+    }
+}
+
+/// A merge's inputs sorted out: the rows files, and the sharded sweeps
+/// they belong to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MergeInputs {
+    /// The rows files to merge, in order.
+    pub files: Vec<PathBuf>,
+    /// The sharded sweeps among them, by shard count.
+    pub sets: Vec<ShardSet>,
+}
+
+/// Sorts out a merge's inputs: a directory stands for the shard files in it
+/// (`runs-K-of-N.csv`, and the traces of shards that are not complete); a
+/// file stands for itself. Files named as shards are grouped by their count
+/// N, and each group's missing shards found.
+///
+/// # Errors
+/// [`Error::Rows`] naming a directory that cannot be read, an input that
+/// does not exist, or a directory without a trace of a shard.
+pub fn merge_inputs(inputs: &[PathBuf]) -> Result<MergeInputs, Error> {
+    let mut files = Vec::new();
+    // N -> (directories, present K)
+    let mut sets: std::collections::BTreeMap<usize, (BTreeSet<PathBuf>, BTreeSet<usize>)> =
+        Default::default();
+    let no_such = |p: &Path, problem: String| Error::Rows {
+        file: p.display().to_string(),
+        problem,
+    };
+    for input in inputs {
+        if input.is_dir() {
+            let mut found = Vec::new();
+            let mut traces = false;
+            let entries = fs::read_dir(input).map_err(|e| no_such(input, e.to_string()))?;
+            for entry in entries {
+                let entry = entry.map_err(|e| no_such(input, e.to_string()))?;
+                let name = entry.file_name().to_string_lossy().into_owned();
+                if let Some(s) = parse_shard_rows_name(&name) {
+                    found.push((s.count, s.index, entry.path()));
+                } else if let Some(s) = name.strip_suffix(".part").and_then(parse_shard_rows_name) {
+                    sets.entry(s.count).or_default().0.insert(input.clone());
+                    traces = true;
+                } else if let Some(n) = name
+                    .strip_prefix("shards-of-")
+                    .and_then(|n| n.strip_suffix(".json"))
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .filter(|&n| n > 0)
+                {
+                    sets.entry(n).or_default().0.insert(input.clone());
+                    traces = true;
+                }
+            }
+            if found.is_empty() && !traces {
+                return Err(no_such(
+                    input,
+                    "no shard's rows (runs-K-of-N.csv) or trace of a shard in this directory"
+                        .into(),
+                ));
+            }
+            found.sort();
+            for (count, index, path) in found {
+                let set = sets.entry(count).or_default();
+                set.0.insert(input.clone());
+                set.1.insert(index);
+                files.push(path);
+            }
+        } else if input.is_file() {
+            let shard = input
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(parse_shard_rows_name);
+            if let Some(s) = shard {
+                let dir = input
+                    .parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .unwrap_or(Path::new("."))
+                    .to_path_buf();
+                let set = sets.entry(s.count).or_default();
+                set.0.insert(dir);
+                set.1.insert(s.index);
+            }
+            files.push(input.clone());
+        } else {
+            return Err(no_such(input, "no such file or directory".into()));
+        }
+    }
+    let sets = sets
+        .into_iter()
+        .map(|(shards, (dirs, present))| {
+            let (mut started, mut missing) = (Vec::new(), Vec::new());
+            for k in (0..shards).filter(|k| !present.contains(k)) {
+                let name = shard_rows_name(Shard {
+                    index: k,
+                    count: shards,
+                });
+                if dirs.iter().any(|d| partial_path(&d.join(&name)).exists()) {
+                    started.push(k);
+                } else {
+                    missing.push(k);
+                }
+            }
+            let mut plan = None;
+            for d in &dirs {
+                if let Some(p) = ShardPlan::read(d, shards)? {
+                    plan = Some(p);
+                    break;
+                }
+            }
+            Ok(ShardSet {
+                shards,
+                dirs: dirs.into_iter().collect(),
+                present: present.into_iter().collect(),
+                started,
+                missing,
+                plan,
+            })
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    Ok(MergeInputs { files, sets })
+}
+
+/// The shards of `set` with fewer rows among `rows` (the rows of the set's
+/// files) than its plan says they owe: `(K, rows there, rows owed)`. Rows
+/// are assigned to shards by their sample (`sample % N`); without a plan
+/// nothing is known to be short.
+pub fn short_shards(set: &ShardSet, rows: &[RunRow]) -> Vec<(usize, usize, usize)> {
+    let Some(plan) = &set.plan else {
+        return Vec::new();
+    };
+    let mut have = vec![0usize; set.shards];
+    for r in rows {
+        have[r.sample % set.shards] += 1;
+    }
+    set.present
+        .iter()
+        .filter_map(|&k| {
+            let owed = plan.rows_of(k);
+            (have[k] < owed).then_some((k, have[k], owed))
+        })
+        .collect()
 }
 
 /// Mean and percentiles (nearest rank) of the finite values of a column.
