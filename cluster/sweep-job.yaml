@@ -1,11 +1,16 @@
-# A large sweep as a Kubernetes Indexed Job: pod K of N runs the slice K/N
-# of the sample (JOB_COMPLETION_INDEX is K) and writes its rows to a shared
-# volume; merge them afterwards with
-#   sweep --merge /results/runs-*-of-16.csv --out /results/merged
-# The image is one you build with the sweep example and the scenarios/
-# directory in its working directory (for example from a Dockerfile that runs
-# `cargo build --release --example sweep`); the claim `sweep-results` is a
-# ReadWriteMany volume of your cluster.
+# A sweep as a Kubernetes Indexed Job: pod K of N (JOB_COMPLETION_INDEX is
+# K) runs the slice K/N of a family's sample (the samples i with
+# i % N == K) and writes its rows to a shared volume as
+# /results/runs-K-of-N.csv; cluster/sweep-merge-job.yaml merges them:
+#
+#   kubectl apply -f cluster/sweep-job.yaml
+#   kubectl wait --for=condition=complete --timeout=24h job/arm-sweep
+#   kubectl apply -f cluster/sweep-merge-job.yaml
+#
+# The image is cluster/Dockerfile's (the sweep binary on the PATH, the
+# repository's scenarios/ in its working directory); push it where the
+# cluster pulls from and name it below. The claim `sweep-results` is a
+# ReadWriteMany volume of your cluster. SHARDS must equal `completions`.
 apiVersion: batch/v1
 kind: Job
 metadata:
@@ -21,13 +26,24 @@ spec:
       containers:
         - name: sweep
           image: registry.example/nmpc-sweep:latest
+          env:
+            - name: FAMILY
+              value: scenarios/families/mixed.toml
+            - name: SAMPLES
+              value: "2000"
+            - name: SHARDS
+              value: "16"
+            - name: THREADS
+              value: "4"
+            - name: OUT
+              value: /results
           command:
             - sh
             - -c
             - >-
-              sweep scenarios/families/mixed.toml --samples 2000
-              --shard "${JOB_COMPLETION_INDEX}/16" --threads 4
-              --out /results --quiet
+              exec sweep "$FAMILY" --samples "$SAMPLES"
+              --shard "$JOB_COMPLETION_INDEX/$SHARDS"
+              --threads "$THREADS" --out "$OUT" --quiet
           resources:
             requests:
               cpu: "4"
