@@ -4,6 +4,7 @@
 //! counting global allocator.
 
 mod browser;
+mod cluster;
 mod cstr;
 mod ocp_qp_arm;
 mod paper_claims;
