@@ -308,28 +308,36 @@ fn gaps_report(set: &ShardSet, short: &[(usize, usize, usize)]) -> String {
             count: set.shards,
         })
     };
-    let mut lines = Vec::new();
+    // (K, what is wrong), listed in shard order.
+    let mut lines: Vec<(usize, String)> = Vec::new();
     for &k in &set.started {
-        lines.push(format!(
-            "  shard {k}/{}: incomplete: it started and has not finished (stopped, or still running): {} and no {}",
-            set.shards,
-            partial_path(std::path::Path::new(&name(k))).display(),
-            name(k)
+        lines.push((
+            k,
+            format!(
+                "incomplete: it started and has not finished (stopped, or still running): {} and no {}",
+                partial_path(std::path::Path::new(&name(k))).display(),
+                name(k)
+            ),
         ));
     }
     for &k in &set.missing {
-        lines.push(format!(
-            "  shard {k}/{}: missing: no {} and no trace of a run",
-            set.shards,
-            name(k)
-        ));
+        lines.push((k, format!("missing: no {} and no trace of a run", name(k))));
     }
     for &(k, have, owed) in short {
-        lines.push(format!(
-            "  shard {k}/{}: incomplete: {} has {have} rows of {owed}",
-            set.shards,
-            name(k)
+        lines.push((
+            k,
+            format!("incomplete: {} has {have} rows of {owed}", name(k)),
         ));
+    }
+    lines.sort_by_key(|l| l.0);
+    const LISTED: usize = 20;
+    let mut listed: Vec<String> = lines
+        .iter()
+        .take(LISTED)
+        .map(|(k, what)| format!("  shard {k}/{}: {what}", set.shards))
+        .collect();
+    if lines.len() > LISTED {
+        listed.push(format!("  and {} more", lines.len() - LISTED));
     }
     let mut rerun: Vec<usize> = set.to_rerun();
     rerun.extend(short.iter().map(|s| s.0));
@@ -344,7 +352,7 @@ fn gaps_report(set: &ShardSet, short: &[(usize, usize, usize)]) -> String {
         "{dirs}: {} of {} shards not complete:\n{}\n",
         rerun.len(),
         set.shards,
-        lines.join("\n")
+        listed.join("\n")
     );
     match &set.plan {
         Some(plan) => {
