@@ -295,7 +295,7 @@ fn start_shard(
         rerun,
         workdir: std::env::current_dir()?,
     };
-    plan.write(out)?;
+    plan.write(out, shard.index)?;
     std::fs::write(partial_path(&out.join(shard_rows_name(shard))), "")?;
     Ok(())
 }

@@ -382,15 +382,16 @@ impl ShardPlan {
         }
     }
 
-    /// Writes the plan into `dir` (whole, under a name of this process's
-    /// until written, as every shard writes it).
+    /// Writes the plan into `dir` for shard `index`: whole, under a name of
+    /// the shard's own until written, as every shard writes it at once.
     ///
     /// # Errors
     /// [`Error::Report`] when the file cannot be written.
-    pub fn write(&self, dir: &Path) -> Result<(), Error> {
+    pub fn write(&self, dir: &Path, index: usize) -> Result<(), Error> {
         let path = dir.join(Self::file_name(self.shards));
+        // Pods of one Job can share a process id; their shard index differs.
         let tmp = dir.join(format!(
-            ".{}.{}",
+            ".{}.{index}.{}",
             Self::file_name(self.shards),
             std::process::id()
         ));
