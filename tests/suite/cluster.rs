@@ -51,7 +51,9 @@ const START_TIMEOUT: Duration = Duration::from_secs(30);
 const JOB_TIMEOUT: Duration = Duration::from_secs(90);
 
 /// The sweep example, built by cargo with the test's own profile and
-/// target directory (a no-op when `cargo test` has built it already).
+/// target directory. `--workspace` resolves features as
+/// `cargo test --workspace` does, so that after it the build is a no-op
+/// (the example alone would build its dependencies with other features).
 fn sweep_binary() -> &'static Path {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
@@ -69,7 +71,14 @@ fn sweep_binary() -> &'static Path {
         };
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let out = Command::new(cargo)
-            .args(["build", "--example", "sweep", "--profile", &profile])
+            .args([
+                "build",
+                "--workspace",
+                "--example",
+                "sweep",
+                "--profile",
+                &profile,
+            ])
             .arg("--target-dir")
             .arg(target_dir)
             .arg("--message-format=json-render-diagnostics")
