@@ -239,17 +239,17 @@ fn slurm_programs() -> Option<BTreeMap<&'static str, PathBuf>> {
         .unwrap_or(false);
     let problem = if !missing.is_empty() {
         format!(
-            "{} not found (apt-get install slurm-wlm munge)",
+            "{} not found (apt-get install slurm-wlm munge; .ci/run installs them)",
             missing.join(", ")
         )
     } else if !root {
-        "it needs root (slurmd starts the jobs as their users)".to_string()
+        "it needs root (slurmd starts the jobs as their users): run the tests as root".to_string()
     } else {
         return Some(found);
     };
     assert!(
         std::env::var("CI").as_deref() != Ok("true"),
-        "Slurm test under CI=true: {problem}; .ci/run installs the packages"
+        "Slurm test under CI=true: {problem}"
     );
     // Written to stderr itself, not through `eprintln!`, so that the test
     // harness does not capture the notice of a passing test.
