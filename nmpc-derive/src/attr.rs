@@ -248,9 +248,17 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
     if !missing.is_empty() {
         let mut message = format!("`#[model(...)]` is missing {}", missing.join(", "));
         if !was_given("sample_time") && sample_time.is_none() {
-            message.push_str(
-                "; `sample_time` may be left out only when the struct has a field `sample_time: f64`",
+            let named = matches!(
+                &input.data,
+                Data::Struct(data) if matches!(data.fields, Fields::Named(_))
             );
+            message.push_str(if named {
+                "; `sample_time` may be left out only when the struct has a field `sample_time: f64`"
+            } else {
+                "; `sample_time` may be left out only when the struct has a field `sample_time: \
+                 f64`, and this one has no named fields: give a constant (`sample_time = 0.1`) \
+                 or a positional field (`sample_time = self.1`)"
+            });
         }
         errors.spanned(last_attr, message);
     }
@@ -309,10 +317,14 @@ pub(crate) fn parse(input: &DeriveInput) -> Result<ModelSpec, (Errors, Partial)>
     }
 }
 
-/// Checks that the input is a struct with named fields and returns their names.
+/// Checks that the input is a struct and returns the names of its named
+/// fields (none for a tuple or a unit struct: a plant without parameters, or
+/// with positional ones, is as good a model).
 fn check_shape(input: &DeriveInput, errors: &mut Errors) -> Vec<String> {
-    const HINT: &str = "`#[derive(Model)]` needs a struct with named fields holding the plant's \
-                        parameters, e.g. `struct Pendulum { length: f64, sample_time: f64 }`";
+    const HINT: &str = "`#[derive(Model)]` needs a struct holding the plant's parameters: with \
+                        named fields (`struct Pendulum { length: f64, sample_time: f64 }`), a \
+                        tuple struct (`struct Pendulum(f64);`) or a unit struct (`struct \
+                        Pendulum;`)";
     let ident = &input.ident;
     match &input.data {
         Data::Struct(data) => match &data.fields {
@@ -321,18 +333,7 @@ fn check_shape(input: &DeriveInput, errors: &mut Errors) -> Vec<String> {
                 .iter()
                 .filter_map(|f| f.ident.as_ref().map(Ident::to_string))
                 .collect(),
-            Fields::Unnamed(fields) => {
-                errors.spanned(fields, format!("`{ident}` is a tuple struct; {HINT}"));
-                Vec::new()
-            }
-            Fields::Unit => {
-                let semi = data.semi_token;
-                errors.spanned(
-                    quote::quote!(#ident #semi),
-                    format!("`{ident}` is a unit struct; {HINT}"),
-                );
-                Vec::new()
-            }
+            Fields::Unnamed(_) | Fields::Unit => Vec::new(),
         },
         Data::Enum(data) => {
             let token = data.enum_token;

@@ -421,3 +421,96 @@ fn generic_structs_pass_their_generics_through() {
     assert_eq!(linear.a[(0, 0)], 1.0);
     assert_eq!(linear.b[(0, 0)], 0.5 * 6.0);
 }
+
+/// A plant without parameters: a unit struct, the sample time a constant.
+/// The double integrator `p' = v`, `v' = u`.
+#[derive(Model)]
+#[model(states = 2, inputs = 1, dynamics = ode, integrator = rk4, sample_time = 0.25)]
+struct DoubleIntegrator;
+
+impl DoubleIntegrator {
+    fn ode<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+        SVector::from([x[1], u[0]])
+    }
+}
+
+#[test]
+fn a_unit_struct_is_a_model() {
+    let t = 0.25;
+    let (x, u) = (SVector::from([0.5, -1.5]), SVector::from([2.0]));
+    // RK4 is exact on this polynomial trajectory: p + v T + u T^2 / 2, v + u T.
+    let linear = DoubleIntegrator.linearize(&x, &u);
+    assert_eq!(DoubleIntegrator.sample_time(), t);
+    assert_relative_eq!(
+        linear.next,
+        SVector::from([0.5 - 1.5 * t + 2.0 * t * t / 2.0, -1.5 + 2.0 * t]),
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(
+        linear.a,
+        SMatrix::<f64, 2, 2>::new(1.0, t, 0.0, 1.0),
+        epsilon = 1e-15
+    );
+    assert_relative_eq!(
+        linear.b,
+        SMatrix::<f64, 2, 1>::new(t * t / 2.0, t),
+        epsilon = 1e-15
+    );
+    assert_eq!(
+        DoubleIntegrator.derivative(&x, &u),
+        SVector::from([-1.5, 2.0])
+    );
+}
+
+/// Positional parameters: a tuple struct `(rate, sample time)`, the scalar
+/// plant `x' = -rate x + u`, its sample time the field `self.1`.
+#[derive(Model)]
+#[model(states = 1, inputs = 1, dynamics = ode, integrator = rk4, substeps = 2, sample_time = self.1)]
+struct Decay(f64, f64);
+
+impl Decay {
+    fn ode<D: Number>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>) -> SVector<D, 1> {
+        SVector::from([u[0] - x[0] * self.0])
+    }
+}
+
+#[test]
+fn a_tuple_struct_is_a_model() {
+    let (rate, t, n) = (3.0, 0.4, 2);
+    let plant = Decay(rate, t);
+    assert_eq!(plant.sample_time(), t);
+    // One RK4 step of length h on x' = l x + u (l = -rate) is
+    // x+ = R(z) x + h S(z) u with z = h l, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24
+    // and S(z) = 1 + z/2 + z^2/6 + z^3/24; two steps compose.
+    let h = t / n as f64;
+    let z = -rate * h;
+    let r = 1.0 + z + z * z / 2.0 + z * z * z / 6.0 + z * z * z * z / 24.0;
+    let s = 1.0 + z / 2.0 + z * z / 6.0 + z * z * z / 24.0;
+    let (x, u) = (0.8, -0.3);
+    let once = |x: f64| r * x + h * s * u;
+    let linear = plant.linearize(&SVector::from([x]), &SVector::from([u]));
+    assert_relative_eq!(linear.next[0], once(once(x)), epsilon = 1e-14);
+    assert_relative_eq!(linear.a[(0, 0)], r * r, epsilon = 1e-14);
+    assert_relative_eq!(linear.b[(0, 0)], h * s * (r + 1.0), epsilon = 1e-14);
+}
+
+/// A unit struct with a discrete map: nothing but the method and a constant.
+#[derive(Model)]
+#[model(states = 1, inputs = 1, dynamics = step, integrator = discrete, sample_time = Self::T)]
+struct Halve;
+
+impl Halve {
+    const T: f64 = 2.0;
+
+    fn step<D: Number>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>) -> SVector<D, 1> {
+        SVector::from([x[0] * 0.5 + u[0]])
+    }
+}
+
+#[test]
+fn a_unit_struct_may_be_discrete() {
+    let linear = Halve.linearize(&SVector::from([3.0]), &SVector::from([1.0]));
+    assert_eq!(Halve.sample_time(), 2.0);
+    assert_eq!(linear.next[0], 2.5);
+    assert_eq!((linear.a[(0, 0)], linear.b[(0, 0)]), (0.5, 1.0));
+}

@@ -9,11 +9,10 @@ enum Pendulum {
 
 #[derive(Model)]
 #[model(states = 2, inputs = 1, dynamics = ode, integrator = rk4, sample_time = 0.1)]
-struct Tuple(f64, f64);
-
-#[derive(Model)]
-#[model(states = 2, inputs = 1, dynamics = ode, integrator = rk4, sample_time = 0.1)]
-struct Unit;
+union Bits {
+    value: f64,
+    raw: u64,
+}
 
 // The stub impls keep this from adding "trait not implemented" errors.
 fn sample_time_of(model: &impl Model<2, 1>) -> f64 {
@@ -21,5 +20,6 @@ fn sample_time_of(model: &impl Model<2, 1>) -> f64 {
 }
 
 fn main() {
-    let _ = sample_time_of(&Unit);
+    let _ = sample_time_of(&Pendulum::Short);
+    let _ = sample_time_of(&Bits { raw: 0 });
 }
