@@ -16,14 +16,25 @@
 //! row goes to standard error, nothing is written to standard output, and
 //! the exit status is 1.
 //! A usage error or an unreadable system gives status 2.
+//!
+//! Sizes are bounded before anything is read: the system file by
+//! [`fuzzy::limits::MAX_FCL_BYTES`], standard input by [`MAX_INPUT_BYTES`]
+//! (read no further than one byte past it, so a pipe is bounded too); above
+//! either the message names the limit.
 
 use fuzzy::{Engine, fcl};
 use std::fmt::Write as _;
 use std::io::{Read, Write};
 use std::process::ExitCode;
 
+/// The most bytes of CSV read from standard input: 256 MiB, some ten million
+/// rows of two numbers. The input and the output are held whole (nothing is
+/// written when a row fails).
+pub const MAX_INPUT_BYTES: u64 = 256 << 20;
+
 fn run(path: &str, input: &str) -> Result<String, (u8, String)> {
-    let text = std::fs::read_to_string(path).map_err(|e| (2, format!("{path}: {e}")))?;
+    // The errors of `read_file` name the file.
+    let text = fcl::read_file(path).map_err(|e| (2, e.to_string()))?;
     let system = fcl::load(&text).map_err(|e| (2, format!("{path}: {e}")))?;
     let mut engine = Engine::new(system).map_err(|e| (2, format!("{path}: {e}")))?;
     let inputs: Vec<String> = engine
@@ -138,8 +149,17 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     let mut input = String::new();
-    if let Err(e) = std::io::stdin().read_to_string(&mut input) {
-        eprintln!("standard input: {e}");
+    if let Err(e) = std::io::stdin()
+        .take(MAX_INPUT_BYTES + 1)
+        .read_to_string(&mut input)
+    {
+        eprintln!("fis: standard input: {e}");
+        return ExitCode::from(1);
+    }
+    if input.len() as u64 > MAX_INPUT_BYTES {
+        eprintln!(
+            "fis: standard input: more than the limit of {MAX_INPUT_BYTES} bytes (MAX_INPUT_BYTES)"
+        );
         return ExitCode::from(1);
     }
     match run(&args[0], &input) {

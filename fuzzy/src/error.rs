@@ -97,6 +97,30 @@ pub enum Error {
         /// The output variable's name.
         output: String,
     },
+    /// A file could not be read: it does not exist, cannot be opened, or is
+    /// not UTF-8 text.
+    #[error("{file}: cannot read it: {message}")]
+    Read {
+        /// The file.
+        file: String,
+        /// What the operating system (or the UTF-8 check) said.
+        message: String,
+    },
+    /// A file is larger than the limit on what is read
+    /// ([`crate::limits::MAX_FCL_BYTES`]); refused before its text is read.
+    #[error(
+        "{file}: {}the limit of {limit} bytes on an FCL file (fuzzy::limits::MAX_FCL_BYTES)",
+        size.map_or_else(|| "read past ".to_string(), |n| format!("{n} bytes, above "))
+    )]
+    TooLarge {
+        /// The file.
+        file: String,
+        /// Its length, or `None` for a stream (a pipe, a device) that went on
+        /// past the limit as it was read.
+        size: Option<u64>,
+        /// The limit, in bytes.
+        limit: u64,
+    },
     /// A name (variable, term) was not found.
     #[error("unknown {kind} `{name}`")]
     Unknown {

@@ -25,7 +25,7 @@
 
 use crate::error::{Error, Result};
 use crate::expr::Expression;
-use crate::limits::{MAX_RULES, MAX_TERMS, MAX_VARIABLES};
+use crate::limits::{MAX_FCL_BYTES, MAX_RULES, MAX_TERMS, MAX_VARIABLES};
 use crate::norm::{SNorm, TNorm};
 use crate::rule::{Rule, Scope, parse_at};
 use crate::system::{RuleBlock, System};
@@ -41,8 +41,16 @@ enum Tok {
     Eof,
 }
 
-struct Lexer {
-    chars: Vec<char>,
+/// The FCL lexer. It borrows the text and walks it by byte offset (always
+/// on a character boundary), decoding one or two characters ahead as it
+/// goes: its own memory is a few words whatever the file's length, and the
+/// only allocations are the tokens' and the raw lines' own text (each at
+/// most a line of the file, dropped or kept in the system as it is read).
+/// So reading a file takes memory linear in its bytes (the file itself),
+/// plus what the system read from it holds.
+struct Lexer<'a> {
+    text: &'a str,
+    /// Byte offset of the next character.
     pos: usize,
     line: usize,
     col: usize,
@@ -63,13 +71,14 @@ fn fcl_err(line: usize, column: usize, message: impl Into<String>) -> Error {
     }
 }
 
-impl Lexer {
+impl Lexer<'_> {
+    /// The `k`-th character ahead (`k` is 0 or 1: decoding is linear in it).
     fn peek_char(&self, k: usize) -> Option<char> {
-        self.chars.get(self.pos + k).copied()
+        self.text[self.pos..].chars().nth(k)
     }
     fn bump(&mut self) {
         if let Some(c) = self.peek_char(0) {
-            self.pos += 1;
+            self.pos += c.len_utf8();
             if c == '\n' {
                 self.line += 1;
                 self.col = 1;
@@ -132,14 +141,16 @@ impl Lexer {
                 match (self.peek_char(0), self.peek_char(1)) {
                     (Some('.'), Some('.')) => break,
                     (Some(d), _) if d.is_ascii_alphanumeric() || d == '.' => self.bump(),
-                    (Some('-' | '+'), _) if matches!(self.chars[self.pos - 1], 'e' | 'E') => {
+                    (Some('-' | '+'), _)
+                        if matches!(self.text[..self.pos].chars().next_back(), Some('e' | 'E')) =>
+                    {
                         self.bump()
                     }
                     _ => break,
                 }
             }
-            let s: String = self.chars[start..self.pos].iter().collect();
-            return match parse_number(&s) {
+            let s = &self.text[start..self.pos];
+            return match parse_number(s) {
                 Some(v) => t(Tok::Num(v)),
                 None => Err(fcl_err(line, col, format!("bad number `{s}`"))),
             };
@@ -152,18 +163,18 @@ impl Lexer {
             {
                 self.bump();
             }
-            return t(Tok::Ident(self.chars[start..self.pos].iter().collect()));
+            return t(Tok::Ident(self.text[start..self.pos].to_string()));
         }
-        let two: String = [c, self.peek_char(1).unwrap_or(' ')].iter().collect();
+        let rest = &self.text[self.pos..];
         for s in [":=", ".."] {
-            if two == s {
+            if rest.starts_with(s) {
                 self.bump();
                 self.bump();
                 return t(Tok::Sym(s));
             }
         }
         for s in [":", ";", "(", ")", ",", "|"] {
-            if c.to_string() == s {
+            if rest.starts_with(s) {
                 self.bump();
                 return t(Tok::Sym(s));
             }
@@ -201,8 +212,8 @@ fn parse_number(s: &str) -> Option<f64> {
     }
 }
 
-struct Parser {
-    lex: Lexer,
+struct Parser<'a> {
+    lex: Lexer<'a>,
     look: Token,
 }
 
@@ -286,7 +297,7 @@ fn show(t: &Tok) -> String {
     }
 }
 
-impl Parser {
+impl Parser<'_> {
     fn advance(&mut self) -> Result<Token> {
         let next = self.lex.next()?;
         Ok(core::mem::replace(&mut self.look, next))
@@ -686,6 +697,59 @@ impl Parser {
     }
 }
 
+/// The text of an FCL file, read only when it is within
+/// [`MAX_FCL_BYTES`]: the file's length is checked first, and the read
+/// stops one byte past the limit, so that a pipe or a device is bounded too.
+///
+/// # Errors
+/// [`Error::TooLarge`] naming the file, its size and the limit;
+/// [`Error::Read`] naming the file when it cannot be opened or read, or is
+/// not UTF-8.
+pub fn read_file(path: impl AsRef<std::path::Path>) -> Result<String> {
+    use std::io::Read as _;
+    let path = path.as_ref();
+    let file = path.display().to_string();
+    let read_error = |e: std::io::Error| Error::Read {
+        file: file.clone(),
+        message: e.to_string(),
+    };
+    let handle = std::fs::File::open(path).map_err(read_error)?;
+    let len = handle.metadata().map_err(read_error)?.len();
+    if len > MAX_FCL_BYTES {
+        return Err(Error::TooLarge {
+            file,
+            size: Some(len),
+            limit: MAX_FCL_BYTES,
+        });
+    }
+    // A regular file's length sizes the buffer; a stream's is 0.
+    let mut bytes = Vec::with_capacity(usize::try_from(len).unwrap_or(0));
+    handle
+        .take(MAX_FCL_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(read_error)?;
+    if bytes.len() as u64 > MAX_FCL_BYTES {
+        return Err(Error::TooLarge {
+            file,
+            size: None,
+            limit: MAX_FCL_BYTES,
+        });
+    }
+    String::from_utf8(bytes).map_err(|e| Error::Read {
+        file: file.clone(),
+        message: format!("not UTF-8 text: {e}"),
+    })
+}
+
+/// Reads a system from an FCL file: [`read_file`], then [`load`].
+///
+/// # Errors
+/// As [`read_file`]; [`load`]'s errors (with their line and column) as they
+/// are, for the caller to put the file's name to.
+pub fn load_file(path: impl AsRef<std::path::Path>) -> Result<System> {
+    load(&read_file(path)?)
+}
+
 /// Reads a system from FCL text.
 ///
 /// # Errors
@@ -693,7 +757,7 @@ impl Parser {
 /// included: their column is translated to the file's).
 pub fn load(text: &str) -> Result<System> {
     let mut lex = Lexer {
-        chars: text.chars().collect(),
+        text,
         pos: 0,
         line: 1,
         col: 1,

@@ -59,7 +59,9 @@
 //! Reading, building and evaluating never panic, overflow the stack or
 //! hang on bad input: they end in an [`Error`] that names the line and
 //! column, the rule, the term or the variable, and the limit broken (see
-//! [`limits`]: rules, nesting of conditions and expressions, quadrature).
+//! [`limits`]: rules, nesting of conditions and expressions, quadrature,
+//! and the size of an FCL file, checked before it is read by
+//! [`fcl::read_file`] and [`fcl::load_file`]).
 //!
 //! - Inputs must be finite: NaN is refused ([`Error::NanInput`]) and so is
 //!   an infinity ([`Error::InfiniteInput`]), rather than clamped to the

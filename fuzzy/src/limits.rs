@@ -3,6 +3,9 @@
 //! an error naming the limit, before any work starts, instead of exhausting
 //! the stack, the memory or the time.
 //!
+//! A file is bounded before it is read: [`crate::fcl::read_file`] and
+//! [`crate::fcl::load_file`] refuse one above [`MAX_FCL_BYTES`].
+//!
 //! The readers check these as they go (the FCL reader names the line and
 //! column, [`crate::Rule::parse`] the rule and column,
 //! [`crate::Expression::parse`] the column); [`crate::Engine::new`] checks
@@ -52,3 +55,15 @@ pub const MAX_TERMS: usize = 1_000;
 /// The most points a piecewise-linear shape (`Shape::Points`, FCL
 /// `(x, y) ...` or `Discrete`) may have.
 pub const MAX_POINTS: usize = 10_000;
+
+/// The largest FCL file [`crate::fcl::read_file`] and
+/// [`crate::fcl::load_file`] read: 64 MiB.
+///
+/// A file's length is checked before anything is read, and the read itself
+/// stops one byte past the limit, so that a stream (a pipe, a device, a file
+/// that grows) is bounded too. A system at the other limits (say
+/// [`MAX_RULES`] rules of a few hundred bytes) fits; the arm's rule base is
+/// under 2 KiB. The reader's own memory is linear in the file's bytes (its
+/// lexer borrows the text), so what this bounds is the text and the time to
+/// read it.
+pub const MAX_FCL_BYTES: u64 = 64 << 20;

@@ -1,6 +1,7 @@
-//! Evaluation allocates nothing once the engine is built: counted with a
-//! global allocator (this test binary only), per thread, so that the test
-//! harness's own threads do not count.
+//! Evaluation allocates nothing once the engine is built, and reading FCL
+//! holds no copy of the text: counted with a global allocator (this test
+//! binary only), per thread, so that the test harness's own threads do not
+//! count. It counts allocations, and the bytes live at once (their peak).
 
 use fuzzy::{Engine, Integration, fcl};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -13,30 +14,64 @@ const ARM_FCL: &str = include_str!("../../robot-arm/systems/arm_weights.fcl");
 struct Counting;
 
 thread_local! {
-    // const-initialised without a destructor: reading it never allocates
+    // const-initialised without a destructor: reading them never allocates
     static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+    /// Bytes allocated and not freed on this thread (wrapping: a block freed
+    /// on another thread than its own makes it meaningless there, and this
+    /// binary's tests free on the thread that allocated).
+    static LIVE: Cell<usize> = const { Cell::new(0) };
+    static PEAK: Cell<usize> = const { Cell::new(0) };
 }
 
 fn count() {
     let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
 }
 
+fn grow(bytes: usize) {
+    let _ = LIVE.try_with(|live| {
+        let now = live.get().wrapping_add(bytes);
+        live.set(now);
+        let _ = PEAK.try_with(|peak| peak.set(peak.get().max(now)));
+    });
+}
+
+fn shrink(bytes: usize) {
+    let _ = LIVE.try_with(|live| live.set(live.get().wrapping_sub(bytes)));
+}
+
 fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
+}
+
+/// The bytes live now, and the peak reset to them.
+fn reset_peak() -> usize {
+    let live = LIVE.with(Cell::get);
+    PEAK.with(|peak| peak.set(live));
+    live
+}
+
+fn peak() -> usize {
+    PEAK.with(Cell::get)
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         count();
+        grow(layout.size());
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        shrink(layout.size());
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         count();
+        // Counted as a new block before the old one is freed, as a moving
+        // reallocation holds both.
+        grow(new_size);
+        shrink(layout.size());
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
@@ -94,5 +129,29 @@ fn evaluation_does_not_allocate() {
         0,
         "evaluate allocated {} times",
         after - before
+    );
+}
+
+/// Reading FCL borrows the text: over 8 MiB of comments and blank lines
+/// around the arm's rule base, reading takes at its peak no more than a
+/// small fraction of the text (a lexer holding the text as `char`s would take
+/// four times its length), and gives the rule base's system.
+#[test]
+fn reading_fcl_holds_no_copy_of_the_text() {
+    let comment = format!("(* {} *)\n", "x".repeat(1 << 20));
+    let mut text = String::new();
+    for _ in 0..8 {
+        text.push_str(&comment);
+        text.push_str(&"\n".repeat(1 << 10));
+    }
+    text.push_str(ARM_FCL);
+    let base = reset_peak();
+    let system = fcl::load(&text).unwrap();
+    let used = peak().wrapping_sub(base);
+    assert_eq!(system, fcl::load(ARM_FCL).unwrap());
+    assert!(
+        used < text.len() / 16,
+        "reading {} bytes of FCL took {used} bytes at its peak",
+        text.len()
     );
 }

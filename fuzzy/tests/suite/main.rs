@@ -3,6 +3,7 @@
 //! global allocator.
 
 mod fcl;
+mod files;
 mod fuzz_props;
 mod golden;
 mod inference;
