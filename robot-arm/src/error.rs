@@ -31,14 +31,32 @@ pub enum Error {
         /// The largest reachable distance, in metres.
         max_reach: f64,
     },
-    /// A scenario file could not be read.
-    #[error("{file}: cannot read the scenario: {source}")]
+    /// A file (a scenario, a family, a rule base, a sweep's rows) could not
+    /// be opened or read, or is not UTF-8 text.
+    #[error("{file}: cannot read it: {source}")]
     Io {
         /// The file.
         file: String,
         /// What the operating system said.
         #[source]
         source: std::io::Error,
+    },
+    /// A file is larger than the limit on what is read of its kind (see
+    /// [`crate::input`]); refused before its text is read.
+    #[error(
+        "{file}: {}the limit of {limit} bytes on a {what} file",
+        size.map_or_else(|| "read past ".to_string(), |n| format!("{n} bytes, above "))
+    )]
+    TooLarge {
+        /// The file.
+        file: String,
+        /// What the file is: `scenario`, `rule base`, `rows`.
+        what: &'static str,
+        /// Its length, or `None` for a stream (a pipe, a device) that went on
+        /// past the limit as it was read.
+        size: Option<u64>,
+        /// The limit, in bytes (one of [`crate::input`]'s constants).
+        limit: u64,
     },
     /// A scenario file is not valid TOML or does not fit the scenario's schema
     /// (unknown key, wrong type, missing field). The message has the line and

@@ -455,9 +455,11 @@ impl Family {
     /// the family file's directory.
     ///
     /// # Errors
-    /// [`Error::Io`] when a file cannot be read; as [`Family::from_str`].
+    /// [`Error::Io`] when a file cannot be read, [`Error::TooLarge`] when it
+    /// is above [`crate::input::MAX_SCENARIO_BYTES`] (checked before
+    /// reading); as [`Family::from_str`].
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
-        let (text, file) = crate::scenario::read_text(path.as_ref())?;
+        let (text, file) = crate::scenario::read_text(path.as_ref(), "scenario family")?;
         Self::from_str(&text, &file)
     }
 
@@ -484,10 +486,7 @@ impl Family {
                     .unwrap_or(std::path::Path::new(""));
                 let path = dir.join(&name);
                 let shown = path.display().to_string();
-                let text = std::fs::read_to_string(&path).map_err(|source| Error::Io {
-                    file: shown.clone(),
-                    source,
-                })?;
+                let (text, _) = crate::scenario::read_text(&path, "scenario")?;
                 let table: toml::Table = toml::from_str(&text).map_err(|source| Error::Parse {
                     file: shown.clone(),
                     source,

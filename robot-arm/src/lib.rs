@@ -71,6 +71,7 @@
 //!   tunable form and the tuner's objective.
 //! - [`stiffness`]: the dynamics' fastest mode against RK4's stability
 //!   region, for scenario validation.
+//! - [`input`]: the size limits on the files read, and the bounded reader.
 //! - [`weights`]: the fuzzy weight schedulers (the paper's rule base, the
 //!   tuned one, any FCL file with the arm's variables).
 #![warn(missing_docs)]
@@ -81,6 +82,7 @@ pub mod dynamics;
 mod error;
 pub mod family;
 pub mod geometry;
+pub mod input;
 pub mod kinematics;
 pub mod params;
 pub mod path;

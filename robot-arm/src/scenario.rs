@@ -476,13 +476,15 @@ fn check_base_crossing(
     Ok(())
 }
 
-/// The text of a file and its name for messages.
-pub(crate) fn read_text(path: &std::path::Path) -> Result<(String, String), Error> {
-    let file = path.display().to_string();
-    match std::fs::read_to_string(path) {
-        Ok(text) => Ok((text, file)),
-        Err(source) => Err(Error::Io { file, source }),
-    }
+/// The text of a scenario or family file (at most
+/// [`crate::input::MAX_SCENARIO_BYTES`]) and its name for messages; `what`
+/// names the kind of file in them.
+pub(crate) fn read_text(
+    path: &std::path::Path,
+    what: &'static str,
+) -> Result<(String, String), Error> {
+    let text = crate::input::read_text(path, crate::input::MAX_SCENARIO_BYTES, what)?;
+    Ok((text, path.display().to_string()))
 }
 
 /// A number for messages: plain where it reads well, in exponent form where
@@ -503,10 +505,11 @@ impl Scenario {
     /// Loads and validates a scenario file.
     ///
     /// # Errors
-    /// [`Error::Io`] when the file cannot be read; otherwise as
+    /// [`Error::Io`] when the file cannot be read, [`Error::TooLarge`] above
+    /// [`crate::input::MAX_SCENARIO_BYTES`] (checked before reading); otherwise as
     /// [`Scenario::from_str`], with the file's path in the message.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
-        let (text, file) = read_text(path.as_ref())?;
+        let (text, file) = read_text(path.as_ref(), "scenario")?;
         Self::from_str(&text, &file)
     }
 

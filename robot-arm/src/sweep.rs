@@ -196,13 +196,16 @@ pub fn write_rows(path: &Path, rows: &[RunRow]) -> Result<(), Error> {
 /// Reads rows written by [`write_rows`].
 ///
 /// # Errors
-/// [`Error::Rows`] naming the file (and the line of a malformed row).
+/// [`Error::Io`] when the file cannot be read, [`Error::TooLarge`] above
+/// [`crate::input::MAX_ROWS_BYTES`] (checked before reading); [`Error::Rows`]
+/// naming the file (and the line of a malformed row).
 pub fn read_rows(path: &Path) -> Result<Vec<RunRow>, Error> {
     let rows_error = |e: csv::Error| Error::Rows {
         file: path.display().to_string(),
         problem: e.to_string(),
     };
-    let mut r = csv::Reader::from_path(path).map_err(rows_error)?;
+    let text = crate::input::read_text(path, crate::input::MAX_ROWS_BYTES, "rows")?;
+    let mut r = csv::Reader::from_reader(text.as_bytes());
     r.deserialize().map(|row| row.map_err(rows_error)).collect()
 }
 

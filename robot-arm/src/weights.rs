@@ -171,15 +171,14 @@ impl RuleBase {
     /// Reads an FCL file; the label is `fuzzy:` and the file's stem.
     ///
     /// # Errors
-    /// [`Error::RuleBase`] naming the file when it cannot be read, is not
-    /// valid FCL or lacks the arm's variables.
+    /// [`Error::Io`] when the file cannot be read, [`Error::TooLarge`] when
+    /// it is above [`crate::input::MAX_RULE_BASE_BYTES`] (checked before
+    /// reading); [`Error::RuleBase`] naming the file when it is not valid FCL
+    /// or lacks the arm's variables.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
         let path = path.as_ref();
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::RuleBase {
-            file: file.clone(),
-            problem: format!("cannot read the fuzzy system: {e}"),
-        })?;
+        let text = crate::input::read_text(path, crate::input::MAX_RULE_BASE_BYTES, "rule base")?;
         let stem = path
             .file_stem()
             .map_or_else(|| file.clone(), |s| s.to_string_lossy().into_owned());

@@ -5,5 +5,6 @@
 mod family;
 mod fuzz_props;
 mod rti;
+mod sizes;
 mod sweep_claims;
 mod weights;
