@@ -8,7 +8,7 @@ use crate::problem::constraint::InputRate;
 use crate::problem::cost::{Objective, Parted};
 use crate::problem::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::problem::scheduler::SchedulerContext;
-use crate::report::Report;
+use crate::report::{QpFailure, Report, Status};
 use crate::sqp::driver::{self, Plan};
 use crate::sqp::{Problem, RowPrices};
 use crate::team::Team;
@@ -790,6 +790,18 @@ where
             }
             None => (&prediction.states[..], &prediction.inputs[..]),
         };
+        // Which hard state bound made the step infeasible: read off the
+        // prediction returned, in user units.
+        if report.status == Status::QpFailed(QpFailure::Infeasible)
+            && prediction.valid
+            && let Some(bound) = crate::diagnose::hard_bound_violation(
+                predicted_states,
+                &self.state_bounds,
+                self.settings.state_bound_softening,
+            )
+        {
+            report.status = Status::Infeasible(bound);
+        }
         report.solve_time = start.elapsed();
         report.feedback_time = report.solve_time.saturating_sub(preparation);
         Ok(Step {

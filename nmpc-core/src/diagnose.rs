@@ -1,15 +1,16 @@
 //! Where a prediction went non-finite: re-evaluates the model, the cost and
 //! the constraints stage by stage along a plan and names the first value
 //! that is NaN or infinite. Runs only after a solve found something
-//! non-finite, so it may repeat work the solver did.
+//! non-finite, so it may repeat work the solver did. Also: which hard state
+//! bound an infeasible step's plan violates.
 
 use nalgebra::SVector;
 
 use crate::ad::fwd::{self, Fwd64};
 use crate::problem::cost::Objective;
-use crate::report::NonFinite;
+use crate::report::{BoundViolation, NonFinite};
 use crate::sqp::Problem;
-use crate::{Constraint, HessianApproximation, Model, Stage};
+use crate::{Bounds, Constraint, HessianApproximation, Model, Softening, Stage};
 
 /// The first non-finite value along the plan whose stage inputs are
 /// `input(0..Np)`: stage `j` (from 1) is the model's step from `x_{j-1}`
@@ -180,4 +181,56 @@ where
     out.iter()
         .map(|v| fwd::jacobian(&SVector::<_, 1>::from([*v])).transpose())
         .collect()
+}
+
+/// The hard state bound the predicted states `x_1..x_Np` violate most
+/// ([`BoundViolation`]), or `None` when they keep every hard side. A side is
+/// hard when its own softening, or `default` for a side without one, is
+/// [`Softening::Hard`]. One pass over the stages: it runs only on a step
+/// whose QP was infeasible.
+pub(crate) fn hard_bound_violation<const NX: usize>(
+    states: &[SVector<f64, NX>],
+    bounds: &Bounds<NX>,
+    default: Softening,
+) -> Option<BoundViolation> {
+    let mut worst: Option<BoundViolation> = None;
+    for (component, upper) in bounds.finite_sides() {
+        if bounds.side_softening(component, upper, default) != Softening::Hard {
+            continue;
+        }
+        let bound = if upper {
+            bounds.upper()[component]
+        } else {
+            bounds.lower()[component]
+        };
+        let mut side: Option<BoundViolation> = None;
+        for (i, x) in states.iter().enumerate() {
+            let value = x[component];
+            let violation = if upper { value - bound } else { bound - value };
+            if !(violation > 0.0 && violation.is_finite()) {
+                continue;
+            }
+            let first_stage = side.map_or(i + 1, |s| s.first_stage);
+            if side.is_none_or(|s| violation > s.violation) {
+                side = Some(BoundViolation {
+                    component,
+                    upper,
+                    bound,
+                    stage: i + 1,
+                    value,
+                    violation,
+                    first_stage,
+                });
+            }
+        }
+        // Sides come by component; the earlier stage wins a tie.
+        if let Some(s) = side
+            && worst.is_none_or(|w| {
+                s.violation > w.violation || (s.violation == w.violation && s.stage < w.stage)
+            })
+        {
+            worst = Some(s);
+        }
+    }
+    worst
 }

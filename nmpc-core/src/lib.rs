@@ -150,7 +150,7 @@ pub use problem::model::{
 };
 pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use problem::stage::Stage;
-pub use report::{NonFinite, QpFailure, Report, Status};
+pub use report::{BoundViolation, NonFinite, QpFailure, Report, Status};
 pub use settings::{
     Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DefectPricing, Formulation,
     HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON, MAX_SUBSTEPS,

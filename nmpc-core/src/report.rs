@@ -38,6 +38,15 @@ pub enum Status {
     /// the prediction; the shifted last plan, clamped, is returned. Says
     /// where: the first stage and component found non-finite.
     NonFiniteModel(NonFinite),
+    /// A QP was infeasible ([`QpFailure::Infeasible`]) and the returned
+    /// plan's prediction violates a hard state bound: says which bound, where
+    /// and by how much. The input returned is as for [`Status::QpFailed`]
+    /// (the last accepted iterate, or the shifted last plan clamped to the
+    /// bounds). An infeasible QP whose returned prediction keeps every hard
+    /// state bound (the infeasibility lies in the linearised constraint rows,
+    /// the input-rate bounds, or the linearisation) stays
+    /// `QpFailed(QpFailure::Infeasible)`.
+    Infeasible(BoundViolation),
 }
 
 impl Status {
@@ -50,7 +59,10 @@ impl Status {
     pub fn is_failure(&self) -> bool {
         matches!(
             self,
-            Status::LineSearchFailed | Status::QpFailed(_) | Status::NonFiniteModel(_)
+            Status::LineSearchFailed
+                | Status::QpFailed(_)
+                | Status::NonFiniteModel(_)
+                | Status::Infeasible(_)
         )
     }
 
@@ -65,6 +77,7 @@ impl Status {
             Status::LineSearchFailed => "line_search_failed",
             Status::QpFailed(_) => "qp_failed",
             Status::NonFiniteModel(_) => "non_finite_model",
+            Status::Infeasible(_) => "infeasible",
         }
     }
 }
@@ -82,6 +95,7 @@ impl core::fmt::Display for Status {
             Status::LineSearchFailed => f.write_str("line search failed"),
             Status::QpFailed(why) => write!(f, "QP failed: {why}"),
             Status::NonFiniteModel(at) => write!(f, "the prediction is not finite: {at}"),
+            Status::Infeasible(bound) => write!(f, "infeasible: {bound}"),
         }
     }
 }
@@ -148,6 +162,59 @@ impl core::fmt::Display for NonFinite {
             }
             NonFinite::Unlocated => f.write_str("a second derivative of the cost"),
         }
+    }
+}
+
+/// The hard state bound that an infeasible step's plan violates most
+/// ([`Status::Infeasible`]), measured along the prediction the step returns
+/// (`Step::predicted_states`, in the user's units).
+///
+/// It is the violation of the plan returned, not the least violation any
+/// plan could reach: at a fallback, the shifted last plan's. Among all hard
+/// sides (those whose softening, their own or
+/// [`crate::Settings::state_bound_softening`], is
+/// [`crate::Softening::Hard`]) it is the largest violation over the stages
+/// (the earliest stage among equal ones, then the lowest component).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub struct BoundViolation {
+    /// The state component.
+    pub component: usize,
+    /// Whether the upper bound is violated (else the lower).
+    pub upper: bool,
+    /// The bound.
+    pub bound: f64,
+    /// The stage of the largest violation, from 1 (`x_stage`).
+    pub stage: usize,
+    /// The predicted value there.
+    pub value: f64,
+    /// How far it lies beyond the bound, positive.
+    pub violation: f64,
+    /// The first stage at which this side is violated.
+    pub first_stage: usize,
+}
+
+// Equality is reflexive: the solver reports only finite values here (a
+// prediction that is not finite is `Status::NonFiniteModel`).
+impl Eq for BoundViolation {}
+
+impl core::fmt::Display for BoundViolation {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let (side, beyond) = if self.upper {
+            ("upper", "above")
+        } else {
+            ("lower", "below")
+        };
+        write!(
+            f,
+            "the hard {side} bound {} on state component {} is violated along the returned \
+             plan: {} at stage {} is {} {beyond} it",
+            self.bound, self.component, self.value, self.stage, self.violation
+        )?;
+        if self.first_stage < self.stage {
+            write!(f, " (violated from stage {})", self.first_stage)?;
+        }
+        f.write_str("; soften the bound, or check that it can be held from this state")
     }
 }
 

@@ -27,6 +27,11 @@ pub const MAX_SUBSTEPS: usize = 100_000;
 /// larger cap only turns a failing step into an apparent hang.
 pub const MAX_ITERATIONS: usize = 10_000;
 
+/// The prediction horizon of [`Settings::default`], and of a builder or a
+/// settings file that sets neither horizon: 10 samples. One that sets only
+/// the control horizon gets the longer of this and the control horizon.
+pub const DEFAULT_PREDICTION_HORIZON: usize = 10;
+
 /// The default of [`Settings::memory_limit`]: 4 GiB.
 pub const DEFAULT_MEMORY_LIMIT: usize = 4 << 30;
 
@@ -229,6 +234,10 @@ pub enum IterationMode {
 
 /// Whether constraints may be violated at a price.
 ///
+/// [`Softening::default`] is soft at a penalty of `1e4`, the default of
+/// [`Settings::constraint_softening`]; state bounds are hard unless softened
+/// ([`Settings::state_bound_softening`] defaults to [`Softening::Hard`]).
+///
 /// With the `serde` feature it reads and writes as `"hard"` or
 /// `{ soft = { penalty = 1e4 } }` (TOML; `{"soft": {"penalty": 1e4}}` in
 /// JSON); a penalty that is not positive and finite is refused.
@@ -305,16 +314,27 @@ impl Softening {
 ///     .build()?;
 /// assert_eq!(settings.control_horizon, 5);
 ///
+/// // A horizon left unset follows the one that is set.
+/// let short = Settings::builder().prediction_horizon(5).build()?;
+/// assert_eq!((short.prediction_horizon, short.control_horizon), (5, 5));
+/// let long = Settings::builder().control_horizon(30).build()?;
+/// assert_eq!((long.prediction_horizon, long.control_horizon), (30, 30));
+///
 /// // Errors name the field and its value.
-/// let err = Settings::builder().control_horizon(30).build().unwrap_err();
+/// let err = Settings::builder()
+///     .prediction_horizon(20)
+///     .control_horizon(30)
+///     .build()
+///     .unwrap_err();
 /// assert!(err.to_string().contains("control_horizon"), "{err}");
 /// # Ok::<(), nmpc_core::Error>(())
 /// ```
 ///
 /// With the `serde` feature, `Settings` reads and writes every field under
-/// its own name; missing fields take their defaults, an unknown field is
-/// refused by name, `time_budget` is in seconds (a number) and
-/// `memory_limit` in bytes, and the result is validated as by the builder.
+/// its own name; missing fields take their defaults (a missing horizon
+/// follows the other as with the builder), an unknown field is refused by
+/// name, `time_budget` is in seconds (a number) and `memory_limit` in bytes,
+/// and the result is validated as by the builder.
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(
     feature = "serde",
@@ -323,10 +343,30 @@ impl Softening {
 )]
 #[non_exhaustive]
 pub struct Settings {
-    /// Prediction horizon `Np`, in samples (at least 1).
+    /// Prediction horizon `Np`, in samples (at least 1). Default
+    /// [`DEFAULT_PREDICTION_HORIZON`]; where the builder or a settings file
+    /// sets only the control horizon, the longer of that default and `Nc`.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default = "unset_horizon", deserialize_with = "prediction_horizon")
+    )]
     pub prediction_horizon: usize,
     /// Control horizon `Nc <= Np`: the number of free inputs; inputs after
     /// the first `Nc` are held at the last free one (move blocking).
+    ///
+    /// Default: the prediction horizon. A builder or a settings file that
+    /// leaves it unset gives it the prediction horizon's value, so that
+    /// setting one horizon alone is never an error. `Nc = Np` (no move
+    /// blocking) is the full optimal control problem, as acados and do-mpc
+    /// solve it by default; move blocking (`min(10, Np)`, say) is an
+    /// approximation to choose for its cheaper condensed QP in single
+    /// shooting, not one a default should make. A value changed field by
+    /// field has no such link: set both fields, or use
+    /// [`Settings::with_horizons`].
+    #[cfg_attr(
+        feature = "serde",
+        serde(default = "unset_horizon", deserialize_with = "control_horizon")
+    )]
     pub control_horizon: usize,
     /// Single or multiple shooting.
     pub formulation: Formulation,
@@ -368,7 +408,11 @@ pub struct Settings {
     /// their own ([`crate::Constraint::softening`]).
     pub constraint_softening: Softening,
     /// Softening of the state bounds' sides that do not choose their own
-    /// ([`Bounds::soft`], [`Bounds::hard`]).
+    /// ([`Bounds::soft`], [`Bounds::hard`]). Default [`Softening::Hard`]: a
+    /// bound holds unless the user softens it, here or side by side, as in
+    /// acados and do-mpc. A step that hard bounds make infeasible reports
+    /// [`crate::Status::Infeasible`], naming the bound and by how much the
+    /// returned plan's prediction violates it.
     pub state_bound_softening: Softening,
     /// Armijo constant of the line search, in (0, 0.5).
     pub armijo: f64,
@@ -385,8 +429,8 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Self {
-            prediction_horizon: 10,
-            control_horizon: 10,
+            prediction_horizon: DEFAULT_PREDICTION_HORIZON,
+            control_horizon: DEFAULT_PREDICTION_HORIZON,
             formulation: Formulation::default(),
             hessian: HessianApproximation::default(),
             mode: IterationMode::default(),
@@ -399,7 +443,7 @@ impl Default for Settings {
             time_budget: None,
             regularization: 1.0e-6,
             constraint_softening: Softening::default(),
-            state_bound_softening: Softening::default(),
+            state_bound_softening: Softening::Hard,
             armijo: 1.0e-4,
             min_step: 1.0e-3,
             memory_limit: DEFAULT_MEMORY_LIMIT,
@@ -430,6 +474,8 @@ impl Settings {
     pub fn builder() -> SettingsBuilder {
         SettingsBuilder {
             settings: Self::default(),
+            prediction_horizon: None,
+            control_horizon: None,
         }
     }
 
@@ -583,11 +629,43 @@ impl Settings {
 }
 
 /// Builds validated [`Settings`]: each method sets the field of its name
-/// (documented on [`Settings`]); unset fields keep their defaults.
+/// (documented on [`Settings`]); unset fields keep their defaults, except
+/// that a horizon left unset follows the one that is set (see
+/// [`Settings::control_horizon`]).
 #[derive(Clone, Debug)]
 #[must_use = "a builder does nothing until `build` is called"]
 pub struct SettingsBuilder {
     settings: Settings,
+    prediction_horizon: Option<usize>,
+    control_horizon: Option<usize>,
+}
+
+/// The horizons `(Np, Nc)` from those that are set: an unset control
+/// horizon is the prediction horizon, an unset prediction horizon
+/// [`DEFAULT_PREDICTION_HORIZON`] or the control horizon if longer.
+fn resolve_horizons(np: Option<usize>, nc: Option<usize>) -> (usize, usize) {
+    match (np, nc) {
+        (Some(np), Some(nc)) => (np, nc),
+        (Some(np), None) => (np, np),
+        (None, Some(nc)) => (DEFAULT_PREDICTION_HORIZON.max(nc), nc),
+        (None, None) => (DEFAULT_PREDICTION_HORIZON, DEFAULT_PREDICTION_HORIZON),
+    }
+}
+
+impl SettingsBuilder {
+    /// [`Settings::prediction_horizon`]; the control horizon follows it
+    /// unless set.
+    pub fn prediction_horizon(mut self, value: usize) -> Self {
+        self.prediction_horizon = Some(value);
+        self
+    }
+
+    /// [`Settings::control_horizon`]; without a prediction horizon, the
+    /// prediction horizon is [`DEFAULT_PREDICTION_HORIZON`] or this if longer.
+    pub fn control_horizon(mut self, value: usize) -> Self {
+        self.control_horizon = Some(value);
+        self
+    }
 }
 
 macro_rules! setters {
@@ -605,10 +683,6 @@ macro_rules! setters {
 }
 
 setters! {
-    /// [`Settings::prediction_horizon`].
-    prediction_horizon: usize;
-    /// [`Settings::control_horizon`].
-    control_horizon: usize;
     /// [`Settings::formulation`].
     formulation: Formulation;
     /// [`Settings::hessian`].
@@ -648,7 +722,10 @@ impl SettingsBuilder {
     ///
     /// # Errors
     /// As [`Settings::validate`].
-    pub fn build(self) -> Result<Settings, Error> {
+    pub fn build(mut self) -> Result<Settings, Error> {
+        let (np, nc) = resolve_horizons(self.prediction_horizon, self.control_horizon);
+        self.settings.prediction_horizon = np;
+        self.settings.control_horizon = nc;
         self.settings.validate()?;
         Ok(self.settings)
     }
@@ -665,10 +742,59 @@ impl serde::Serialize for Settings {
 #[cfg(feature = "serde")]
 impl<'de> serde::Deserialize<'de> for Settings {
     fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        let settings = Settings::deserialize(deserializer)?;
+        let mut settings = Settings::deserialize(deserializer)?;
+        // A horizon is 0 here only when missing: a 0 in the input is refused
+        // as it is read.
+        let given = |h: usize| (h != 0).then_some(h);
+        let (np, nc) = resolve_horizons(
+            given(settings.prediction_horizon),
+            given(settings.control_horizon),
+        );
+        settings.prediction_horizon = np;
+        settings.control_horizon = nc;
         settings.validate().map_err(serde::de::Error::custom)?;
         Ok(settings)
     }
+}
+
+/// A horizon missing from the input, for [`resolve_horizons`]: 0, which no
+/// input may give (see [`positive_horizon`]).
+#[cfg(feature = "serde")]
+fn unset_horizon() -> usize {
+    0
+}
+
+/// A horizon read from the input, refusing 0 there with
+/// [`Settings::validate`]'s message, so that 0 after reading means a missing
+/// horizon.
+#[cfg(feature = "serde")]
+fn positive_horizon<'de, D: serde::Deserializer<'de>>(
+    deserializer: D,
+    name: &'static str,
+    reason: &'static str,
+) -> Result<usize, D::Error> {
+    match <usize as serde::Deserialize>::deserialize(deserializer)? {
+        0 => Err(serde::de::Error::custom(invalid(name, 0, reason))),
+        value => Ok(value),
+    }
+}
+
+#[cfg(feature = "serde")]
+fn prediction_horizon<'de, D: serde::Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    positive_horizon(
+        d,
+        "prediction_horizon",
+        "the prediction horizon must be at least 1",
+    )
+}
+
+#[cfg(feature = "serde")]
+fn control_horizon<'de, D: serde::Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    positive_horizon(
+        d,
+        "control_horizon",
+        "the control horizon must be at least 1",
+    )
 }
 
 /// `Option<Duration>` as seconds, a non-negative finite number (or absent).

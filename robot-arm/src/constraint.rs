@@ -85,8 +85,20 @@ pub fn input_bounds(params: &ArmParams) -> Result<Bounds<4>, Error> {
     )?)
 }
 
+/// The price per rad/s and stage of exceeding the joint-velocity bound
+/// ([`state_bounds`]): an exact L1 penalty, far above the bound's
+/// multipliers on the paper's scenarios, so that the soft bound holds
+/// wherever the hard one can.
+pub const VELOCITY_BOUND_PENALTY: f64 = 1.0e4;
+
 /// `-q'_limit <= q'_i <= q'_limit` (the paper's 400 deg/s, in rad/s) on the
-/// joint velocities; the joint angles are unbounded.
+/// joint velocities, soft at [`VELOCITY_BOUND_PENALTY`]; the joint angles
+/// are unbounded.
+///
+/// Soft, on its own sides, whatever `Settings::state_bound_softening`
+/// says: the bound is the paper's guard against singular configurations, not
+/// a limit of the motors (their voltage bound is hard), and the results in
+/// the README and `robot-arm/docs` are with this penalty.
 ///
 /// # Errors
 /// [`Error::Core`] when the limit is NaN or negative.
@@ -98,7 +110,11 @@ pub fn state_bounds(params: &ArmParams) -> Result<Bounds<8>, Error> {
             params.velocity_limit
         }
     });
-    Ok(Bounds::symmetric("state", limit)?)
+    let mut bounds = Bounds::symmetric("state", limit)?;
+    for joint in 4..8 {
+        bounds = bounds.soft(joint, VELOCITY_BOUND_PENALTY)?;
+    }
+    Ok(bounds)
 }
 
 #[cfg(test)]
@@ -178,5 +194,14 @@ mod tests {
         assert_eq!(x.upper()[0], f64::INFINITY);
         approx::assert_relative_eq!(x.upper()[5], 400f64.to_radians());
         approx::assert_relative_eq!(x.lower()[7], -400f64.to_radians());
+        let soft = Some(nmpc_core::Softening::Soft {
+            penalty: VELOCITY_BOUND_PENALTY,
+        });
+        for joint in 4..8 {
+            assert_eq!(
+                (x.lower_softening(joint), x.upper_softening(joint)),
+                (soft, soft)
+            );
+        }
     }
 }

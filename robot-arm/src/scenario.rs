@@ -91,7 +91,8 @@ enum RawScheduler {
 pub struct ControllerConfig {
     /// The sampling time `T`, s (default 0.5).
     pub sample_time: f64,
-    /// The prediction horizon `Np`, in samples (default 5).
+    /// The prediction horizon `Np`, in samples (default 5, or the control
+    /// horizon when that is set longer).
     pub prediction_horizon: usize,
     /// The control horizon `Nc <= Np`, in samples (default 1).
     pub control_horizon: usize,
@@ -842,11 +843,13 @@ impl Scenario {
 
     fn controller(ck: &Checker<'_>, c: &RawController) -> Result<ControllerConfig, Error> {
         let sample_time = ck.positive("controller.sample_time", c.sample_time.unwrap_or(0.5))?;
-        let prediction_horizon = c.prediction_horizon.unwrap_or(5);
+        // An unset prediction horizon is at least the control horizon, so
+        // that setting one horizon alone is never an error.
+        let control_horizon = c.control_horizon.unwrap_or(1);
+        let prediction_horizon = c.prediction_horizon.unwrap_or(control_horizon.max(5));
         if prediction_horizon == 0 {
             return Err(ck.err("controller.prediction_horizon", "0: must be at least 1"));
         }
-        let control_horizon = c.control_horizon.unwrap_or(1);
         if control_horizon == 0 {
             return Err(ck.err("controller.control_horizon", "0: must be at least 1"));
         }

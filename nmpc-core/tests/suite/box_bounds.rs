@@ -8,8 +8,8 @@
 
 use nmpc_core::nalgebra::{SVector, Vector2};
 use nmpc_core::{
-    Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Integrator, Number,
-    Settings, Softening, Stage, Status,
+    Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Formulation, Integrator,
+    Number, Settings, Softening, Stage, Status,
 };
 
 const DT: f64 = 0.5;
@@ -358,11 +358,23 @@ fn a_hard_state_bound_reports_an_infeasible_start_and_returns_a_bounded_input() 
     let step = ctrl
         .step(0.0, &Vector2::new(5.0, 0.0))
         .expect("an infeasible QP is a status, not an error");
-    assert!(
-        matches!(step.report.status, Status::QpFailed(_)),
-        "{}",
-        step.report.status
-    );
+    // The fallback plan holds (0.3, -1) over the six stages: x_j0 = 5 + 0.3 j,
+    // above the bound 1 from stage 1 and most at stage 6, by 5.8.
+    let Status::Infeasible(bound) = step.report.status else {
+        panic!("{}", step.report.status);
+    };
+    assert_eq!((bound.component, bound.upper, bound.bound), (0, true, 1.0));
+    assert_eq!((bound.stage, bound.first_stage), (6, 1));
+    assert!((bound.value - 6.8).abs() < 1e-12, "{bound:?}");
+    assert!((bound.violation - 5.8).abs() < 1e-12, "{bound:?}");
+    let message = step.report.status.to_string();
+    for part in [
+        "upper bound 1 on state component 0",
+        "at stage 6",
+        "from stage 1",
+    ] {
+        assert!(message.contains(part), "`{message}` lacks `{part}`");
+    }
     assert!(step.report.status.is_failure());
     assert!(step.report.fallback);
     let bounds = Bounds::symmetric("input", Vector2::new(1.0, 1.0)).expect("bounds");
@@ -432,5 +444,92 @@ fn a_nonlinear_constraint_gives_the_projection_onto_the_disc() {
                 "{softening:?}: {got:?} vs {want:?}"
             );
         }
+    }
+}
+
+/// A mass falling onto a hard floor: height `h`, velocity `v`, thrust `u`
+/// against gravity, `h+ = h + T v`, `v+ = v + T (u - g)` (explicit Euler as
+/// the predictor).
+#[derive(Clone, Copy, Debug)]
+struct Falling;
+
+const GRAVITY: f64 = 9.81;
+const FALL_DT: f64 = 0.1;
+
+impl Dynamics<2, 1> for Falling {
+    fn derivative<D: Number>(&self, x: &SVector<D, 2>, u: &SVector<D, 1>) -> SVector<D, 2> {
+        SVector::from([x[0] + x[1] * FALL_DT, x[1] + (u[0] - GRAVITY) * FALL_DT])
+    }
+}
+
+/// `(h - 1)^2 + 0.01 u^2`: hover at 1 m.
+#[derive(Clone, Copy, Debug)]
+struct Hover;
+
+impl Cost<2, 1> for Hover {
+    type Weights = ();
+
+    fn stage<D: Number>(&self, s: &Stage<'_, D, 2, 1>, _w: &()) -> D {
+        let e = s.x[0] - 1.0;
+        e * e + s.u[0] * s.u[0] * 0.01
+    }
+}
+
+#[test]
+fn a_hard_floor_that_cannot_be_held_names_the_bound() {
+    // From h = 1 m at 5 m/s down, with |u| <= 5 below gravity, the mass
+    // keeps accelerating down: h_2 <= 1 - 0.5 - 0.1 (5 + 0.1 (9.81 - 5)) < 0
+    // whatever the inputs, so the floor h >= 0 cannot hold and every QP is
+    // infeasible. The step falls back to the initial plan, u = 0, under
+    // which h_j = h0 + T (j v0 - T g j (j - 1) / 2): 0.5 at stage 1, below
+    // the floor from stage 2, most at stage Np.
+    let np = 10;
+    let (h0, v0) = (1.0, -5.0);
+    let height = |j: usize| {
+        let j = j as f64;
+        h0 + FALL_DT * (j * v0 - FALL_DT * GRAVITY * j * (j - 1.0) / 2.0)
+    };
+    assert!(height(1) > 0.0 && height(2) < 0.0);
+    for formulation in [Formulation::SingleShooting, Formulation::MultipleShooting] {
+        // Only the prediction horizon: the bounds are hard by default.
+        let settings = Settings::builder()
+            .prediction_horizon(np)
+            .formulation(formulation)
+            .build()
+            .expect("valid settings");
+        let floor = Bounds::new(
+            "state",
+            SVector::from([0.0, f64::NEG_INFINITY]),
+            SVector::from([f64::INFINITY, f64::INFINITY]),
+        )
+        .expect("valid bounds");
+        let model = Discretized::new(Falling, Integrator::Discrete, FALL_DT).expect("model");
+        let mut ctrl = Controller::builder(model, Hover, Fixed(()))
+            .settings(settings)
+            .input_bounds(Bounds::symmetric("input", SVector::from([5.0])).expect("bounds"))
+            .state_bounds(floor)
+            .build()
+            .expect("build");
+        let step = ctrl.step(0.0, &SVector::from([h0, v0])).expect("step");
+        let Status::Infeasible(bound) = step.report.status else {
+            panic!("{formulation:?}: {}", step.report.status);
+        };
+        assert!(step.report.fallback, "{formulation:?}");
+        assert_eq!(
+            (bound.component, bound.upper, bound.bound),
+            (0, false, 0.0),
+            "{formulation:?}"
+        );
+        assert_eq!((bound.stage, bound.first_stage), (np, 2), "{formulation:?}");
+        assert!(
+            (bound.violation + height(np)).abs() < 1e-12,
+            "{formulation:?}: {bound:?} against {}",
+            -height(np)
+        );
+        let message = step.report.status.to_string();
+        assert!(
+            message.contains("lower bound 0 on state component 0"),
+            "{message}"
+        );
     }
 }

@@ -72,6 +72,58 @@ fn a_control_horizon_above_the_prediction_horizon_is_refused() {
 }
 
 #[test]
+fn setting_one_horizon_alone_is_never_an_error() {
+    // The rule of `Settings::control_horizon`'s docs: an unset control
+    // horizon is the prediction horizon; an unset prediction horizon is 10,
+    // or the control horizon if longer.
+    for n in [1, 2, 5, 9, 10, 11, 30, 500] {
+        let s = Settings::builder()
+            .prediction_horizon(n)
+            .build()
+            .expect("only Np");
+        assert_eq!((s.prediction_horizon, s.control_horizon), (n, n));
+        let s = Settings::builder()
+            .control_horizon(n)
+            .build()
+            .expect("only Nc");
+        assert_eq!(
+            (s.prediction_horizon, s.control_horizon),
+            (n.max(10), n),
+            "Nc = {n}"
+        );
+    }
+    // The order of the calls does not matter, and both set means both.
+    let both = Settings::builder()
+        .control_horizon(3)
+        .prediction_horizon(7)
+        .build()
+        .expect("both");
+    assert_eq!((both.prediction_horizon, both.control_horizon), (7, 3));
+    // A controller from the prediction horizon alone steps.
+    let mut ctrl = build(Settings::builder().prediction_horizon(5).build().unwrap()).unwrap();
+    let step = ctrl.step(0.0, &Vector2::new(1.0, 0.0)).expect("step");
+    assert_eq!(step.predicted_inputs.len(), 5);
+    // Both set and inconsistent is still refused, naming the control horizon.
+    assert_invalid(
+        Settings::builder()
+            .prediction_horizon(5)
+            .control_horizon(6)
+            .build(),
+        "control_horizon",
+        &["6", "prediction_horizon = 5"],
+    );
+}
+
+#[test]
+fn state_bounds_are_hard_unless_softened() {
+    assert_eq!(Settings::default().state_bound_softening, Softening::Hard);
+    assert_eq!(
+        Settings::builder().build().unwrap().state_bound_softening,
+        Softening::Hard
+    );
+}
+
+#[test]
 fn zero_horizons_are_refused() {
     assert_invalid(
         build(Settings::with_horizons(0, 0)),

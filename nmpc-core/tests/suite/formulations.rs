@@ -5,7 +5,7 @@
 use crate::common::{CartPole, SwingUpCost};
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::{
-    Bounds, Controller, Discretized, Fixed, Formulation, Integrator, Settings, Status,
+    Bounds, Controller, Discretized, Fixed, Formulation, Integrator, Settings, Softening, Status,
 };
 
 fn solve(
@@ -22,6 +22,7 @@ fn solve(
         .formulation(formulation)
         .max_iterations(200)
         .kkt_tolerance(1e-8)
+        .state_bound_softening(Softening::Soft { penalty: 1.0e4 })
         .build()
         .expect("valid settings");
     let state_bounds = match cart_limit {

@@ -78,6 +78,42 @@ fn missing_fields_take_their_defaults() {
 }
 
 #[test]
+fn a_missing_horizon_follows_the_other() {
+    for (text, np, nc) in [
+        ("prediction_horizon = 5", 5, 5),
+        ("prediction_horizon = 30", 30, 30),
+        ("control_horizon = 3", 10, 3),
+        ("control_horizon = 25", 25, 25),
+        ("", 10, 10),
+    ] {
+        let s: Settings = toml::from_str(text).unwrap_or_else(|e| panic!("{text}: {e}"));
+        assert_eq!(
+            (s.prediction_horizon, s.control_horizon),
+            (np, nc),
+            "{text}"
+        );
+    }
+    let s: Settings = serde_json::from_str(r#"{"prediction_horizon": 4}"#).unwrap();
+    assert_eq!((s.prediction_horizon, s.control_horizon), (4, 4));
+    assert_eq!(s.state_bound_softening, Softening::Hard);
+    // A zero given is refused by name, even with the other horizon missing.
+    for (text, field) in [
+        ("prediction_horizon = 0", "prediction_horizon"),
+        ("control_horizon = 0", "control_horizon"),
+        (
+            "prediction_horizon = 4\ncontrol_horizon = 0",
+            "control_horizon",
+        ),
+    ] {
+        let err = toml::from_str::<Settings>(text).unwrap_err().to_string();
+        assert!(
+            err.contains(field) && err.contains("at least 1"),
+            "{text}: {err}"
+        );
+    }
+}
+
+#[test]
 fn unknown_fields_are_refused_by_name_with_their_line() {
     let err =
         toml::from_str::<Settings>("prediction_horizon = 4\nmax_iteration = 3\n").unwrap_err();

@@ -11,7 +11,7 @@ use crate::common::CartPole;
 use nmpc_core::nalgebra::SVector;
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Error, Fixed, Formulation, IterationMode, MaxTerms,
-    Number, Settings, Stage,
+    Number, Settings, Softening, Stage,
 };
 
 /// The swing-up with a move penalty (reads `u_prev`) and, as a max term,
@@ -80,6 +80,7 @@ fn closed_loop(threads: usize, mode: IterationMode, nc: usize, prepare: bool) ->
         .formulation(Formulation::MultipleShooting)
         .mode(mode)
         .max_iterations(6)
+        .state_bound_softening(Softening::Soft { penalty: 1.0e4 })
         .build()
         .expect("valid settings");
     let mut c = Controller::builder(CartPole::EXAMPLE, MovingSwingUp, Fixed(0.01))

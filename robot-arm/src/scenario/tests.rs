@@ -200,6 +200,26 @@ speed = 0.04
 }
 
 #[test]
+fn one_horizon_alone_is_never_refused() {
+    // The defaults are Np = 5, Nc = 1; an unset Np is at least Nc.
+    for (section, np, nc) in [
+        ("control_horizon = 8", 8, 8),
+        ("control_horizon = 3", 5, 3),
+        ("prediction_horizon = 2", 2, 1),
+        ("prediction_horizon = 12", 12, 1),
+    ] {
+        let text = format!("{RECTANGLE}\n[controller]\n{section}\n");
+        let s = Scenario::from_str(&text, "one.toml").unwrap_or_else(|e| panic!("{section}: {e}"));
+        let c = &s.controller;
+        assert_eq!(
+            (c.prediction_horizon, c.control_horizon),
+            (np, nc),
+            "{section}"
+        );
+    }
+}
+
+#[test]
 fn nonsense_horizons_and_times_are_refused() {
     let with = |section: &str| message(&format!("{RECTANGLE}\n{section}\n"));
     assert_contains(
