@@ -152,9 +152,9 @@ pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightSche
 pub use problem::stage::Stage;
 pub use report::{BoundViolation, NonFinite, QpFailure, Report, Status};
 pub use settings::{
-    Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DefectPricing, Formulation,
-    HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON, MAX_SUBSTEPS,
-    ProblemSize, QpMethod, Settings, SettingsBuilder, Softening,
+    Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DEFAULT_PREDICTION_HORIZON, DefectPricing,
+    Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON,
+    MAX_SUBSTEPS, ProblemSize, QpMethod, Settings, SettingsBuilder, Softening,
 };
 
 pub use nalgebra;
