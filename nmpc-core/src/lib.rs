@@ -163,11 +163,11 @@ pub use problem::model::{
 };
 pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use problem::stage::Stage;
-pub use report::{NonFinite, QpFailure, Report, Status};
+pub use report::{BoundViolation, NonFinite, QpFailure, Report, Status};
 pub use settings::{
-    Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DefectPricing, Formulation,
-    HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON, MAX_SUBSTEPS,
-    ProblemSize, QpMethod, Settings, SettingsBuilder, Softening,
+    Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DEFAULT_PREDICTION_HORIZON, DefectPricing,
+    Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON,
+    MAX_SUBSTEPS, ProblemSize, QpMethod, Settings, SettingsBuilder, Softening,
 };
 
 pub use nalgebra;

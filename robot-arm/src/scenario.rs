@@ -91,7 +91,8 @@ enum RawScheduler {
 pub struct ControllerConfig {
     /// The sampling time `T`, s (default 0.5).
     pub sample_time: f64,
-    /// The prediction horizon `Np`, in samples (default 5).
+    /// The prediction horizon `Np`, in samples (default 5, or the control
+    /// horizon when that is set longer).
     pub prediction_horizon: usize,
     /// The control horizon `Nc <= Np`, in samples (default 1).
     pub control_horizon: usize,
@@ -476,13 +477,15 @@ fn check_base_crossing(
     Ok(())
 }
 
-/// The text of a file and its name for messages.
-pub(crate) fn read_text(path: &std::path::Path) -> Result<(String, String), Error> {
-    let file = path.display().to_string();
-    match std::fs::read_to_string(path) {
-        Ok(text) => Ok((text, file)),
-        Err(source) => Err(Error::Io { file, source }),
-    }
+/// The text of a scenario or family file (at most
+/// [`crate::input::MAX_SCENARIO_BYTES`]) and its name for messages; `what`
+/// names the kind of file in them.
+pub(crate) fn read_text(
+    path: &std::path::Path,
+    what: &'static str,
+) -> Result<(String, String), Error> {
+    let text = crate::input::read_text(path, crate::input::MAX_SCENARIO_BYTES, what)?;
+    Ok((text, path.display().to_string()))
 }
 
 /// A number for messages: plain where it reads well, in exponent form where
@@ -503,10 +506,11 @@ impl Scenario {
     /// Loads and validates a scenario file.
     ///
     /// # Errors
-    /// [`Error::Io`] when the file cannot be read; otherwise as
+    /// [`Error::Io`] when the file cannot be read, [`Error::TooLarge`] above
+    /// [`crate::input::MAX_SCENARIO_BYTES`] (checked before reading); otherwise as
     /// [`Scenario::from_str`], with the file's path in the message.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self, Error> {
-        let (text, file) = read_text(path.as_ref())?;
+        let (text, file) = read_text(path.as_ref(), "scenario")?;
         Self::from_str(&text, &file)
     }
 
@@ -839,11 +843,13 @@ impl Scenario {
 
     fn controller(ck: &Checker<'_>, c: &RawController) -> Result<ControllerConfig, Error> {
         let sample_time = ck.positive("controller.sample_time", c.sample_time.unwrap_or(0.5))?;
-        let prediction_horizon = c.prediction_horizon.unwrap_or(5);
+        // An unset prediction horizon is at least the control horizon, so
+        // that setting one horizon alone is never an error.
+        let control_horizon = c.control_horizon.unwrap_or(1);
+        let prediction_horizon = c.prediction_horizon.unwrap_or(control_horizon.max(5));
         if prediction_horizon == 0 {
             return Err(ck.err("controller.prediction_horizon", "0: must be at least 1"));
         }
-        let control_horizon = c.control_horizon.unwrap_or(1);
         if control_horizon == 0 {
             return Err(ck.err("controller.control_horizon", "0: must be at least 1"));
         }
