@@ -8,7 +8,7 @@ use crate::problem::constraint::InputRate;
 use crate::problem::cost::{Objective, Parted};
 use crate::problem::scaling::{ScaledConstraints, ScaledCost, ScaledModel, Scaling, scale_bounds};
 use crate::problem::scheduler::SchedulerContext;
-use crate::report::Report;
+use crate::report::{InputSource, NonFinite, Report, StageInput, Status};
 use crate::sqp::driver::{self, Plan};
 use crate::sqp::{Problem, RowPrices};
 use crate::team::Team;
@@ -464,6 +464,7 @@ where
                 riccati,
             ))),
         };
+        let np = self.settings.prediction_horizon;
         Ok(Controller {
             model: self.model,
             cost: self.cost,
@@ -487,6 +488,9 @@ where
             user_states: vec![SVector::repeat(f64::NAN); user_len],
             user_inputs: vec![SVector::repeat(f64::NAN); user_len],
             helpers: None,
+            cold: true,
+            last_finite_inputs: vec![SVector::zeros(); np],
+            last_finite_step: None,
         })
     }
 }
@@ -542,6 +546,57 @@ fn user_prediction<'a, const NX: usize, const NU: usize>(
     }
 }
 
+/// Whether `model` predicts a finite next state from `x` under `u`.
+fn next_state_finite<const NX: usize, const NU: usize, M: Model<NX, NU>>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    u: &SVector<f64, NU>,
+) -> bool {
+    model.predict(x, u).iter().all(|v| v.is_finite())
+}
+
+/// The input that replaces a plan's first input whose next state from `x`
+/// is not finite ([`InputSource`]): the first of the input returned last
+/// (`held`), the last finite plan's input for this sample and zero clamped
+/// to the bounds whose next state is finite; `held` when none is.
+fn replacement_input<const NX: usize, const NU: usize, M: Model<NX, NU>>(
+    model: &M,
+    x: &SVector<f64, NX>,
+    held: SVector<f64, NU>,
+    last_finite: Option<SVector<f64, NU>>,
+    zero: SVector<f64, NU>,
+) -> (InputSource, SVector<f64, NU>) {
+    [
+        (InputSource::HeldInput, Some(held)),
+        (InputSource::LastFinitePlan, last_finite),
+        (InputSource::Zero, Some(zero)),
+    ]
+    .into_iter()
+    .find_map(|(source, u)| {
+        u.filter(|u| next_state_finite(model, x, u))
+            .map(|u| (source, u))
+    })
+    .unwrap_or((InputSource::NoFiniteCandidate, held))
+}
+
+/// The inputs a report names ([`NonFinite`]) in user units: the solver
+/// locates non-finite values in its own.
+fn user_units<const NX: usize, const NU: usize>(report: &mut Report, s: &Scaling<NX, NU>) {
+    let to_user = |input: StageInput| input.map(|i, v| if i < NU { v * s.u()[i] } else { v });
+    let map = |at: &mut NonFinite| match at {
+        NonFinite::State { input, .. } | NonFinite::Jacobian { input, .. } => {
+            *input = to_user(*input);
+        }
+        _ => {}
+    };
+    if let Status::NonFiniteModel(at) = &mut report.status {
+        map(at);
+    }
+    if let Some(at) = &mut report.first_non_finite_trial {
+        map(at);
+    }
+}
+
 /// A nonlinear model predictive controller.
 ///
 /// Built by [`Controller::builder`]; each [`Controller::step`] measures, asks
@@ -583,6 +638,13 @@ where
     /// Multiple shooting's helper threads, when [`Controller::set_threads`]
     /// asked for more than one thread.
     helpers: Option<Helpers<NX, NU, M, C, G, P>>,
+    /// Whether the next step starts cold: its plan an input held over the
+    /// horizon (after the build, a reset, or a replaced input).
+    cold: bool,
+    /// The inputs (user units) of the last plan whose prediction was
+    /// finite, and the step that made it.
+    last_finite_inputs: Vec<SVector<f64, NU>>,
+    last_finite_step: Option<usize>,
 }
 
 /// The threaded per-stage work for the solver's view of a controller's
@@ -737,12 +799,26 @@ where
             scale,
             &self.previous_input,
         );
+        // A cold start may iterate longer (a copy of plain values: nothing
+        // is allocated).
+        let cold = self.cold;
+        let cold_settings;
+        let settings =
+            if cold && self.settings.cold_start_max_iterations > self.settings.max_iterations {
+                cold_settings = Settings {
+                    max_iterations: self.settings.cold_start_max_iterations,
+                    ..self.settings.clone()
+                };
+                &cold_settings
+            } else {
+                &self.settings
+            };
         let problem = Problem {
             model: &parts.model,
             cost: &parts.cost,
             constraints: &parts.constraints,
             w: weights,
-            settings: &self.settings,
+            settings,
             input_bounds: &self.solver_input_bounds,
             state_bounds: &self.solver_state_bounds,
             t0: t,
@@ -755,6 +831,7 @@ where
         };
         // The helpers spin until the solve is over.
         let _active = self.helpers.as_ref().map(|t| t.team.active());
+        let x_user = *x;
         let x = &scale.map_or(*x, |s| s.x_to_solver(x));
         let split = self.settings.mode == IterationMode::RealTimeIteration;
         let mut preparation = Duration::ZERO;
@@ -770,14 +847,56 @@ where
             }
             shooting => shooting.solve(&problem, x, start),
         };
+        report.cold_start = cold;
+        self.cold = false;
+        if let Some(s) = scale {
+            user_units(&mut report, s);
+        }
         let first = self.shooting.plan().first_input();
-        let input = self
+        let mut input = self
             .input_bounds
             .clamp(&scale.map_or(first, |s| s.u_to_user(&first)));
+        if !self.shooting.plan().prediction().valid
+            && !next_state_finite(&self.model, &x_user, &input)
+        {
+            let last_finite = self.last_finite_step.map(|made| {
+                let k = (self.step_count - made).min(self.last_finite_inputs.len() - 1);
+                self.last_finite_inputs[k]
+            });
+            let (source, replacement) = replacement_input(
+                &self.model,
+                &x_user,
+                self.previous_input,
+                last_finite,
+                self.input_bounds.clamp(&SVector::zeros()),
+            );
+            report.input_source = source;
+            input = replacement;
+            if source != InputSource::NoFiniteCandidate {
+                // The next step starts from the replacement, not from a
+                // plan that is not finite.
+                self.shooting
+                    .plan_mut()
+                    .reset(scale.map_or(input, |s| s.u_to_solver(&input)));
+                self.cold = true;
+            }
+        }
+        let prediction = self.shooting.plan().prediction();
+        if prediction.valid {
+            self.last_finite_step = Some(self.step_count);
+            match scale {
+                Some(s) => {
+                    for (keep, solver) in self.last_finite_inputs.iter_mut().zip(&prediction.inputs)
+                    {
+                        *keep = s.u_to_user(solver);
+                    }
+                }
+                None => self.last_finite_inputs.copy_from_slice(&prediction.inputs),
+            }
+        }
         self.step_count += 1;
         self.last_input = Some(input);
         self.previous_input = input;
-        let prediction = self.shooting.plan().prediction();
         let (predicted_states, predicted_inputs) = match scale {
             Some(s) => {
                 for (user, solver) in self.user_states.iter_mut().zip(&prediction.states) {
@@ -913,6 +1032,8 @@ where
         self.last_input = None;
         self.step_count = 0;
         self.prepared_at = None;
+        self.cold = true;
+        self.last_finite_step = None;
     }
 
     /// The settings.
@@ -953,7 +1074,8 @@ where
     /// What each SQP iteration of the last step did, for studying how the
     /// problem converges. Recorded by multiple shooting's SQP (empty for
     /// single shooting and for real-time iteration's feedback phase); at
-    /// most `min(max_iterations, 1000)` iterations.
+    /// most `min(max(max_iterations, cold_start_max_iterations), 1000)`
+    /// iterations.
     pub fn iteration_log(&self) -> &[IterationRecord] {
         match &self.shooting {
             Shooting::Multiple(ms) => ms.iteration_log(),

@@ -7,7 +7,7 @@ use nalgebra::SVector;
 
 use crate::ad::fwd::{self, Fwd64};
 use crate::problem::cost::Objective;
-use crate::report::NonFinite;
+use crate::report::{NonFinite, NonFiniteCause, StageInput};
 use crate::sqp::Problem;
 use crate::{Constraint, HessianApproximation, Model, Stage};
 
@@ -18,6 +18,13 @@ use crate::{Constraint, HessianApproximation, Model, Stage};
 /// (the model is then evaluated at each node); without them the plan is
 /// rolled out from `x0`. [`NonFinite::Unlocated`] when every value and
 /// first derivative checked is finite (a second derivative, say).
+///
+/// A model's step that is not finite is put down to the integrator
+/// ([`NonFiniteCause::Integration`]) when the model's continuous dynamics
+/// are finite where the step starts or the state had grown by [`GROWTH`]
+/// over `x0`, to the model's domain otherwise; its Jacobians' only to the
+/// growth. The input named is in the solver's units (the controller maps
+/// it back).
 pub(crate) fn locate<const NX: usize, const NU: usize, M, C, G>(
     p: &Problem<'_, NX, NU, M, C, G>,
     x0: &SVector<f64, NX>,
@@ -40,15 +47,33 @@ where
         let u = input(i);
         let u_prev = if i == 0 { *p.last_input } else { input(i - 1) };
         let lin = p.model.linearize(&from, &u);
+        let input = StageInput::new(u.as_slice());
+        let grown = grown(&from, x0);
         if let Some(component) = lin.next.iter().position(|v| !v.is_finite()) {
-            return NonFinite::State { stage, component };
+            // The dynamics finite where the step starts: the integration
+            // over the sample is what failed.
+            let integration = grown
+                || p.model
+                    .continuous_dynamics(&from, &u)
+                    .is_some_and(|f| f.iter().all(|v| v.is_finite()));
+            return NonFinite::State {
+                stage,
+                component,
+                input,
+                cause: cause(integration),
+            };
         }
         let jac_row = (0..NX).find(|&r| {
             !(lin.a.row(r).iter().all(|v| v.is_finite())
                 && lin.b.row(r).iter().all(|v| v.is_finite()))
         });
         if let Some(component) = jac_row {
-            return NonFinite::Jacobian { stage, component };
+            return NonFinite::Jacobian {
+                stage,
+                component,
+                input,
+                cause: cause(grown),
+            };
         }
         x = nodes.map_or(lin.next, |n| n[stage]);
         let t = p.t0 + stage as f64 * p.dt;
@@ -76,6 +101,27 @@ where
         }
     }
     NonFinite::Unlocated
+}
+
+/// The growth of a prediction, relative to the measured state (or to 1),
+/// beyond which a non-finite step is put down to the integrator: an
+/// integrator unstable at its step size multiplies the prediction sample
+/// by sample until it overflows, while a model evaluated outside its domain
+/// fails at states of ordinary size.
+const GROWTH: f64 = 1e6;
+
+/// Whether the state `x` a step starts from has grown by more than
+/// [`GROWTH`] over the measured state `x0`.
+fn grown<const NX: usize>(x: &SVector<f64, NX>, x0: &SVector<f64, NX>) -> bool {
+    x.amax() > GROWTH * x0.amax().max(1.0)
+}
+
+fn cause(integration: bool) -> NonFiniteCause {
+    if integration {
+        NonFiniteCause::Integration
+    } else {
+        NonFiniteCause::Domain
+    }
 }
 
 /// Whether the stage's cost (with its max terms, its residuals under

@@ -73,8 +73,11 @@
 //! - [`Controller`]: built by [`Controller::builder`], stepped by
 //!   [`Controller::step`]; [`Settings`] choose horizons, Hessian, iteration
 //!   mode and limits; every step returns a [`Report`] whose [`Status`] says
-//!   how the solve ended. A failed solve is not an error: the input is then
-//!   the shifted last plan, clamped to the bounds.
+//!   how the solve ended (the table in [`Status`]'s docs gives each
+//!   status's input). A failed solve is not an error: the input is then
+//!   the last accepted iterate's, or the shifted last plan's, clamped to
+//!   the bounds, and never one whose predicted next state is not finite
+//!   while another is at hand ([`InputSource`]).
 //! - [`simulate`]: plants, closed loops and their statistics.
 //!
 //! # Constants in generic code
@@ -150,7 +153,7 @@ pub use problem::model::{
 };
 pub use problem::scheduler::{Fixed, SchedulerContext, SchedulerError, WeightScheduler};
 pub use problem::stage::Stage;
-pub use report::{NonFinite, QpFailure, Report, Status};
+pub use report::{InputSource, NonFinite, NonFiniteCause, QpFailure, Report, StageInput, Status};
 pub use settings::{
     Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DefectPricing, Formulation,
     HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON, MAX_SUBSTEPS,

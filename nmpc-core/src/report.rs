@@ -5,20 +5,55 @@ use std::time::Duration;
 pub use crate::qp::QpFailure;
 
 /// How the optimisation of one control step ended.
+///
+/// What each status returns, and how it counts:
+///
+/// | Status | The input returned (the plan's first) | [`is_converged`](Status::is_converged) | [`is_failure`](Status::is_failure) | [`Report::fallback`] |
+/// |---|---|---|---|---|
+/// | [`Converged`](Status::Converged) | the solution: the plan after the last accepted step (the warm start, when it already met the test) | yes | no | no |
+/// | [`Stationary`](Status::Stationary) | the current iterate, stationary to the merit's rounding | no | no | no |
+/// | [`MaxIterations`](Status::MaxIterations) | the last accepted iterate | no | no | no |
+/// | [`Stalled`](Status::Stalled) | the last accepted iterate | no | no | no |
+/// | [`MaxTime`](Status::MaxTime) | the last accepted iterate | no | no | no |
+/// | [`RealTimeIteration`](Status::RealTimeIteration) | the plan after its one step | no | no | no |
+/// | [`LineSearchFailed`](Status::LineSearchFailed) | the last accepted iterate; the warm start when no step was accepted | no | yes | when no step was accepted |
+/// | [`QpFailed`](Status::QpFailed) | the last accepted iterate; the warm start when the first QP failed | no | yes | when the first QP failed |
+/// | [`NonFiniteModel`](Status::NonFiniteModel) | the last accepted iterate; the warm start when it is not finite itself | no | yes | when the warm start is not finite |
+///
+/// The warm start is the last plan shifted by one sample and clamped to the
+/// input bounds (at the first step and after `Controller::reset`, the
+/// initial input held over the horizon). Whatever the status, an input
+/// whose next state the model does not predict finitely is never returned
+/// while another is at hand: [`Report::input_source`] says what replaced it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Status {
-    /// The KKT residual fell below the tolerance, or (with a positive
-    /// `Settings::objective_tolerance`) a full step changed the merit by a
-    /// negligible amount.
+    /// The KKT residual met the tolerance (`Settings::kkt_tolerance`), or,
+    /// with a positive `Settings::objective_tolerance`, a full step changed
+    /// the merit by a negligible amount or the line search failed on a step
+    /// that promised a negligible decrease. A step whose KKT residual meets
+    /// the tolerance is converged whatever its last line search did.
     Converged,
+    /// The KKT residual is above the tolerance, but the QP's step promises
+    /// a decrease of the merit function within its rounding error (below
+    /// `2^10` units in the last place of the merit, or of 1 for a merit
+    /// below 1), so that no line search can tell a better point from this
+    /// one: the point is stationary to the precision of the merit's
+    /// arithmetic. Reported where the line search fails on such a step, or
+    /// where the residual stalls at the iteration cap with such a step
+    /// last. The report's [`Report::kkt_residual`] says how close to the
+    /// tolerance the point is (its `Display` shows both); a tolerance tighter
+    /// than the problem's scaling allows is the usual cause. Neither
+    /// converged nor a failure, and not a fallback.
+    Stationary,
     /// The iteration cap was reached first, with the KKT residual still
     /// decreasing.
     MaxIterations,
     /// The iteration cap was reached with a KKT residual that stopped
     /// decreasing: over the last 5 SQP iterations it never fell below half
     /// of its value 5 iterations earlier (only judged on steps of more than
-    /// 5 iterations; a shorter cap reports [`Status::MaxIterations`]).
+    /// 5 iterations; a shorter cap reports [`Status::MaxIterations`]), at a
+    /// point that is not stationary (else [`Status::Stationary`]).
     /// More iterations would not help; badly scaled variables are the
     /// usual cause (see `ControllerBuilder::scaling`). Like
     /// [`Status::MaxIterations`] it is neither converged nor a failure, and
@@ -28,25 +63,33 @@ pub enum Status {
     MaxTime,
     /// Real-time iteration: the one SQP iteration of this step was taken.
     RealTimeIteration,
-    /// The line search found no step that decreases the merit function; the
-    /// last accepted iterate is returned.
+    /// The line search found no step that decreases the merit function
+    /// enough, at a point that is not stationary (the KKT residual above the
+    /// tolerance, and a promised decrease above the merit's rounding); the
+    /// last accepted iterate is returned. [`Report::non_finite_trials`]
+    /// counts the trial points refused because their prediction was not
+    /// finite, and names the first.
     LineSearchFailed,
-    /// A QP failed; the last accepted iterate is returned (the shifted last
-    /// plan, clamped to the bounds, when no iteration succeeded).
+    /// A QP failed; the last accepted iterate is returned (the warm start
+    /// when no iteration succeeded).
     QpFailed(QpFailure),
-    /// The model, cost or constraints returned NaN or infinite values along
-    /// the prediction; the shifted last plan, clamped, is returned. Says
-    /// where: the first stage and component found non-finite.
+    /// The model, cost or constraints returned NaN or infinite values at
+    /// the point the iteration stands on: the warm start (then returned, as
+    /// a fallback) or a later iterate's derivatives (the last accepted
+    /// iterate is returned). Says where: the first stage and component
+    /// found non-finite.
     NonFiniteModel(NonFinite),
 }
 
 impl Status {
-    /// Whether the KKT tolerance was met.
+    /// Whether the step converged ([`Status::Converged`]).
     pub fn is_converged(&self) -> bool {
         matches!(self, Status::Converged)
     }
 
-    /// Whether the optimisation failed (as opposed to stopping at a limit).
+    /// Whether the optimisation failed (as opposed to stopping at a limit
+    /// or at a stationary point): a failed line search, a failed QP or a
+    /// non-finite model.
     pub fn is_failure(&self) -> bool {
         matches!(
             self,
@@ -58,6 +101,7 @@ impl Status {
     pub fn as_str(&self) -> &'static str {
         match self {
             Status::Converged => "converged",
+            Status::Stationary => "stationary",
             Status::MaxIterations => "max_iterations",
             Status::Stalled => "stalled",
             Status::MaxTime => "max_time",
@@ -73,6 +117,10 @@ impl core::fmt::Display for Status {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Status::Converged => f.write_str("converged"),
+            Status::Stationary => f.write_str(
+                "stationary to rounding (the step's promised decrease is below the merit's \
+                 rounding error)",
+            ),
             Status::MaxIterations => f.write_str("stopped at the iteration cap"),
             Status::Stalled => {
                 f.write_str("stalled at the iteration cap (the KKT residual stopped decreasing)")
@@ -86,7 +134,8 @@ impl core::fmt::Display for Status {
     }
 }
 
-/// Where a prediction went NaN or infinite ([`Status::NonFiniteModel`]).
+/// Where a prediction went NaN or infinite ([`Status::NonFiniteModel`],
+/// [`Report::first_non_finite_trial`]).
 ///
 /// Stage `j` (from 1, as in [`crate::Cost::stage`]) is the model's step
 /// from `x_{j-1}` with `u_{j-1}` and the cost and constraints at `x_j`; the
@@ -97,12 +146,17 @@ impl core::fmt::Display for Status {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum NonFinite {
-    /// Component `component` of the predicted state `x_stage`.
+    /// Component `component` of the predicted state `x_stage`, from a finite
+    /// `x_{stage-1}` under `input`.
     State {
         /// The stage, from 1.
         stage: usize,
         /// The state component.
         component: usize,
+        /// The stage's input `u_{stage-1}`, in user units.
+        input: StageInput,
+        /// The likely cause.
+        cause: NonFiniteCause,
     },
     /// Row `component` of the model's Jacobians `dF/dx`, `dF/du` at the step
     /// to `x_stage` (the state is finite, its derivatives are not).
@@ -111,6 +165,10 @@ pub enum NonFinite {
         stage: usize,
         /// The state component (the Jacobians' row).
         component: usize,
+        /// The stage's input `u_{stage-1}`, in user units.
+        input: StageInput,
+        /// The likely cause.
+        cause: NonFiniteCause,
     },
     /// The cost of stage `stage` or its derivatives.
     Cost {
@@ -129,19 +187,153 @@ pub enum NonFinite {
     Unlocated,
 }
 
+/// Why a model's step went non-finite ([`NonFinite::State`],
+/// [`NonFinite::Jacobian`]), as far as the solver can tell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum NonFiniteCause {
+    /// The integrator, likely: the continuous dynamics are finite at the
+    /// step's state and input while the step integrated over the sample is
+    /// not, or the prediction had grown by more than a factor of `10^6`
+    /// (relative to the measured state, or to 1) before the step. An
+    /// integrator unstable at its step size grows the prediction sample by
+    /// sample until it overflows; more substeps (a shorter step) may help.
+    Integration,
+    /// The model itself: its continuous dynamics (or, for a predictor
+    /// written in discrete time, the predictor) are not finite at the
+    /// step's state and input, which had not grown: the point lies outside
+    /// the model's domain (a square root or logarithm of a negative number,
+    /// a division by zero). More substeps would not help.
+    Domain,
+}
+
+/// The input of one stage as a report keeps it: its first
+/// [`StageInput::CAPACITY`] components and its length, so that a
+/// [`Report`] stays a plain value whatever the number of inputs. Equality
+/// is bit for bit.
+#[derive(Clone, Copy, Debug)]
+pub struct StageInput {
+    values: [f64; StageInput::CAPACITY],
+    len: usize,
+}
+
+impl StageInput {
+    /// The most components kept.
+    pub const CAPACITY: usize = 8;
+
+    /// The input `u` (its first [`Self::CAPACITY`] components).
+    pub fn new(u: &[f64]) -> Self {
+        let mut values = [0.0; Self::CAPACITY];
+        let kept = u.len().min(Self::CAPACITY);
+        values[..kept].copy_from_slice(&u[..kept]);
+        Self {
+            values,
+            len: u.len(),
+        }
+    }
+
+    /// The components kept (all of them for up to [`Self::CAPACITY`]
+    /// inputs).
+    pub fn values(&self) -> &[f64] {
+        &self.values[..self.len.min(Self::CAPACITY)]
+    }
+
+    /// The input's number of components.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the input has no components.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// The same input with each kept component mapped by `f(index, value)`.
+    pub(crate) fn map(mut self, f: impl Fn(usize, f64) -> f64) -> Self {
+        let kept = self.len.min(Self::CAPACITY);
+        for (i, v) in self.values[..kept].iter_mut().enumerate() {
+            *v = f(i, *v);
+        }
+        self
+    }
+}
+
+impl PartialEq for StageInput {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len
+            && self
+                .values()
+                .iter()
+                .zip(other.values())
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+    }
+}
+
+impl Eq for StageInput {}
+
+impl core::fmt::Display for StageInput {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("[")?;
+        for (i, v) in self.values().iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            write!(f, "{v}")?;
+        }
+        if self.len > Self::CAPACITY {
+            write!(f, ", ... ({} components)", self.len)?;
+        }
+        f.write_str("]")
+    }
+}
+
 impl core::fmt::Display for NonFinite {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        // A model that is finite over one short step and not over a
-        // sampling period is usually unstable under its integrator.
-        const HINT: &str = "; an integrator unstable at this step size? try more substeps";
         match *self {
-            NonFinite::State { stage, component } => {
-                write!(f, "state component {component} at stage {stage}{HINT}")
+            NonFinite::State {
+                stage,
+                component,
+                input,
+                cause,
+            } => {
+                write!(
+                    f,
+                    "state component {component} at stage {stage}, input {input}: "
+                )?;
+                match cause {
+                    NonFiniteCause::Integration => f.write_str(
+                        "the dynamics are finite where the step starts, or the prediction had \
+                         grown by orders of magnitude, but the integrated step is not; an \
+                         integrator unstable at this step size? try more substeps",
+                    ),
+                    NonFiniteCause::Domain => f.write_str(
+                        "the model is not finite at this state and input (outside its domain; \
+                         more substeps would not help)",
+                    ),
+                }
             }
-            NonFinite::Jacobian { stage, component } => write!(
-                f,
-                "the model's Jacobian, row (state component) {component}, at stage {stage}{HINT}"
-            ),
+            NonFinite::Jacobian {
+                stage,
+                component,
+                input,
+                cause,
+            } => {
+                write!(
+                    f,
+                    "the model's Jacobian, row (state component) {component}, at stage {stage}, \
+                     input {input}: "
+                )?;
+                match cause {
+                    NonFiniteCause::Integration => f.write_str(
+                        "the prediction had grown by orders of magnitude; an integrator unstable \
+                         at this step size? try more substeps",
+                    ),
+                    NonFiniteCause::Domain => f.write_str(
+                        "the model is finite but not differentiable at this state and input \
+                         (a square root at zero, say)",
+                    ),
+                }
+            }
             NonFinite::Cost { stage } => write!(f, "the cost at stage {stage}"),
             NonFinite::Constraint { stage, row } => {
                 write!(f, "constraint row {row} at stage {stage}")
@@ -151,7 +343,64 @@ impl core::fmt::Display for NonFinite {
     }
 }
 
+/// Where the input a step returned comes from ([`Report::input_source`]).
+///
+/// The plan's first input is returned unless the model, from the measured
+/// state, predicts a non-finite next state under it (which happens only
+/// when the plan's own prediction is not finite). The controller then
+/// tries, in order, the input it returned last (before the first step, the
+/// initial input), the last plan whose prediction was finite (its input for
+/// this sample), and zero clamped to the input bounds; the first whose next
+/// state is finite is returned, and the next step starts from it held over
+/// the horizon (a cold start).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum InputSource {
+    /// The plan's first input.
+    #[default]
+    Plan,
+    /// The input returned at the last step (the initial input before the
+    /// first step), held.
+    HeldInput,
+    /// The last plan whose prediction was finite, at this sample (its last
+    /// input beyond its horizon).
+    LastFinitePlan,
+    /// Zero, clamped to the input bounds.
+    Zero,
+    /// No candidate has a finite next state (the model is not finite from
+    /// the measured state under any of them): the input returned last (the
+    /// initial input before the first step) is held.
+    NoFiniteCandidate,
+}
+
+impl core::fmt::Display for InputSource {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            InputSource::Plan => "the plan's first input",
+            InputSource::HeldInput => {
+                "the last input held (the plan's first input predicts a non-finite state)"
+            }
+            InputSource::LastFinitePlan => {
+                "the last finite plan's input for this sample (the plan's first input and the \
+                 last input predict non-finite states)"
+            }
+            InputSource::Zero => {
+                "zero clamped to the bounds (the plan's, the last and the last finite plan's \
+                 inputs predict non-finite states)"
+            }
+            InputSource::NoFiniteCandidate => {
+                "the last input held, though its prediction is not finite either (no candidate \
+                 input predicts a finite state)"
+            }
+        })
+    }
+}
+
 /// The solver's account of one control step.
+///
+/// Its `Display` gives the status with the KKT residual against the
+/// tolerance, the iterations, and what went unusual (a cold start, a
+/// fallback, refused non-finite trial points, a replaced input).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Report {
     /// How the optimisation ended.
@@ -170,25 +419,83 @@ pub struct Report {
     /// the Lagrangian's gradient, of complementarity and of the violation of
     /// hard constraints, with the last QP's multipliers. Under
     /// [`crate::ControllerBuilder::scaling`], of the scaled problem.
+    /// Infinite when no QP was solved.
     pub kkt_residual: f64,
+    /// The tolerance the KKT residual was judged by
+    /// (`Settings::kkt_tolerance`).
+    pub kkt_tolerance: f64,
     /// The largest violation of a softened constraint or state bound along
     /// the returned prediction (zero when all hold).
     pub constraint_violation: f64,
     /// Merit evaluations of the line searches, summed over the step's
     /// iterations (a QP solved again to full accuracy searches again).
     pub line_search_trials: usize,
+    /// The line-search trial points refused because their prediction (the
+    /// model's states, the cost or the constraint rows along it) was not
+    /// finite; each such refusal halves the step.
+    pub non_finite_trials: usize,
+    /// Where the first trial point refused as non-finite went non-finite
+    /// (`None` when none was).
+    pub first_non_finite_trial: Option<NonFinite>,
     /// The step length the last line search accepted (1 for the QP's full
     /// step), or 0 when it refused every trial or no line search ran. Under
     /// real-time iteration, the one step the plan moved by.
     pub step_length: f64,
     /// Wall time of the whole step (scheduler, optimisation, bookkeeping).
     pub solve_time: Duration,
-    /// True when no iteration succeeded and the input is the shifted last
-    /// plan clamped to the bounds.
+    /// True when no iteration succeeded and the plan is the warm start (the
+    /// shifted last plan clamped to the bounds).
     pub fallback: bool,
+    /// Whether the step started cold: the first step after the controller
+    /// was built or reset, or after an input replaced a plan whose
+    /// prediction was not finite. Its plan starts from an input held over
+    /// the horizon, not from a shifted solution, and its SQP may take up to
+    /// `Settings::cold_start_max_iterations`.
+    pub cold_start: bool,
+    /// Where the returned input comes from: the plan's first input, or the
+    /// input that replaced it because its next state is not finite.
+    pub input_source: InputSource,
     /// The part of [`Report::solve_time`] after the measurement that a
     /// preparation phase could not take ([`crate::Controller::prepare`]):
     /// the whole step's time, less the preparation it did itself. Equal to
     /// `solve_time` when the step has no preparation phase.
     pub feedback_time: Duration,
+}
+
+impl core::fmt::Display for Report {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "{}", self.status)?;
+        if self.kkt_residual.is_finite() {
+            write!(
+                f,
+                "; KKT residual {:.3e} (tolerance {:.3e})",
+                self.kkt_residual, self.kkt_tolerance
+            )?;
+        } else {
+            f.write_str("; no QP solved")?;
+        }
+        let plural = if self.sqp_iterations == 1 { "" } else { "s" };
+        write!(f, " after {} SQP iteration{plural}", self.sqp_iterations)?;
+        if self.cold_start {
+            f.write_str(", a cold start")?;
+        }
+        if self.fallback {
+            f.write_str("; fallback: no iteration succeeded")?;
+        }
+        if self.non_finite_trials > 0 {
+            let plural = if self.non_finite_trials == 1 { "" } else { "s" };
+            write!(
+                f,
+                "; {} line-search trial point{plural} refused as not finite",
+                self.non_finite_trials
+            )?;
+            if let Some(at) = &self.first_non_finite_trial {
+                write!(f, ", the first at {at}")?;
+            }
+        }
+        if self.input_source != InputSource::Plan {
+            write!(f, "; input: {}", self.input_source)?;
+        }
+        Ok(())
+    }
 }

@@ -21,7 +21,8 @@ pub const MAX_PREDICTION_HORIZON: usize = 100_000;
 /// it better.
 pub const MAX_SUBSTEPS: usize = 100_000;
 
-/// The largest iteration cap of a control step ([`Settings::max_iterations`]).
+/// The largest iteration cap of a control step ([`Settings::max_iterations`],
+/// [`Settings::cold_start_max_iterations`]).
 ///
 /// A solve that has not converged in this many SQP iterations will not; a
 /// larger cap only turns a failing step into an apparent hang.
@@ -342,6 +343,16 @@ pub struct Settings {
     pub convexification: Convexification,
     /// The cap on SQP iterations per control step (at least 1).
     pub max_iterations: usize,
+    /// The cap on SQP iterations of a cold start: the first step after the
+    /// controller is built or reset (and the first after an input replaced a
+    /// plan whose prediction was not finite), whose plan is an input held
+    /// over the horizon rather than the last solution shifted, and so needs
+    /// more iterations than the steps after it (a 4-state, 2-input plant at
+    /// `Np = 30` from a plan of zeros: about 50). The cold start takes up to
+    /// the larger of this and [`Settings::max_iterations`]; the time budget
+    /// still applies, and real-time iteration takes its one iteration cold
+    /// or not. At most [`MAX_ITERATIONS`]; the default is 100.
+    pub cold_start_max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
     /// Lagrangian, and of the constraint violation) is below this.
     pub kkt_tolerance: f64,
@@ -394,6 +405,7 @@ impl Default for Settings {
             defect_pricing: DefectPricing::default(),
             convexification: Convexification::default(),
             max_iterations: 20,
+            cold_start_max_iterations: 100,
             kkt_tolerance: 1.0e-6,
             objective_tolerance: 0.0,
             time_budget: None,
@@ -493,6 +505,23 @@ impl Settings {
         if self.max_iterations == 0 {
             return Err(invalid(
                 "max_iterations",
+                0,
+                "at least one SQP iteration is needed",
+            ));
+        }
+        if self.cold_start_max_iterations > MAX_ITERATIONS {
+            return Err(Error::InvalidSetting {
+                name: "cold_start_max_iterations",
+                value: format!(
+                    "{} (limit {MAX_ITERATIONS})",
+                    self.cold_start_max_iterations
+                ),
+                reason: "more SQP iterations per step than the solver accepts",
+            });
+        }
+        if self.cold_start_max_iterations == 0 {
+            return Err(invalid(
+                "cold_start_max_iterations",
                 0,
                 "at least one SQP iteration is needed",
             ));
@@ -623,6 +652,8 @@ setters! {
     convexification: Convexification;
     /// [`Settings::max_iterations`].
     max_iterations: usize;
+    /// [`Settings::cold_start_max_iterations`].
+    cold_start_max_iterations: usize;
     /// [`Settings::kkt_tolerance`].
     kkt_tolerance: f64;
     /// [`Settings::objective_tolerance`].

@@ -76,8 +76,8 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
         }
     };
 
-    let (predict_body, dynamics_impl) = match spec.integrator {
-        IntegratorKind::Discrete => (checked_call, TokenStream::new()),
+    let (predict_body, dynamics_impl, continuous) = match spec.integrator {
+        IntegratorKind::Discrete => (checked_call, TokenStream::new(), TokenStream::new()),
         kind @ (IntegratorKind::Euler | IntegratorKind::Rk4) => {
             let integrate = if kind == IntegratorKind::Euler {
                 quote!(::nmpc_core::euler)
@@ -106,7 +106,17 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
                     }
                 }
             };
-            (body, dynamics_impl)
+            let x_f64 = vector(&nx, &quote!(f64));
+            let u_f64 = vector(&nu, &quote!(f64));
+            // For the diagnosis of a non-finite prediction (domain or
+            // integrator).
+            let continuous = quote! {
+                #[inline]
+                fn continuous_dynamics(&self, x: &#x_f64, u: &#u_f64) -> ::core::option::Option<#x_f64> {
+                    ::core::option::Option::Some(<Self as #dynamics_trait>::derivative(self, x, u))
+                }
+            };
+            (body, dynamics_impl, continuous)
         }
     };
 
@@ -169,6 +179,7 @@ fn expand(input: &DeriveInput, spec: &ModelSpec) -> TokenStream {
 
             #linearize
 
+            #continuous
         }
 
         #dynamics_impl

@@ -377,4 +377,11 @@ impl<F: Dynamics<NX, NU>, const NX: usize, const NU: usize> Model<NX, NU> for Di
             self.sample_time,
         )
     }
+    fn continuous_dynamics(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Option<SVector<f64, NX>> {
+        (self.integrator != Integrator::Discrete).then(|| self.dynamics.derivative(x, u))
+    }
 }

@@ -58,6 +58,25 @@ pub trait Model<const NX: usize, const NU: usize> {
             b: fwd::jacobian(&fu),
         }
     }
+
+    /// The continuous dynamics `f(x, u)` that [`Model::predict`] integrates,
+    /// for a predictor that integrates some: the derive (with
+    /// `integrator = euler` or `rk4`) and [`crate::Discretized`] (but for
+    /// [`crate::Integrator::Discrete`]) give them; a predictor written in
+    /// discrete time has none, the default `None`.
+    ///
+    /// Read only once a prediction went non-finite, to tell a state or
+    /// input outside the model's domain (the dynamics themselves not finite
+    /// there) from an integrated step that is not finite although the
+    /// dynamics are where it starts ([`crate::NonFiniteCause`]).
+    fn continuous_dynamics(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Option<SVector<f64, NX>> {
+        let _ = (x, u);
+        None
+    }
 }
 
 /// The value and first derivatives of a predictor at one point.

@@ -181,6 +181,20 @@ impl<M: Model<NX, NU>, const NX: usize, const NU: usize> Model<NX, NU>
             b: lin.b.map_with_location(|i, j, v| v * s.x_inv[i] * s.u[j]),
         }
     }
+
+    fn continuous_dynamics(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Option<SVector<f64, NX>> {
+        let Some(s) = self.scale else {
+            return self.inner.continuous_dynamics(x, u);
+        };
+        let f = self
+            .inner
+            .continuous_dynamics(&s.x_to_user(x), &s.u_to_user(u))?;
+        Some(f.component_mul(&s.x_inv))
+    }
 }
 
 /// The user's objective at the unscaled arguments.

@@ -10,7 +10,7 @@ use nalgebra::SVector;
 
 use super::{KktHistory, Problem};
 use crate::problem::cost::Objective;
-use crate::report::{Report, Status};
+use crate::report::{NonFinite, Report, Status};
 use crate::transcription::Prediction;
 use crate::{Constraint, IterationMode, Model, Settings};
 
@@ -54,6 +54,10 @@ pub(crate) struct LineSearch {
     pub trials: usize,
     /// Whether a merit penalty was raised.
     pub raised: bool,
+    /// Trials refused because their prediction was not finite.
+    pub non_finite: usize,
+    /// Where the first of them went non-finite.
+    pub first_non_finite: Option<NonFinite>,
 }
 
 impl LineSearch {
@@ -113,9 +117,9 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
     }
 
     /// The merit at the trial point `alpha` along the step (kept as the
-    /// candidate for [`Self::accept`]), or `None` when the trial's
-    /// prediction is not finite; `successor`: whether another iteration
-    /// may follow this one.
+    /// candidate for [`Self::accept`]), or `None` (or a non-finite merit)
+    /// when the trial's prediction is not finite; `successor`: whether
+    /// another iteration may follow this one.
     fn trial<M, C, G>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
@@ -123,6 +127,18 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
         alpha: f64,
         successor: bool,
     ) -> Option<f64>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// Where the last trial's prediction went non-finite (after
+    /// [`Self::trial`] found it so).
+    fn locate_trial<M, C, G>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> NonFinite
     where
         M: Model<NX, NU>,
         C: Objective<NX, NU>,
@@ -180,13 +196,14 @@ where
     G: Constraint<NX, NU>,
 {
     let settings = p.settings;
-    let mut report = super::initial_report();
+    let mut report = super::initial_report(settings);
     if let Err(status) = t.start(p, x0) {
         report.status = status;
         return t.finish(p, x0, report);
     }
     let cap = super::iteration_cap(settings);
     let mut kkt = KktHistory::new();
+    let mut last_within_rounding = false;
     for iter in 0..cap {
         if super::out_of_time(settings, iter, start) {
             report.status = Status::MaxTime;
@@ -216,6 +233,7 @@ where
             }
         };
         kkt.record(report.kkt_residual);
+        last_within_rounding = super::within_rounding(search.phi0, search.slope);
         let times = [linearized - begin, solved - linearized, solved.elapsed()];
         t.searched(settings, iter, &search, report.kkt_residual, times);
         let Some(phi) = search.accepted else {
@@ -229,7 +247,7 @@ where
             break;
         }
     }
-    super::mark_stall(&mut report, &kkt);
+    super::mark_stall(&mut report, &kkt, last_within_rounding);
     t.finish(p, x0, report)
 }
 
@@ -257,6 +275,10 @@ where
         if !(direction.slope >= 0.0 && t.tighten_qp()) {
             let search = line_search(t, p, x0, &direction, successor);
             report.line_search_trials += search.trials;
+            report.non_finite_trials += search.non_finite;
+            if report.first_non_finite_trial.is_none() {
+                report.first_non_finite_trial = search.first_non_finite;
+            }
             report.step_length = search.step_length();
             if search.accepted.is_some() || !t.tighten_qp() {
                 return Ok(search);
@@ -292,18 +314,26 @@ where
     let mut alpha = 1.0;
     let mut accepted = None;
     let mut trials = 0;
+    let mut non_finite = 0;
+    let mut first_non_finite = None;
     while alpha >= settings.min_step {
         trials += 1;
         alpha = match t.trial(p, x0, alpha, successor) {
-            Some(phi) => {
+            Some(phi) if phi.is_finite() => {
                 if accepts(settings, phi, phi0, alpha, slope) {
                     accepted = Some(phi);
                     break;
                 }
                 next_step(settings, alpha, phi0, phi, slope)
             }
-            // Not even a prediction: halve.
-            None => 0.5 * alpha,
+            // Not even a finite prediction: refused, and the step halved.
+            _ => {
+                non_finite += 1;
+                if first_non_finite.is_none() {
+                    first_non_finite = Some(t.locate_trial(p, x0));
+                }
+                0.5 * alpha
+            }
         };
     }
     LineSearch {
@@ -313,6 +343,8 @@ where
         accepted,
         trials,
         raised,
+        non_finite,
+        first_non_finite,
     }
 }
 
@@ -494,6 +526,18 @@ mod tests {
             } else {
                 self.trial_u * self.trial_u
             })
+        }
+        fn locate_trial<M, C, G>(
+            &self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+        ) -> NonFinite
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            NonFinite::Unlocated
         }
         fn searched(
             &mut self,

@@ -14,7 +14,7 @@ pub(crate) use crate::problem::Problem;
 pub(crate) use merit::{Pricing, RowPrices};
 
 /// The report before any iteration: no step taken yet.
-pub(crate) fn initial_report() -> Report {
+pub(crate) fn initial_report(settings: &Settings) -> Report {
     Report {
         status: Status::MaxIterations,
         sqp_iterations: 0,
@@ -22,13 +22,35 @@ pub(crate) fn initial_report() -> Report {
         qp_rescues: 0,
         objective: f64::NAN,
         kkt_residual: f64::INFINITY,
+        kkt_tolerance: settings.kkt_tolerance,
         constraint_violation: 0.0,
         line_search_trials: 0,
+        non_finite_trials: 0,
+        first_non_finite_trial: None,
         step_length: 0.0,
         solve_time: Default::default(),
         fallback: true,
+        cold_start: false,
+        input_source: Default::default(),
         feedback_time: Default::default(),
     }
+}
+
+/// The merit's rounding, in units in the last place of
+/// `max(1, |merit|)`, below which a step's promised decrease cannot be told
+/// from the merit's own rounding ([`Status::Stationary`]). The merit sums
+/// every stage's cost, penalised defects and violations, each rounded:
+/// measured on a 4-state plant at Np = 30 in multiple shooting, the merit at
+/// the trial points of a line search that failed near a solution scattered
+/// by up to 1.5e-12 about 62 (110 units), while the step promised a decrease
+/// of 1e-12; steps the line search refused for other reasons (the defects'
+/// second-order growth) promised a million units and more.
+pub(crate) const MERIT_ROUNDING_ULPS: f64 = 1024.0;
+
+/// Whether a step from merit `phi0` whose directional derivative is `slope`
+/// promises a change within the merit's rounding ([`MERIT_ROUNDING_ULPS`]).
+pub(crate) fn within_rounding(phi0: f64, slope: f64) -> bool {
+    slope.abs() <= MERIT_ROUNDING_ULPS * f64::EPSILON * phi0.abs().max(1.0)
 }
 
 /// The iterations over which [`mark_stall`] judges the KKT residual's
@@ -67,15 +89,21 @@ impl KktHistory {
 /// residual stopped decreasing: more than [`STALL_WINDOW`] iterations were
 /// recorded and none of the last [`STALL_WINDOW`] brought the residual
 /// below [`STALL_FACTOR`] times its value [`STALL_WINDOW`] iterations
-/// earlier (NaN residuals count as no progress).
-pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory) {
+/// earlier (NaN residuals count as no progress); into
+/// [`Status::Stationary`] instead when the last step promised a change
+/// within the merit's rounding (`last_within_rounding`).
+pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory, last_within_rounding: bool) {
     if report.status != Status::MaxIterations || history.count <= STALL_WINDOW {
         return;
     }
     let before = history.last[0];
     let progressed = history.last[1..].iter().any(|&r| r < STALL_FACTOR * before);
     if !progressed {
-        report.status = Status::Stalled;
+        report.status = if last_within_rounding {
+            Status::Stationary
+        } else {
+            Status::Stalled
+        };
     }
 }
 
@@ -112,14 +140,20 @@ pub(crate) fn full_step_negligible(settings: &Settings, alpha: f64, phi0: f64, p
 /// The outcome when the line search from merit `phi0` along a step of
 /// directional derivative `slope` found no point: converged if the KKT
 /// residual already meets the tolerance or the step promised a negligible
-/// decrease (then the current plan is a solution, not a fallback; such a
-/// step may fail the line search on rounding alone), a failed line search
+/// decrease under the objective tolerance (then the current plan is a
+/// solution, not a fallback; such a step may fail the line search on
+/// rounding alone); stationary if the step promised a change within the
+/// merit's rounding ([`within_rounding`]: no line search can resolve it,
+/// and the current plan is no fallback either); a failed line search
 /// otherwise. A step that does not descend (`slope > 0`) promises nothing
-/// and is no sign of convergence.
+/// and is no sign of convergence under the objective tolerance.
 pub(crate) fn end_without_step(report: &mut Report, settings: &Settings, phi0: f64, slope: f64) {
     let negligible = slope <= 0.0 && decrease_negligible(settings, phi0, -slope);
     if report.kkt_residual <= settings.kkt_tolerance || negligible {
         report.status = Status::Converged;
+        report.fallback = false;
+    } else if within_rounding(phi0, slope) {
+        report.status = Status::Stationary;
         report.fallback = false;
     } else {
         report.status = Status::LineSearchFailed;
@@ -149,7 +183,7 @@ mod tests {
         Report {
             status: Status::MaxIterations,
             fallback: false,
-            ..initial_report()
+            ..initial_report(&Settings::default())
         }
     }
 
@@ -159,7 +193,7 @@ mod tests {
             history.record(r);
         }
         let mut report = at_cap();
-        mark_stall(&mut report, &history);
+        mark_stall(&mut report, &history, false);
         report.status
     }
 
@@ -203,7 +237,7 @@ mod tests {
             Status::Converged,
         ] {
             let mut report = Report { status, ..at_cap() };
-            mark_stall(&mut report, &history);
+            mark_stall(&mut report, &history, true);
             assert_eq!(report.status, status);
         }
     }

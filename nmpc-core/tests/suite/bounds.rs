@@ -30,11 +30,14 @@ enum Starve {
     HardInfeasibleStateBounds,
 }
 
+/// The settings of a starved solver; the caps hold at the first (cold)
+/// step too.
 fn settings(starve: Starve, hessian: HessianApproximation) -> Settings {
     let base = Settings::builder()
         .prediction_horizon(10)
         .control_horizon(10)
         .hessian(hessian)
+        .cold_start_max_iterations(1)
         .build()
         .expect("valid settings");
     match starve {

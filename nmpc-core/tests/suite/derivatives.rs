@@ -438,6 +438,7 @@ proptest! {
             .prediction_horizon(np)
             .control_horizon(nc)
             .max_iterations(1)
+            .cold_start_max_iterations(1)
             .build()
 .expect("valid settings");
         let mut ctrl = Controller::builder(pendulum_model(), PENDULUM_COST, Fixed(()))

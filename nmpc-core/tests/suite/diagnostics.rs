@@ -6,7 +6,7 @@ use nmpc_core::nalgebra::{SVector, Vector1};
 use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_with};
 use nmpc_core::{
     Bounds, Controller, Cost, Discretized, Dynamics, Error, Fixed, Formulation, Integrator, Model,
-    NonFinite, Number, Settings, Stage, Status,
+    NonFinite, NonFiniteCause, Number, Settings, Stage, Status,
 };
 
 /// A stiff first-order lag `x' = -k (x - u)`, `k = 2000` 1/s.
@@ -91,8 +91,17 @@ fn an_integrator_unstable_model_names_the_stage_and_component() {
             panic!("{formulation:?}: {}", step.report.status);
         };
         match at {
-            NonFinite::State { stage, component } => {
+            NonFinite::State {
+                stage,
+                component,
+                input,
+                cause,
+            } => {
                 assert_eq!(component, 0);
+                // The lag is finite everywhere: its RK4 step is what
+                // overflows.
+                assert_eq!(cause, NonFiniteCause::Integration, "{formulation:?}");
+                assert_eq!(input.values(), [0.5], "{formulation:?}");
                 assert!(
                     stage == expected || stage == expected + 1,
                     "{formulation:?}: stage {stage}, expected {expected} or {}",
@@ -142,12 +151,13 @@ fn the_stage_is_the_first_non_finite_one_of_a_direct_rollout() {
     let first = first.expect("overflows");
     let mut ctrl = controller(Formulation::SingleShooting);
     let step = ctrl.step(0.0, &Vector1::new(x0)).unwrap();
-    assert_eq!(
-        step.report.status,
-        Status::NonFiniteModel(NonFinite::State {
-            stage: first,
-            component: 0
-        })
+    assert!(
+        matches!(
+            step.report.status,
+            Status::NonFiniteModel(NonFinite::State { stage, component: 0, .. }) if stage == first
+        ),
+        "{}, expected stage {first}",
+        step.report.status
     );
 }
 

@@ -14,7 +14,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::problem::cost::Objective;
 use crate::qp::{Assembler, SparseQpSolver};
-use crate::report::{Report, Status};
+use crate::report::{NonFinite, Report, Status};
 use crate::sqp::driver::{self, LineSearch, Transcription};
 use crate::sqp::{self, Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
@@ -315,7 +315,12 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
             lag: vec![0.0; nuf + np * NX],
             act: vec![0.0; m],
             prepared: None,
-            log: Vec::with_capacity(settings.max_iterations.clamp(1, LOG_CAPACITY)),
+            log: Vec::with_capacity(
+                settings
+                    .max_iterations
+                    .max(settings.cold_start_max_iterations)
+                    .clamp(1, LOG_CAPACITY),
+            ),
             top_terms: vec![0; np],
             active_rows: vec![false; m - rows_eq],
             structured: None,
@@ -1111,14 +1116,24 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
     ) -> Status {
-        let plan = |i: usize| Self::stage_input(&self.u, self.block(i) * NU);
-        Status::NonFiniteModel(crate::diagnose::locate(
-            p,
-            x0,
-            plan,
-            Some(&self.xs),
-            (self.lay.nh, 0),
-        ))
+        Status::NonFiniteModel(self.locate(p, x0, false))
+    }
+
+    /// Where the prediction at the iterate's nodes (or at the trial's)
+    /// went non-finite.
+    pub(super) fn locate<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        trial: bool,
+    ) -> NonFinite {
+        let (u, xs) = if trial {
+            (&self.u_trial, &self.xs_trial)
+        } else {
+            (&self.u, &self.xs)
+        };
+        let plan = |i: usize| Self::stage_input(u, self.block(i) * NU);
+        crate::diagnose::locate(p, x0, plan, Some(xs), (self.lay.nh, 0))
     }
 }
 
@@ -1254,7 +1269,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
         if self.prepared.is_none() {
             self.prepare(p, x0);
         }
-        let mut report = sqp::initial_report();
+        let mut report = sqp::initial_report(p.settings);
         let prepared = match self.prepared.take() {
             Some(Ok(prepared)) => prepared,
             Some(Err(status)) => {

@@ -6,7 +6,7 @@ use nalgebra::SVector;
 
 use super::{MAX_REGULARIZATION, MultipleShooting, Point, adapted_regularization, merit_value};
 use crate::problem::cost::Objective;
-use crate::report::{Report, Status};
+use crate::report::{NonFinite, Report, Status};
 use crate::sqp::Problem;
 use crate::sqp::driver::{Direction, LineSearch, Plan, Transcription};
 use crate::transcription::Prediction;
@@ -202,6 +202,19 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
             self.g_merit,
             self.x_merit,
         ))
+    }
+
+    fn locate_trial<M, C, G>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> NonFinite
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        self.locate(p, x0, true)
     }
 
     fn searched(

@@ -22,7 +22,7 @@ use crate::problem::cost::Objective;
 use crate::qp::ActiveSet;
 use crate::qp::dense::clip_eigenvalues;
 use crate::qp::{DenseQp, QpSolver};
-use crate::report::Status;
+use crate::report::{NonFinite, Status};
 use crate::sqp::{Pricing, Problem, RowPrices};
 use crate::transcription::{Prediction, input_rows};
 
@@ -486,17 +486,22 @@ impl<const NX: usize, const NU: usize> SingleShooting<NX, NU> {
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
     ) -> Status {
+        Status::NonFiniteModel(self.locate(p, x0, false))
+    }
+
+    /// Where the prediction of the plan (or of the trial) went non-finite.
+    fn locate<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+        trial: bool,
+    ) -> NonFinite {
+        let u = if trial { &self.st.u_trial } else { &self.st.u };
         let plan = |i: usize| {
             let off = self.block(i) * NU;
-            SVector::<f64, NU>::from_column_slice(&self.st.u[off..off + NU])
+            SVector::<f64, NU>::from_column_slice(&u[off..off + NU])
         };
-        Status::NonFiniteModel(crate::diagnose::locate(
-            p,
-            x0,
-            plan,
-            None,
-            (self.lay.nh, self.lay.nr),
-        ))
+        crate::diagnose::locate(p, x0, plan, None, (self.lay.nh, self.lay.nr))
     }
 
     /// Jacobians of the dynamics along the rollout, the sensitivities, and

@@ -4,7 +4,7 @@ use nalgebra::SVector;
 
 use super::{Merit, SingleShooting};
 use crate::problem::cost::Objective;
-use crate::report::{Report, Status};
+use crate::report::{NonFinite, Report, Status};
 use crate::sqp::Problem;
 use crate::sqp::driver::{Direction, LineSearch, Plan, Transcription};
 use crate::transcription::Prediction;
@@ -217,6 +217,19 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for SingleShooting<
         let m = self.merit(p);
         self.st.trial_merit = m;
         Some(Self::merit_value(&m, self.st.g_pen, self.st.x_pen))
+    }
+
+    fn locate_trial<M, C, G>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> NonFinite
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>,
+    {
+        self.locate(p, x0, true)
     }
 
     fn accept<M, C, G>(&mut self, p: &Problem<'_, NX, NU, M, C, G>, search: &LineSearch) -> bool
