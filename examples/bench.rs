@@ -208,11 +208,16 @@ fn empty_report() -> Report {
         qp_rescues: 0,
         objective: f64::NAN,
         kkt_residual: f64::NAN,
+        kkt_tolerance: f64::NAN,
         constraint_violation: 0.0,
         line_search_trials: 0,
+        non_finite_trials: 0,
+        first_non_finite_trial: None,
         step_length: 0.0,
         solve_time: std::time::Duration::ZERO,
         fallback: false,
+        cold_start: false,
+        input_source: nmpc_core::InputSource::Plan,
         feedback_time: std::time::Duration::ZERO,
     }
 }
