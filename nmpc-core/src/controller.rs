@@ -43,16 +43,18 @@ impl<const NX: usize, const NU: usize> Shooting<NX, NU> {
         }
     }
 
-    /// One step's SQP, by the driver over the transcription in use.
+    /// One step's SQP, by the driver over the transcription in use; `cold`:
+    /// whether the step starts cold.
     fn solve<M: Model<NX, NU>, C: Objective<NX, NU>, G: Constraint<NX, NU>>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
         x0: &SVector<f64, NX>,
         start: Instant,
+        cold: bool,
     ) -> Report {
         match self {
-            Shooting::Single(s) => driver::solve(s.as_mut(), p, x0, start),
-            Shooting::Multiple(s) => driver::solve(s.as_mut(), p, x0, start),
+            Shooting::Single(s) => driver::solve(s.as_mut(), p, x0, start, cold),
+            Shooting::Multiple(s) => driver::solve(s.as_mut(), p, x0, start, cold),
         }
     }
 }
@@ -799,26 +801,13 @@ where
             scale,
             &self.previous_input,
         );
-        // A cold start may iterate longer (a copy of plain values: nothing
-        // is allocated).
         let cold = self.cold;
-        let cold_settings;
-        let settings =
-            if cold && self.settings.cold_start_max_iterations > self.settings.max_iterations {
-                cold_settings = Settings {
-                    max_iterations: self.settings.cold_start_max_iterations,
-                    ..self.settings.clone()
-                };
-                &cold_settings
-            } else {
-                &self.settings
-            };
         let problem = Problem {
             model: &parts.model,
             cost: &parts.cost,
             constraints: &parts.constraints,
             w: weights,
-            settings,
+            settings: &self.settings,
             input_bounds: &self.solver_input_bounds,
             state_bounds: &self.solver_state_bounds,
             t0: t,
@@ -845,7 +834,7 @@ where
                 }
                 ms.feedback(&problem, x)
             }
-            shooting => shooting.solve(&problem, x, start),
+            shooting => shooting.solve(&problem, x, start, cold),
         };
         report.cold_start = cold;
         self.cold = false;

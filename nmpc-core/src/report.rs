@@ -307,8 +307,8 @@ impl core::fmt::Display for NonFinite {
                          integrator unstable at this step size? try more substeps",
                     ),
                     NonFiniteCause::Domain => f.write_str(
-                        "the model is not finite at this state and input (outside its domain; \
-                         more substeps would not help)",
+                        "the model is not finite at this state and input (outside its domain, \
+                         which a finer integration would not change)",
                     ),
                 }
             }
@@ -497,5 +497,88 @@ impl core::fmt::Display for Report {
             write!(f, "; input: {}", self.input_source)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(status: Status) -> Report {
+        Report {
+            status,
+            sqp_iterations: 7,
+            qp_iterations: 70,
+            qp_rescues: 0,
+            objective: 1.0,
+            kkt_residual: 1.2e-6,
+            kkt_tolerance: 1e-6,
+            constraint_violation: 0.0,
+            line_search_trials: 9,
+            non_finite_trials: 0,
+            first_non_finite_trial: None,
+            step_length: 0.0,
+            solve_time: Duration::ZERO,
+            fallback: false,
+            cold_start: false,
+            input_source: InputSource::Plan,
+            feedback_time: Duration::ZERO,
+        }
+    }
+
+    #[test]
+    fn the_display_says_how_close_to_the_tolerance_the_step_ended() {
+        let text = report(Status::LineSearchFailed).to_string();
+        assert_eq!(
+            text,
+            "line search failed; KKT residual 1.200e-6 (tolerance 1.000e-6) after 7 SQP iterations"
+        );
+        let mut r = report(Status::NonFiniteModel(NonFinite::Unlocated));
+        r.kkt_residual = f64::INFINITY;
+        (r.sqp_iterations, r.cold_start, r.fallback) = (0, true, true);
+        r.input_source = InputSource::Zero;
+        let text = r.to_string();
+        for part in [
+            "no QP solved after 0 SQP iterations, a cold start",
+            "fallback",
+            "input: zero clamped to the bounds",
+        ] {
+            assert!(text.contains(part), "{part}: {text}");
+        }
+    }
+
+    #[test]
+    fn refused_trials_are_named_with_their_input() {
+        let mut r = report(Status::Converged);
+        r.non_finite_trials = 3;
+        r.first_non_finite_trial = Some(NonFinite::State {
+            stage: 4,
+            component: 1,
+            input: StageInput::new(&[1.5, -0.25]),
+            cause: NonFiniteCause::Domain,
+        });
+        let text = r.to_string();
+        assert!(
+            text.contains(
+                "3 line-search trial points refused as not finite, the first at state \
+                 component 1 at stage 4, input [1.5, -0.25]: the model is not finite"
+            ),
+            "{text}"
+        );
+        assert!(!text.contains("substeps"), "{text}");
+    }
+
+    #[test]
+    fn a_long_input_keeps_its_first_components() {
+        let u: Vec<f64> = (0..10).map(f64::from).collect();
+        let input = StageInput::new(&u);
+        assert_eq!(input.len(), 10);
+        assert_eq!(input.values(), &u[..StageInput::CAPACITY]);
+        assert_eq!(
+            input.to_string(),
+            "[0, 1, 2, 3, 4, 5, 6, 7, ... (10 components)]"
+        );
+        assert_eq!(input, StageInput::new(&u));
+        assert_ne!(input, StageInput::new(&u[..9]));
     }
 }

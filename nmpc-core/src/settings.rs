@@ -348,10 +348,12 @@ pub struct Settings {
     /// plan whose prediction was not finite), whose plan is an input held
     /// over the horizon rather than the last solution shifted, and so needs
     /// more iterations than the steps after it (a 4-state, 2-input plant at
-    /// `Np = 30` from a plan of zeros: about 50). The cold start takes up to
-    /// the larger of this and [`Settings::max_iterations`]; the time budget
-    /// still applies, and real-time iteration takes its one iteration cold
-    /// or not. At most [`MAX_ITERATIONS`]; the default is 100.
+    /// `Np = 30` from a plan of zeros: 40 to 60). A cold start iterates
+    /// beyond [`Settings::max_iterations`], up to this, for as long as its
+    /// KKT residual has not stalled ([`crate::Status::Stalled`]); the time
+    /// budget still applies, and real-time iteration takes its one
+    /// iteration cold or not. At least 1, at most [`MAX_ITERATIONS`];
+    /// default 100 (a value below `max_iterations` adds nothing).
     pub cold_start_max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
     /// Lagrangian, and of the constraint violation) is below this.

@@ -1198,7 +1198,9 @@ impl Scenario {
     }
 
     /// The controller settings with this scenario's horizons (other settings
-    /// at their defaults).
+    /// at their defaults, but for the first step's cap: the scenario's
+    /// `max_iterations` caps every step, the first one included, so that
+    /// `cold_start_max_iterations` adds no iterations to it).
     pub fn settings(&self) -> nmpc_core::Settings {
         let mut s = nmpc_core::Settings::with_horizons(
             self.controller.prediction_horizon,
@@ -1207,6 +1209,7 @@ impl Scenario {
         s.hessian = self.controller.solver.hessian();
         s.mode = self.controller.solver.mode;
         s.max_iterations = self.controller.solver.max_iterations;
+        s.cold_start_max_iterations = s.max_iterations;
         s.kkt_tolerance = self.controller.solver.kkt_tolerance;
         s.objective_tolerance = self.controller.solver.objective_tolerance;
         s.regularization = self.controller.solver.regularization;

@@ -182,12 +182,16 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
 }
 
 /// One control step's optimisation from the measured state `x0`, started at
-/// `start` (the time budget counts from it).
+/// `start` (the time budget counts from it); `cold`: whether the step starts
+/// cold, so that it may iterate beyond the iteration cap, up to
+/// [`super::cold_start_cap`], for as long as the KKT residual has not
+/// stalled.
 pub(crate) fn solve<const NX: usize, const NU: usize, T, M, C, G>(
     t: &mut T,
     p: &Problem<'_, NX, NU, M, C, G>,
     x0: &SVector<f64, NX>,
     start: Instant,
+    cold: bool,
 ) -> Report
 where
     T: Transcription<NX, NU>,
@@ -201,12 +205,21 @@ where
         report.status = status;
         return t.finish(p, x0, report);
     }
-    let cap = super::iteration_cap(settings);
+    let normal_cap = super::iteration_cap(settings);
+    let cap = if cold {
+        super::cold_start_cap(settings)
+    } else {
+        normal_cap
+    };
     let mut kkt = KktHistory::new();
     let mut last_within_rounding = false;
     for iter in 0..cap {
         if super::out_of_time(settings, iter, start) {
             report.status = Status::MaxTime;
+            break;
+        }
+        if iter >= normal_cap && kkt.stalled() {
+            // More iterations would not help the cold start either.
             break;
         }
         report.sqp_iterations += 1;
@@ -422,6 +435,8 @@ mod tests {
         trial_u: f64,
         overshoot: f64,
         refuse: bool,
+        /// Trial points below this have no finite prediction.
+        finite_above: f64,
         coarse: usize,
         last_coarse: bool,
         pred: Prediction<1, 1>,
@@ -437,6 +452,7 @@ mod tests {
                 trial_u: f64::NAN,
                 overshoot,
                 refuse,
+                finite_above: f64::NEG_INFINITY,
                 coarse: 0,
                 last_coarse: false,
                 pred: Prediction::new(1),
@@ -521,6 +537,9 @@ mod tests {
             G: Constraint<1, 1>,
         {
             self.trial_u = self.u + alpha * self.d;
+            if self.trial_u < self.finite_above {
+                return None;
+            }
             Some(if self.refuse {
                 self.u * self.u + 1.0
             } else {
@@ -576,6 +595,10 @@ mod tests {
     }
 
     fn run(t: &mut Scalar, settings: &Settings) -> Report {
+        run_from(t, settings, false)
+    }
+
+    fn run_from(t: &mut Scalar, settings: &Settings, cold: bool) -> Report {
         let bounds = Bounds::<1>::unbounded();
         let problem = Problem {
             model: &Still,
@@ -590,7 +613,7 @@ mod tests {
             last_input: &SVector::zeros(),
             threads: None,
         };
-        solve(t, &problem, &SVector::zeros(), Instant::now())
+        solve(t, &problem, &SVector::zeros(), Instant::now(), cold)
     }
 
     #[test]
@@ -608,6 +631,22 @@ mod tests {
         assert_eq!(report.status, Status::Converged);
         assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 2));
         assert!(!report.fallback);
+        assert_eq!(report.objective, 0.0);
+    }
+
+    #[test]
+    fn non_finite_trials_are_refused_counted_and_located() {
+        let settings = Settings::with_horizons(1, 1);
+        let mut t = Scalar::new(1.0, 4.0, false);
+        // The trials of the backtracking test above at -3 and -1 have no
+        // prediction now: the same halvings, to the same point.
+        t.finite_above = -0.5;
+        let report = run(&mut t, &settings);
+        assert_eq!(t.trials, [3, 1]);
+        assert_eq!(t.alphas, [0.25, 1.0]);
+        assert_eq!(report.status, Status::Converged);
+        assert_eq!(report.non_finite_trials, 2);
+        assert_eq!(report.first_non_finite_trial, Some(NonFinite::Unlocated));
         assert_eq!(report.objective, 0.0);
     }
 
@@ -656,6 +695,41 @@ mod tests {
         assert_eq!(report.status, Status::LineSearchFailed);
         assert!(report.fallback);
         assert_eq!(t.u, 1.0);
+    }
+
+    #[test]
+    fn a_cold_start_iterates_on_while_the_residual_falls() {
+        let settings = Settings::with_horizons(1, 1);
+        // Full steps halve u, and the residual 2|u| with it: from u = 1 it
+        // meets 1e-6 at the 22nd iteration's point, 2 * 2^-21 = 9.5e-7,
+        // whose step is taken too.
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run(&mut t, &settings);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::MaxIterations, 20)
+        );
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run_from(&mut t, &settings, true);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::Converged, 22)
+        );
+        assert_eq!(t.u, 0.5f64.powi(22));
+        // Shrinking by 0.9 an iteration is a stall (0.9^5 > 0.5): the cold
+        // start stops at the cap like any step.
+        let mut t = Scalar::new(1.0, 0.1, false);
+        let report = run_from(&mut t, &settings, true);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::Stalled, 20)
+        );
+        // Without the extra iterations: the cap alone.
+        let mut capped = settings.clone();
+        capped.cold_start_max_iterations = 1;
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run_from(&mut t, &capped, true);
+        assert_eq!(report.sqp_iterations, 20);
     }
 
     #[test]

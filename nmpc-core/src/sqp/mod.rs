@@ -83,22 +83,26 @@ impl KktHistory {
         self.last[STALL_WINDOW] = kkt;
         self.count += 1;
     }
+
+    /// Whether the residual stopped decreasing: more than [`STALL_WINDOW`]
+    /// iterations were recorded and none of the last [`STALL_WINDOW`]
+    /// brought it below [`STALL_FACTOR`] times its value [`STALL_WINDOW`]
+    /// iterations earlier (NaN residuals count as no progress).
+    pub fn stalled(&self) -> bool {
+        let before = self.last[0];
+        self.count > STALL_WINDOW && !self.last[1..].iter().any(|&r| r < STALL_FACTOR * before)
+    }
 }
 
 /// Turns [`Status::MaxIterations`] into [`Status::Stalled`] when the KKT
-/// residual stopped decreasing: more than [`STALL_WINDOW`] iterations were
-/// recorded and none of the last [`STALL_WINDOW`] brought the residual
-/// below [`STALL_FACTOR`] times its value [`STALL_WINDOW`] iterations
-/// earlier (NaN residuals count as no progress); into
+/// residual stopped decreasing ([`KktHistory::stalled`]); into
 /// [`Status::Stationary`] instead when the last step promised a change
 /// within the merit's rounding (`last_within_rounding`).
 pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory, last_within_rounding: bool) {
-    if report.status != Status::MaxIterations || history.count <= STALL_WINDOW {
+    if report.status != Status::MaxIterations {
         return;
     }
-    let before = history.last[0];
-    let progressed = history.last[1..].iter().any(|&r| r < STALL_FACTOR * before);
-    if !progressed {
+    if history.stalled() {
         report.status = if last_within_rounding {
             Status::Stationary
         } else {
@@ -111,6 +115,18 @@ pub(crate) fn mark_stall(report: &mut Report, history: &KktHistory, last_within_
 pub(crate) fn iteration_cap(settings: &Settings) -> usize {
     match settings.mode {
         IterationMode::Sqp => settings.max_iterations,
+        IterationMode::RealTimeIteration => 1,
+    }
+}
+
+/// The iterations a cold start may take ([`Settings::cold_start_max_iterations`]):
+/// the larger of it and the iteration cap, in SQP; one in real-time
+/// iteration.
+pub(crate) fn cold_start_cap(settings: &Settings) -> usize {
+    match settings.mode {
+        IterationMode::Sqp => settings
+            .max_iterations
+            .max(settings.cold_start_max_iterations),
         IterationMode::RealTimeIteration => 1,
     }
 }
@@ -223,6 +239,59 @@ mod tests {
         );
         // Too few iterations to judge.
         assert_eq!(judged(&[1.0; 5]), Status::MaxIterations);
+    }
+
+    #[test]
+    fn a_stall_whose_last_step_promised_only_rounding_is_stationary() {
+        let mut history = KktHistory::new();
+        for _ in 0..8 {
+            history.record(2e-6);
+        }
+        let mut report = at_cap();
+        mark_stall(&mut report, &history, true);
+        assert_eq!(report.status, Status::Stationary);
+        // Still decreasing: the cap, whatever the last step promised.
+        let mut history = KktHistory::new();
+        for k in 0..8 {
+            history.record(0.5f64.powi(k));
+        }
+        let mut report = at_cap();
+        mark_stall(&mut report, &history, true);
+        assert_eq!(report.status, Status::MaxIterations);
+    }
+
+    /// The end of a step whose line search refused every trial, from merit
+    /// `phi0` along `slope`, at KKT residual `kkt` (tolerance 1e-6).
+    fn ended(kkt: f64, phi0: f64, slope: f64) -> Report {
+        let settings = Settings::default();
+        let mut report = Report {
+            kkt_residual: kkt,
+            ..initial_report(&settings)
+        };
+        end_without_step(&mut report, &settings, phi0, slope);
+        report
+    }
+
+    #[test]
+    fn a_failed_line_search_is_named_by_the_point_it_stands_on() {
+        // Within tolerance: converged, whatever the line search did.
+        let r = ended(9e-7, 62.0, -1e-3);
+        assert_eq!((r.status, r.fallback), (Status::Converged, false));
+        // Above it, on a step promising 1e-12 of a merit of 62: 62 * 2^-52
+        // * 1024 = 1.4e-11 is the merit's rounding; no line search can
+        // resolve the step.
+        let r = ended(1.2e-6, 62.0, -1e-12);
+        assert_eq!((r.status, r.fallback), (Status::Stationary, false));
+        assert!(!r.status.is_failure() && !r.status.is_converged());
+        // A step that ascends by rounding alone promises nothing either.
+        assert_eq!(ended(1.2e-6, 62.0, 1e-12).status, Status::Stationary);
+        // A promise of 1e-9 is resolvable: the line search failed.
+        let r = ended(1.2e-6, 62.0, -1e-9);
+        assert_eq!((r.status, r.fallback), (Status::LineSearchFailed, true));
+        assert!(r.status.is_failure());
+        // Below a merit of 1 the rounding is that of 1: 2.3e-13.
+        assert_eq!(ended(1.2e-6, 0.3, -2e-13).status, Status::Stationary);
+        assert_eq!(ended(1.2e-6, 0.3, -3e-13).status, Status::LineSearchFailed);
     }
 
     #[test]

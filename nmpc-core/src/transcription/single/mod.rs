@@ -1795,7 +1795,7 @@ mod tests {
                         last_input: &SVector::zeros(),
                         threads: None,
                     };
-                    let r = crate::sqp::driver::solve(&mut ss, &problem, &x, Instant::now());
+                    let r = crate::sqp::driver::solve(&mut ss, &problem, &x, Instant::now(), false);
                     let u = ss.first_input();
                     trace.push((r.sqp_iterations, u));
                     x = model.predict(&x, &u);
