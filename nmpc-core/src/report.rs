@@ -35,9 +35,9 @@ pub enum Status {
     /// the tolerance is converged whatever its last line search did.
     Converged,
     /// The KKT residual is above the tolerance, but the QP's step promises
-    /// a decrease of the merit function within its rounding error (below
-    /// `2^10` units in the last place of the merit, or of 1 for a merit
-    /// below 1), so that no line search can tell a better point from this
+    /// a change of the merit function within its rounding error (below
+    /// `2^13` units in the last place of the merit, or of 1 for a merit
+    /// below 1: 1.8e-12 relative), so that no line search can tell a better point from this
     /// one: the point is stationary to the precision of the merit's
     /// arithmetic. Reported where the line search fails on such a step, or
     /// where the residual stalls at the iteration cap with such a step

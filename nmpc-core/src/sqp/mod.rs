@@ -37,15 +37,18 @@ pub(crate) fn initial_report(settings: &Settings) -> Report {
 }
 
 /// The merit's rounding, in units in the last place of
-/// `max(1, |merit|)`, below which a step's promised decrease cannot be told
+/// `max(1, |merit|)`, below which a step's promised change (its
+/// directional derivative, itself a sum of rounded terms) cannot be told
 /// from the merit's own rounding ([`Status::Stationary`]). The merit sums
-/// every stage's cost, penalised defects and violations, each rounded:
-/// measured on a 4-state plant at Np = 30 in multiple shooting, the merit at
+/// every stage's cost, penalised defects and violations, each rounded.
+/// Measured on 4-state plants at Np = 30: in multiple shooting the merit at
 /// the trial points of a line search that failed near a solution scattered
-/// by up to 1.5e-12 about 62 (110 units), while the step promised a decrease
-/// of 1e-12; steps the line search refused for other reasons (the defects'
-/// second-order growth) promised a million units and more.
-pub(crate) const MERIT_ROUNDING_ULPS: f64 = 1024.0;
+/// by up to 1.5e-12 about 62 (110 units) while the step promised 1e-12;
+/// under a tolerance of 1e-14, out of reach, the steps refused promised
+/// changes of either sign up to 6500 units of 1; steps refused for other
+/// reasons (the defects' second-order growth) promised a million units and
+/// more.
+pub(crate) const MERIT_ROUNDING_ULPS: f64 = 8192.0;
 
 /// Whether a step from merit `phi0` whose directional derivative is `slope`
 /// promises a change within the merit's rounding ([`MERIT_ROUNDING_ULPS`]).
@@ -278,7 +281,7 @@ mod tests {
         let r = ended(9e-7, 62.0, -1e-3);
         assert_eq!((r.status, r.fallback), (Status::Converged, false));
         // Above it, on a step promising 1e-12 of a merit of 62: 62 * 2^-52
-        // * 1024 = 1.4e-11 is the merit's rounding; no line search can
+        // * 2^13 = 1.1e-10 is the merit's rounding; no line search can
         // resolve the step.
         let r = ended(1.2e-6, 62.0, -1e-12);
         assert_eq!((r.status, r.fallback), (Status::Stationary, false));
@@ -289,9 +292,12 @@ mod tests {
         let r = ended(1.2e-6, 62.0, -1e-9);
         assert_eq!((r.status, r.fallback), (Status::LineSearchFailed, true));
         assert!(r.status.is_failure());
-        // Below a merit of 1 the rounding is that of 1: 2.3e-13.
-        assert_eq!(ended(1.2e-6, 0.3, -2e-13).status, Status::Stationary);
-        assert_eq!(ended(1.2e-6, 0.3, -3e-13).status, Status::LineSearchFailed);
+        // Below a merit of 1 the rounding is that of 1: 1.8e-12.
+        assert_eq!(ended(1.2e-6, 0.3, -1.7e-12).status, Status::Stationary);
+        assert_eq!(
+            ended(1.2e-6, 0.3, -1.9e-12).status,
+            Status::LineSearchFailed
+        );
     }
 
     #[test]

@@ -31,4 +31,5 @@ mod scaling;
 mod settings_serde;
 mod softening;
 mod stage;
+mod statuses;
 mod threads;
