@@ -21,7 +21,8 @@ pub const MAX_PREDICTION_HORIZON: usize = 100_000;
 /// it better.
 pub const MAX_SUBSTEPS: usize = 100_000;
 
-/// The largest iteration cap of a control step ([`Settings::max_iterations`]).
+/// The largest iteration cap of a control step ([`Settings::max_iterations`],
+/// [`Settings::cold_start_max_iterations`]).
 ///
 /// A solve that has not converged in this many SQP iterations will not; a
 /// larger cap only turns a failing step into an apparent hang.
@@ -381,6 +382,18 @@ pub struct Settings {
     pub convexification: Convexification,
     /// The cap on SQP iterations per control step (at least 1).
     pub max_iterations: usize,
+    /// The cap on SQP iterations of a cold start: the first step after the
+    /// controller is built or reset (and the first after an input replaced a
+    /// plan whose prediction was not finite), whose plan is an input held
+    /// over the horizon rather than the last solution shifted, and so needs
+    /// more iterations than the steps after it (a 4-state, 2-input plant at
+    /// `Np = 30` from a plan of zeros: 40 to 60). A cold start iterates
+    /// beyond [`Settings::max_iterations`], up to this, for as long as its
+    /// KKT residual has not stalled ([`crate::Status::Stalled`]); the time
+    /// budget still applies, and real-time iteration takes its one
+    /// iteration cold or not. At least 1, at most [`MAX_ITERATIONS`];
+    /// default 100 (a value below `max_iterations` adds nothing).
+    pub cold_start_max_iterations: usize,
     /// Stop when the KKT residual (the infinity norm of the gradient of the
     /// Lagrangian, and of the constraint violation) is below this.
     pub kkt_tolerance: f64,
@@ -437,6 +450,7 @@ impl Default for Settings {
             defect_pricing: DefectPricing::default(),
             convexification: Convexification::default(),
             max_iterations: 20,
+            cold_start_max_iterations: 100,
             kkt_tolerance: 1.0e-6,
             objective_tolerance: 0.0,
             time_budget: None,
@@ -538,6 +552,23 @@ impl Settings {
         if self.max_iterations == 0 {
             return Err(invalid(
                 "max_iterations",
+                0,
+                "at least one SQP iteration is needed",
+            ));
+        }
+        if self.cold_start_max_iterations > MAX_ITERATIONS {
+            return Err(Error::InvalidSetting {
+                name: "cold_start_max_iterations",
+                value: format!(
+                    "{} (limit {MAX_ITERATIONS})",
+                    self.cold_start_max_iterations
+                ),
+                reason: "more SQP iterations per step than the solver accepts",
+            });
+        }
+        if self.cold_start_max_iterations == 0 {
+            return Err(invalid(
+                "cold_start_max_iterations",
                 0,
                 "at least one SQP iteration is needed",
             ));
@@ -696,6 +727,8 @@ setters! {
     convexification: Convexification;
     /// [`Settings::max_iterations`].
     max_iterations: usize;
+    /// [`Settings::cold_start_max_iterations`].
+    cold_start_max_iterations: usize;
     /// [`Settings::kkt_tolerance`].
     kkt_tolerance: f64;
     /// [`Settings::objective_tolerance`].

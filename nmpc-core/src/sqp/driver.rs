@@ -10,7 +10,7 @@ use nalgebra::SVector;
 
 use super::{KktHistory, Problem};
 use crate::problem::cost::Objective;
-use crate::report::{Report, Status};
+use crate::report::{NonFinite, Report, Status};
 use crate::transcription::Prediction;
 use crate::{Constraint, IterationMode, Model, Settings};
 
@@ -54,6 +54,10 @@ pub(crate) struct LineSearch {
     pub trials: usize,
     /// Whether a merit penalty was raised.
     pub raised: bool,
+    /// Trials refused because their prediction was not finite.
+    pub non_finite: usize,
+    /// Where the first of them went non-finite.
+    pub first_non_finite: Option<NonFinite>,
 }
 
 impl LineSearch {
@@ -113,9 +117,9 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
     }
 
     /// The merit at the trial point `alpha` along the step (kept as the
-    /// candidate for [`Self::accept`]), or `None` when the trial's
-    /// prediction is not finite; `successor`: whether another iteration
-    /// may follow this one.
+    /// candidate for [`Self::accept`]), or `None` (or a non-finite merit)
+    /// when the trial's prediction is not finite; `successor`: whether
+    /// another iteration may follow this one.
     fn trial<M, C, G>(
         &mut self,
         p: &Problem<'_, NX, NU, M, C, G>,
@@ -123,6 +127,18 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
         alpha: f64,
         successor: bool,
     ) -> Option<f64>
+    where
+        M: Model<NX, NU>,
+        C: Objective<NX, NU>,
+        G: Constraint<NX, NU>;
+
+    /// Where the last trial's prediction went non-finite (after
+    /// [`Self::trial`] found it so).
+    fn locate_trial<M, C, G>(
+        &self,
+        p: &Problem<'_, NX, NU, M, C, G>,
+        x0: &SVector<f64, NX>,
+    ) -> NonFinite
     where
         M: Model<NX, NU>,
         C: Objective<NX, NU>,
@@ -166,12 +182,16 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
 }
 
 /// One control step's optimisation from the measured state `x0`, started at
-/// `start` (the time budget counts from it).
+/// `start` (the time budget counts from it); `cold`: whether the step starts
+/// cold, so that it may iterate beyond the iteration cap, up to
+/// [`super::cold_start_cap`], for as long as the KKT residual has not
+/// stalled.
 pub(crate) fn solve<const NX: usize, const NU: usize, T, M, C, G>(
     t: &mut T,
     p: &Problem<'_, NX, NU, M, C, G>,
     x0: &SVector<f64, NX>,
     start: Instant,
+    cold: bool,
 ) -> Report
 where
     T: Transcription<NX, NU>,
@@ -180,16 +200,26 @@ where
     G: Constraint<NX, NU>,
 {
     let settings = p.settings;
-    let mut report = super::initial_report();
+    let mut report = super::initial_report(settings);
     if let Err(status) = t.start(p, x0) {
         report.status = status;
         return t.finish(p, x0, report);
     }
-    let cap = super::iteration_cap(settings);
+    let normal_cap = super::iteration_cap(settings);
+    let cap = if cold {
+        super::cold_start_cap(settings)
+    } else {
+        normal_cap
+    };
     let mut kkt = KktHistory::new();
+    let mut last_within_rounding = false;
     for iter in 0..cap {
         if super::out_of_time(settings, iter, start) {
             report.status = Status::MaxTime;
+            break;
+        }
+        if iter >= normal_cap && kkt.stalled() {
+            // More iterations would not help the cold start either.
             break;
         }
         report.sqp_iterations += 1;
@@ -216,6 +246,7 @@ where
             }
         };
         kkt.record(report.kkt_residual);
+        last_within_rounding = super::within_rounding(search.phi0, search.slope);
         let times = [linearized - begin, solved - linearized, solved.elapsed()];
         t.searched(settings, iter, &search, report.kkt_residual, times);
         let Some(phi) = search.accepted else {
@@ -229,7 +260,7 @@ where
             break;
         }
     }
-    super::mark_stall(&mut report, &kkt);
+    super::mark_stall(&mut report, &kkt, last_within_rounding);
     t.finish(p, x0, report)
 }
 
@@ -257,6 +288,10 @@ where
         if !(direction.slope >= 0.0 && t.tighten_qp()) {
             let search = line_search(t, p, x0, &direction, successor);
             report.line_search_trials += search.trials;
+            report.non_finite_trials += search.non_finite;
+            if report.first_non_finite_trial.is_none() {
+                report.first_non_finite_trial = search.first_non_finite;
+            }
             report.step_length = search.step_length();
             if search.accepted.is_some() || !t.tighten_qp() {
                 return Ok(search);
@@ -292,18 +327,26 @@ where
     let mut alpha = 1.0;
     let mut accepted = None;
     let mut trials = 0;
+    let mut non_finite = 0;
+    let mut first_non_finite = None;
     while alpha >= settings.min_step {
         trials += 1;
         alpha = match t.trial(p, x0, alpha, successor) {
-            Some(phi) => {
+            Some(phi) if phi.is_finite() => {
                 if accepts(settings, phi, phi0, alpha, slope) {
                     accepted = Some(phi);
                     break;
                 }
                 next_step(settings, alpha, phi0, phi, slope)
             }
-            // Not even a prediction: halve.
-            None => 0.5 * alpha,
+            // Not even a finite prediction: refused, and the step halved.
+            _ => {
+                non_finite += 1;
+                if first_non_finite.is_none() {
+                    first_non_finite = Some(t.locate_trial(p, x0));
+                }
+                0.5 * alpha
+            }
         };
     }
     LineSearch {
@@ -313,6 +356,8 @@ where
         accepted,
         trials,
         raised,
+        non_finite,
+        first_non_finite,
     }
 }
 
@@ -390,6 +435,8 @@ mod tests {
         trial_u: f64,
         overshoot: f64,
         refuse: bool,
+        /// Trial points below this have no finite prediction.
+        finite_above: f64,
         coarse: usize,
         last_coarse: bool,
         pred: Prediction<1, 1>,
@@ -405,6 +452,7 @@ mod tests {
                 trial_u: f64::NAN,
                 overshoot,
                 refuse,
+                finite_above: f64::NEG_INFINITY,
                 coarse: 0,
                 last_coarse: false,
                 pred: Prediction::new(1),
@@ -489,11 +537,26 @@ mod tests {
             G: Constraint<1, 1>,
         {
             self.trial_u = self.u + alpha * self.d;
+            if self.trial_u < self.finite_above {
+                return None;
+            }
             Some(if self.refuse {
                 self.u * self.u + 1.0
             } else {
                 self.trial_u * self.trial_u
             })
+        }
+        fn locate_trial<M, C, G>(
+            &self,
+            _: &Problem<'_, 1, 1, M, C, G>,
+            _: &SVector<f64, 1>,
+        ) -> NonFinite
+        where
+            M: Model<1, 1>,
+            C: Objective<1, 1>,
+            G: Constraint<1, 1>,
+        {
+            NonFinite::Unlocated
         }
         fn searched(
             &mut self,
@@ -532,6 +595,10 @@ mod tests {
     }
 
     fn run(t: &mut Scalar, settings: &Settings) -> Report {
+        run_from(t, settings, false)
+    }
+
+    fn run_from(t: &mut Scalar, settings: &Settings, cold: bool) -> Report {
         let bounds = Bounds::<1>::unbounded();
         let problem = Problem {
             model: &Still,
@@ -546,7 +613,7 @@ mod tests {
             last_input: &SVector::zeros(),
             threads: None,
         };
-        solve(t, &problem, &SVector::zeros(), Instant::now())
+        solve(t, &problem, &SVector::zeros(), Instant::now(), cold)
     }
 
     #[test]
@@ -564,6 +631,22 @@ mod tests {
         assert_eq!(report.status, Status::Converged);
         assert_eq!((report.sqp_iterations, report.qp_iterations), (2, 2));
         assert!(!report.fallback);
+        assert_eq!(report.objective, 0.0);
+    }
+
+    #[test]
+    fn non_finite_trials_are_refused_counted_and_located() {
+        let settings = Settings::with_horizons(1, 1);
+        let mut t = Scalar::new(1.0, 4.0, false);
+        // The trials of the backtracking test above at -3 and -1 have no
+        // prediction now: the same halvings, to the same point.
+        t.finite_above = -0.5;
+        let report = run(&mut t, &settings);
+        assert_eq!(t.trials, [3, 1]);
+        assert_eq!(t.alphas, [0.25, 1.0]);
+        assert_eq!(report.status, Status::Converged);
+        assert_eq!(report.non_finite_trials, 2);
+        assert_eq!(report.first_non_finite_trial, Some(NonFinite::Unlocated));
         assert_eq!(report.objective, 0.0);
     }
 
@@ -612,6 +695,41 @@ mod tests {
         assert_eq!(report.status, Status::LineSearchFailed);
         assert!(report.fallback);
         assert_eq!(t.u, 1.0);
+    }
+
+    #[test]
+    fn a_cold_start_iterates_on_while_the_residual_falls() {
+        let settings = Settings::with_horizons(1, 1);
+        // Full steps halve u, and the residual 2|u| with it: from u = 1 it
+        // meets 1e-6 at the 22nd iteration's point, 2 * 2^-21 = 9.5e-7,
+        // whose step is taken too.
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run(&mut t, &settings);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::MaxIterations, 20)
+        );
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run_from(&mut t, &settings, true);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::Converged, 22)
+        );
+        assert_eq!(t.u, 0.5f64.powi(22));
+        // Shrinking by 0.9 an iteration is a stall (0.9^5 > 0.5): the cold
+        // start stops at the cap like any step.
+        let mut t = Scalar::new(1.0, 0.1, false);
+        let report = run_from(&mut t, &settings, true);
+        assert_eq!(
+            (report.status, report.sqp_iterations),
+            (Status::Stalled, 20)
+        );
+        // Without the extra iterations: the cap alone.
+        let mut capped = settings.clone();
+        capped.cold_start_max_iterations = 1;
+        let mut t = Scalar::new(1.0, 0.5, false);
+        let report = run_from(&mut t, &capped, true);
+        assert_eq!(report.sqp_iterations, 20);
     }
 
     #[test]
