@@ -79,7 +79,7 @@ fn moves_loop(nc: usize, qp: QpMethod) -> (Vec<f64>, Vec<nmpc_core::Report>) {
     for k in 0..5 {
         let step = c.step(k as f64 * 0.05, &x).expect("a step");
         inputs.push(step.input[0]);
-        reports.push(step.report.clone());
+        reports.push(step.report);
         x = step.predicted_states[0];
     }
     (inputs, reports)

@@ -115,8 +115,8 @@ impl Cost<4, 2> for ToGoal {
         let ex = x[0] - self.goal;
         (ex * ex + x[1] * x[1]) * (10.0 * self.weight) + x[3] * x[3]
     }
-    fn uses_previous_input(&self) -> bool {
-        true
+    fn uses_previous_input(&self) -> Option<bool> {
+        Some(true)
     }
 }
 

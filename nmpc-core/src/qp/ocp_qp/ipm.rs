@@ -381,11 +381,11 @@ impl<const NX: usize, const NU: usize> OcpQpSolver<NX, NU> {
             // the recursion then subtracts from each other, losing digits in
             // proportion to the weight: the last retry regularises at that
             // rounding level.
-            if !self.factorize(qp, tol.regularization)
-                && !self.factorize(qp, tol.regularization.max(1e-8) * 1e2)
-                && !(self.ric.coupled
-                    && self.factorize(qp, (COUPLED_ROUNDING * self.omega_max).max(1e-6)))
-            {
+            let factorized = self.factorize(qp, tol.regularization)
+                || self.factorize(qp, tol.regularization.max(1e-8) * 1e2)
+                || (self.ric.coupled
+                    && self.factorize(qp, (COUPLED_ROUNDING * self.omega_max).max(1e-6)));
+            if !factorized {
                 status = OcpQpStatus::NumericalError;
                 break;
             }
