@@ -116,6 +116,13 @@ pub(crate) trait Transcription<const NX: usize, const NU: usize>: Plan<NX, NU> {
         false
     }
 
+    /// Asks every QP of this control step for full accuracy (`fully`), or
+    /// lets the transcription solve them only as far as the SQP needs. A
+    /// cold start asks for it: far from any earlier solution, steps from
+    /// coarse QPs wander and its extra iterations stall. By default the QPs
+    /// are always solved fully: nothing to do.
+    fn solve_qps_fully(&mut self, _fully: bool) {}
+
     /// The merit at the trial point `alpha` along the step (kept as the
     /// candidate for [`Self::accept`]), or `None` (or a non-finite merit)
     /// when the trial's prediction is not finite; `successor`: whether
@@ -201,6 +208,7 @@ where
 {
     let settings = p.settings;
     let mut report = super::initial_report(settings);
+    t.solve_qps_fully(cold);
     if let Err(status) = t.start(p, x0) {
         report.status = status;
         return t.finish(p, x0, report);

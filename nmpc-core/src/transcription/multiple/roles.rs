@@ -110,6 +110,12 @@ impl<const NX: usize, const NU: usize> Transcription<NX, NU> for MultipleShootin
         self.structured.as_mut().is_some_and(|st| st.tighten())
     }
 
+    fn solve_qps_fully(&mut self, fully: bool) {
+        if let Some(st) = self.structured.as_mut() {
+            st.fully = fully;
+        }
+    }
+
     fn direction(&mut self, _settings: &Settings) -> Direction {
         let lay = self.lay;
         // Raised from the penalties of the last accepted iteration, so that a

@@ -57,6 +57,19 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     adaptive: bool,
     /// The absolute accuracy asked of the next QP (0: the finest).
     target: f64,
+    /// Whether every QP of this control step is solved to the finest
+    /// tolerances (a cold start's, [`crate::sqp`]'s `solve_qps_fully`).
+    pub fully: bool,
+    /// Below this KKT residual (a multiple of the SQP's tolerance) the QPs
+    /// are solved to the finest: the last iterations' steps must be exact
+    /// for the SQP to reach its tolerance rather than stop short of it on
+    /// the merit's rounding.
+    near: f64,
+    /// Whether the stages read the previous input: the coupled recursion
+    /// loses digits that a coarse QP's warm-started refinement does not
+    /// recover, so its QPs are always solved to the finest, from a cold
+    /// start.
+    coupled: bool,
     /// Whether the last solve succeeded at tolerances coarser than the
     /// finest.
     coarse: bool,
@@ -71,6 +84,9 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
 const FORCING: f64 = 0.1;
 /// ... but never less than this, relative to the QP's scales.
 const LOOSEST: f64 = 1e-1;
+/// Within this factor of the SQP's KKT tolerance, QPs are solved to the
+/// finest ([`Structured::follow`]).
+const NEAR: f64 = 100.0;
 
 /// Where a stage's rows and locals start: `(g rows, max-term rows, soft
 /// state rows)` and `(g slacks, epigraph, state slacks)`.
@@ -205,6 +221,9 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
             finest: settings,
             adaptive,
             target: 0.0,
+            fully: false,
+            near: NEAR * kkt_tolerance,
+            coupled: lay.cost_prev || lay.g_prev,
             coarse: false,
             warm: false,
         }
@@ -214,12 +233,17 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
     /// SQP's latest iterate: far from a solution the step need not be exact
     /// (its line search and the next linearisation correct it), and every
     /// interior-point iteration saved there is a whole factorisation of the
-    /// horizon. The tolerances tighten with the residual (to a tenth of the
-    /// SQP's KKT tolerance as it converges, or the finest if that is
-    /// tighter), so the SQP's own convergence test is unaffected.
+    /// horizon. The tolerances tighten with the residual, and are the
+    /// finest within [`NEAR`] times the SQP's KKT tolerance and throughout
+    /// a step asked to solve its QPs fully, so the SQP's own convergence
+    /// test is unaffected.
     pub fn follow(&mut self, r: f64) {
         if self.adaptive {
-            self.target = if r.is_finite() { FORCING * r } else { 0.0 };
+            self.target = if r.is_finite() && r > self.near && !self.fully && !self.coupled {
+                FORCING * r
+            } else {
+                0.0
+            };
         }
     }
 
