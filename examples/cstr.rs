@@ -5,7 +5,9 @@
 //! steps from its initial state.
 //!
 //! Run with `cargo run --release --example cstr` (add `-- --json` for one
-//! JSON object, `-- --unscaled` to let the solver work in the natural units).
+//! JSON object, `-- --unscaled` to let the solver work in the natural units,
+//! `-- --steps 100 --set-point 50:0.5` to change the set point at step 50,
+//! fed to the controller through its cost's parameter).
 
 use clap::Parser;
 
@@ -16,8 +18,8 @@ mod cstr;
 #[derive(Parser, Debug)]
 #[command(about, long_about = None)]
 struct Args {
-    /// Print one JSON object: steps, converged_fraction, cb_final, tr_max,
-    /// median_step_us, p95_step_us.
+    /// Print one JSON object: steps, converged_fraction, cb_final,
+    /// set_point_final, tr_max, median_step_us, p95_step_us.
     #[arg(long)]
     json: bool,
     /// Solve in the natural units, without do-mpc's scaling.
@@ -26,11 +28,36 @@ struct Args {
     /// Closed-loop steps.
     #[arg(long, default_value_t = cstr::STEPS)]
     steps: usize,
+    /// A set-point change as `STEP:VALUE` (mol/l): from that step on, the
+    /// controller drives C_b to VALUE.
+    #[arg(long, value_name = "STEP:VALUE", value_parser = parse_change)]
+    set_point: Option<cstr::SetPointChange>,
+}
+
+/// Reads `STEP:VALUE`, naming what is wrong.
+fn parse_change(text: &str) -> Result<cstr::SetPointChange, String> {
+    let (step, value) = text
+        .split_once(':')
+        .ok_or_else(|| format!("`{text}`: expected STEP:VALUE, for example 50:0.5"))?;
+    let step = step
+        .trim()
+        .parse()
+        .map_err(|e| format!("`{step}`: the step is not a whole number ({e})"))?;
+    let set_point: f64 = value
+        .trim()
+        .parse()
+        .map_err(|e| format!("`{value}`: the set point is not a number ({e})"))?;
+    if !(set_point.is_finite() && set_point > 0.0) {
+        return Err(format!(
+            "`{value}`: the set point must be a positive concentration"
+        ));
+    }
+    Ok(cstr::SetPointChange { step, set_point })
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
-    let run = cstr::run(!args.unscaled, args.steps)?;
+    let run = cstr::run_with(!args.unscaled, args.steps, args.set_point)?;
     if args.json {
         println!("{}", run.json());
         return Ok(());
@@ -82,7 +109,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
         run.converged_fraction() * 100.0,
         run.cb_final(),
-        cstr::CB_SET_POINT,
+        run.final_set_point(),
         run.tr_max(),
         median.as_secs_f64() * 1e6,
         p95.as_secs_f64() * 1e6,

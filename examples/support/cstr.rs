@@ -6,7 +6,8 @@
 //!
 //! Reactions A -> B -> C and 2A -> D in a jacketed tank; the inputs are the
 //! feed `F` (1/h, the dilution rate) and the heat flow `Q_dot` (kJ/h) into
-//! the jacket; the controller drives the concentration of B to 0.6 mol/l.
+//! the jacket; the controller drives the concentration of B to 0.6 mol/l
+//! (or to a set point changed mid-run through the cost's parameter).
 
 // Each of the example, the benchmark and the test uses part of the module.
 #![allow(dead_code)]
@@ -122,15 +123,27 @@ impl Cstr {
     }
 }
 
-/// do-mpc's objective: `(C_b - 0.6)^2` at every stage and at the end.
+/// do-mpc's objective: `(C_b - set_point)^2` at every stage and at the
+/// end. The set point is a parameter: [`Controller::cost_mut`] changes it
+/// between steps (do-mpc's time-varying parameter, `tvp`).
 #[derive(Clone, Copy, Debug)]
-pub struct CbTracking;
+pub struct CbTracking {
+    /// The concentration of B to reach, mol/l.
+    pub set_point: f64,
+}
+
+impl CbTracking {
+    /// do-mpc's set point, [`CB_SET_POINT`].
+    pub const DO_MPC: Self = Self {
+        set_point: CB_SET_POINT,
+    };
+}
 
 impl Cost<4, 2> for CbTracking {
     type Weights = ();
 
     fn stage<D: Number>(&self, s: &Stage<'_, D, 4, 2>, _w: &()) -> D {
-        let e = s.x[1] - CB_SET_POINT;
+        let e = s.x[1] - self.set_point;
         // do-mpc's rterm, the input-move penalty, on the moves in do-mpc's
         // scaled units (the optimiser's variables there).
         let du = s.du();
@@ -139,7 +152,7 @@ impl Cost<4, 2> for CbTracking {
     }
 
     fn terminal<D: Number>(&self, _t: f64, x: &SVector<D, 4>, _w: &()) -> D {
-        let e = x[1] - CB_SET_POINT;
+        let e = x[1] - self.set_point;
         e * e
     }
 }
@@ -205,6 +218,8 @@ pub struct CstrRun {
     pub states: Vec<SVector<f64, 4>>,
     /// The applied inputs, one per step.
     pub inputs: Vec<SVector<f64, 2>>,
+    /// The set point each step drove `C_b` to, mol/l.
+    pub set_points: Vec<f64>,
 }
 
 impl CstrRun {
@@ -221,6 +236,11 @@ impl CstrRun {
             .filter(|r| r.status.is_converged())
             .count();
         converged as f64 / self.reports.len().max(1) as f64
+    }
+
+    /// The set point of the last step, mol/l.
+    pub fn final_set_point(&self) -> f64 {
+        self.set_points.last().copied().unwrap_or(CB_SET_POINT)
     }
 
     /// The concentration of B after the last step's input was applied.
@@ -250,11 +270,22 @@ impl CstrRun {
             "steps": self.steps(),
             "converged_fraction": self.converged_fraction(),
             "cb_final": self.cb_final(),
+            "set_point_final": self.final_set_point(),
             "tr_max": self.tr_max(),
             "median_step_us": median.as_secs_f64() * 1e6,
             "p95_step_us": p95.as_secs_f64() * 1e6,
         })
     }
+}
+
+/// A change of the set point during a closed loop: from step `step` on,
+/// the controller drives `C_b` to `set_point`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SetPointChange {
+    /// The first step under the new set point.
+    pub step: usize,
+    /// The new set point, mol/l.
+    pub set_point: f64,
 }
 
 /// `steps` closed-loop steps from do-mpc's initial state: the controller on
@@ -267,8 +298,21 @@ impl CstrRun {
 /// # Errors
 /// Whatever building the controller or the closed loop returns.
 pub fn run(scaled: bool, steps: usize) -> Result<CstrRun, nmpc_core::Error> {
+    run_with(scaled, steps, None)
+}
+
+/// [`run`], with the set point changed mid-run through the cost's
+/// parameter when `change` says so.
+///
+/// # Errors
+/// Whatever building the controller or the closed loop returns.
+pub fn run_with(
+    scaled: bool,
+    steps: usize,
+    change: Option<SetPointChange>,
+) -> Result<CstrRun, nmpc_core::Error> {
     let model = Cstr::NOMINAL;
-    let mut builder = Controller::builder(model, CbTracking, Fixed(()))
+    let mut builder = Controller::builder(model, CbTracking::DO_MPC, Fixed(()))
         .settings(settings())
         .input_bounds(input_bounds())
         .state_bounds(state_bounds())
@@ -278,13 +322,41 @@ pub fn run(scaled: bool, steps: usize) -> Result<CstrRun, nmpc_core::Error> {
     }
     let mut controller = builder.build()?;
     let mut plant = IntegratedPlant::new(model, PLANT_SUBSTEPS)?;
-    let x0 = SVector::from(X0);
-    let log = run_closed_loop(&mut controller, &mut plant, x0, 0.0, steps, |_| {})?;
-    let mut states: Vec<_> = log.records.iter().map(|r| r.state).collect();
-    states.push(log.final_state);
-    Ok(CstrRun {
-        reports: log.records.iter().map(|r| r.report).collect(),
-        states,
-        inputs: log.records.iter().map(|r| r.input).collect(),
-    })
+    let dt = model.sample_time();
+    let first = change.map_or(steps, |c| c.step.min(steps));
+    let mut run = CstrRun {
+        reports: Vec::with_capacity(steps),
+        states: Vec::with_capacity(steps + 1),
+        inputs: Vec::with_capacity(steps),
+        set_points: Vec::with_capacity(steps),
+    };
+    let mut x = SVector::from(X0);
+    for (from, to) in [(0, first), (first, steps)] {
+        if from > 0
+            && let Some(c) = change
+        {
+            controller.cost_mut().set_point = c.set_point;
+        }
+        if to <= from {
+            continue;
+        }
+        let log = run_closed_loop(
+            &mut controller,
+            &mut plant,
+            x,
+            from as f64 * dt,
+            to - from,
+            |_| {},
+        )?;
+        let set_point = controller.cost().set_point;
+        for r in &log.records {
+            run.reports.push(r.report);
+            run.states.push(r.state);
+            run.inputs.push(r.input);
+            run.set_points.push(set_point);
+        }
+        x = log.final_state;
+    }
+    run.states.push(x);
+    Ok(run)
 }

@@ -808,7 +808,9 @@ where
     ///
     /// # Errors
     /// [`Error::NonFinite`] when `t` or a component of `x` is NaN or
-    /// infinite; [`Error::Scheduler`] when the scheduler fails. A solver that
+    /// infinite; [`Error::Scheduler`] when the scheduler fails;
+    /// [`Error::InvalidSetting`] when the model's sample time changed
+    /// ([`Controller::model_mut`]). A solver that
     /// does not converge is not an error: see [`Report::status`].
     pub fn step(
         &mut self,
@@ -830,6 +832,7 @@ where
                 value: x[i],
             });
         }
+        self.check_sample_time()?;
         let prepared = self.prepared_at.take() == Some(t);
         let scheduled = if prepared { self.weights.take() } else { None };
         let weights = match scheduled {
@@ -1005,6 +1008,7 @@ where
             });
         }
         self.prepared_at = None;
+        self.check_sample_time()?;
         if self.settings.mode != IterationMode::RealTimeIteration {
             return Ok(());
         }
@@ -1121,6 +1125,91 @@ where
     /// The constraints.
     pub fn constraints(&self) -> &G {
         &self.constraints
+    }
+
+    /// The model, to change its parameters between steps (an estimated
+    /// payload, a friction identified online): the next step predicts with
+    /// the changed model. Parameters are the model's own fields; the
+    /// dynamics read them as `f64` constants, so the derivatives never
+    /// carry them as directions. A change discards a preparation
+    /// ([`Controller::prepare`]) made with the old model: the step then
+    /// linearises every stage afresh, from the measurement. The sample time
+    /// is fixed when the controller is built: a model whose sample time
+    /// changed makes the next step fail with [`Error::InvalidSetting`].
+    ///
+    /// ```
+    /// use nmpc_core::nalgebra::{SVector, Vector1};
+    /// use nmpc_core::{Controller, Cost, Fixed, Model, Number, Stage};
+    ///
+    /// /// A first-order lag whose gain is estimated online.
+    /// struct Lag { gain: f64 }
+    ///
+    /// impl Model<1, 1> for Lag {
+    ///     fn sample_time(&self) -> f64 { 0.1 }
+    ///     fn predict<D: Number>(&self, x: &SVector<D, 1>, u: &SVector<D, 1>) -> SVector<D, 1> {
+    ///         SVector::from([x[0] * 0.9 + u[0] * self.gain])
+    ///     }
+    /// }
+    ///
+    /// struct ToOne;
+    ///
+    /// impl Cost<1, 1> for ToOne {
+    ///     type Weights = ();
+    ///     fn stage<D: Number>(&self, s: &Stage<'_, D, 1, 1>, _: &()) -> D {
+    ///         (s.x[0] - 1.0) * (s.x[0] - 1.0) + s.u[0] * s.u[0] * 0.01
+    ///     }
+    /// }
+    ///
+    /// let mut ctrl = Controller::builder(Lag { gain: 0.1 }, ToOne, Fixed(())).build()?;
+    /// let weak = ctrl.step(0.0, &Vector1::new(0.0))?.input[0];
+    /// ctrl.model_mut().gain = 0.2;
+    /// let strong = ctrl.step(0.1, &Vector1::new(0.0))?.input[0];
+    /// // A stronger actuator needs less input for the same setpoint.
+    /// assert!(strong < weak);
+    /// # Ok::<(), nmpc_core::Error>(())
+    /// ```
+    pub fn model_mut(&mut self) -> &mut M {
+        self.prepared_at = None;
+        &mut self.model
+    }
+
+    /// The cost, to change its parameters between steps (a reference from
+    /// a planner, a setpoint): the next step optimises the changed cost.
+    /// Parameters per stage are the cost's own fields, read by the stage
+    /// index ([`crate::Stage::index`]) or time ([`crate::Stage::t`]). A change discards a
+    /// preparation made with the old cost, as [`Controller::model_mut`].
+    pub fn cost_mut(&mut self) -> &mut C {
+        self.prepared_at = None;
+        &mut self.cost
+    }
+
+    /// The constraints, to change their parameters between steps (an
+    /// obstacle's measured position): the next step keeps the changed
+    /// constraints. A change discards a preparation made with the old
+    /// constraints, as [`Controller::model_mut`].
+    pub fn constraints_mut(&mut self) -> &mut G {
+        self.prepared_at = None;
+        &mut self.constraints
+    }
+
+    /// The scheduler, to change its settings between steps.
+    pub fn scheduler_mut(&mut self) -> &mut S {
+        &mut self.scheduler
+    }
+
+    /// Refuses a model whose sample time is no longer the one the
+    /// controller was built with ([`Controller::model_mut`]).
+    fn check_sample_time(&self) -> Result<(), Error> {
+        let dt = self.model.sample_time();
+        if dt == self.sample_time {
+            return Ok(());
+        }
+        Err(Error::InvalidSetting {
+            name: "sample_time",
+            value: dt.to_string(),
+            reason: "the model's sample time changed after the controller was built; \
+                     build a new controller for another sample time",
+        })
     }
 
     /// The input bounds.

@@ -234,11 +234,10 @@ where
 /// Runs `steps` control steps from `x0` at `t0` as [`run_closed_loop`]
 /// does, and stops early when `limits` say so.
 ///
+/// The same as [`run_closed_loop_fed`] with nothing fed.
+///
 /// # Errors
-/// Whatever [`Controller::step`] returns; [`Error::NonFinite`] when the
-/// plant's state becomes NaN or infinite; [`Error::Fallbacks`], naming the
-/// first step of the run and its status, when more consecutive steps fell
-/// back than [`LoopLimits::max_consecutive_fallbacks`] allows.
+/// As [`run_closed_loop_fed`].
 pub fn run_closed_loop_with<const NX: usize, const NU: usize, M, C, S, G, P, Parts>(
     controller: &mut Controller<NX, NU, M, C, S, G, Parts>,
     plant: &mut P,
@@ -246,6 +245,48 @@ pub fn run_closed_loop_with<const NX: usize, const NU: usize, M, C, S, G, P, Par
     t0: f64,
     steps: usize,
     limits: &LoopLimits,
+    observe: impl FnMut(&StepRecord<NX, NU, C::Weights>),
+) -> Result<ClosedLoop<NX, NU, C::Weights>, Error>
+where
+    M: Model<NX, NU>,
+    C: Cost<NX, NU>,
+    S: WeightScheduler<NX, NU, Weights = C::Weights>,
+    G: Constraint<NX, NU>,
+    P: Plant<NX, NU>,
+    Parts: CostParts<NX, NU, C>,
+{
+    run_closed_loop_fed(
+        controller,
+        plant,
+        x0,
+        t0,
+        steps,
+        limits,
+        |_, _, _| {},
+        observe,
+    )
+}
+
+/// Runs `steps` control steps from `x0` at `t0` as [`run_closed_loop_with`]
+/// does; before each step, `feed` gets the controller, the step's index and
+/// its time, to set what the controller learns between steps (parameters
+/// through [`Controller::model_mut`], [`Controller::cost_mut`] and
+/// [`Controller::constraints_mut`]: a measured obstacle, a set point).
+///
+/// # Errors
+/// Whatever [`Controller::step`] returns; [`Error::NonFinite`] when the
+/// plant's state becomes NaN or infinite; [`Error::Fallbacks`], naming the
+/// first step of the run and its status, when more consecutive steps fell
+/// back than [`LoopLimits::max_consecutive_fallbacks`] allows.
+#[allow(clippy::too_many_arguments)]
+pub fn run_closed_loop_fed<const NX: usize, const NU: usize, M, C, S, G, P, Parts>(
+    controller: &mut Controller<NX, NU, M, C, S, G, Parts>,
+    plant: &mut P,
+    x0: SVector<f64, NX>,
+    t0: f64,
+    steps: usize,
+    limits: &LoopLimits,
+    mut feed: impl FnMut(&mut Controller<NX, NU, M, C, S, G, Parts>, usize, f64),
     mut observe: impl FnMut(&StepRecord<NX, NU, C::Weights>),
 ) -> Result<ClosedLoop<NX, NU, C::Weights>, Error>
 where
@@ -265,6 +306,7 @@ where
     let mut fallback_run: Option<(usize, f64, crate::Status)> = None;
     for k in 0..steps {
         let t = t0 + k as f64 * dt;
+        feed(controller, k, t);
         let step = controller.step(t, &x)?;
         let record = StepRecord {
             step: k,

@@ -52,6 +52,18 @@ impl ClearanceConstraint {
     pub fn min_clearance(&self) -> f64 {
         self.min_clearance
     }
+
+    /// Replaces the obstacles by where they are believed to be, between
+    /// control steps (as [`crate::ArmCost::set_obstacles`]).
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming `obstacles` when the count differs: the
+    /// problem's rows are fixed when the controller is built.
+    pub fn set_obstacles(&mut self, obstacles: &[Obstacle]) -> Result<(), Error> {
+        crate::cost::same_count(self.obstacles.len(), obstacles.len())?;
+        self.obstacles.copy_from_slice(obstacles);
+        Ok(())
+    }
 }
 
 impl Constraint<8, 4> for ClearanceConstraint {

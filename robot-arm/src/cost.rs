@@ -202,6 +202,19 @@ impl ArmCost {
         &self.obstacles
     }
 
+    /// Replaces the obstacles by where they are believed to be (measured
+    /// ones, [`crate::ObstacleSensor`]), between control steps.
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming `obstacles` when the count differs from the
+    /// cost's: the problem's max terms are fixed when the controller is
+    /// built.
+    pub fn set_obstacles(&mut self, obstacles: &[Obstacle]) -> Result<(), Error> {
+        same_count(self.obstacles.len(), obstacles.len())?;
+        self.obstacles.copy_from_slice(obstacles);
+        Ok(())
+    }
+
     /// The normalisation ranges.
     pub fn ranges(&self) -> &DistanceRanges {
         &self.ranges
@@ -308,6 +321,19 @@ impl MaxTerms<8, 4> for ArmCost {
         );
         Some(self.obstacle_penalty(d, weights.r))
     }
+}
+
+/// Refuses a replacement list of obstacles whose count is not the
+/// problem's.
+pub(crate) fn same_count(built: usize, given: usize) -> Result<(), Error> {
+    if built == given {
+        return Ok(());
+    }
+    Err(invalid(
+        "obstacles",
+        format!("{given} obstacles"),
+        format!("the controller was built with {built}; the count is fixed"),
+    ))
 }
 
 #[cfg(test)]

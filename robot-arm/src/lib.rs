@@ -90,6 +90,7 @@ pub mod path;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod sensing;
 pub mod stiffness;
 
 #[doc(hidden)]
@@ -119,5 +120,6 @@ pub use run::{ArmController, ArmScheduler, OptionalClearance, build_controller, 
 pub use scenario::{
     ControllerConfig, RunEstimate, Scenario, SchedulerKind, SimulationConfig, SolverConfig,
 };
+pub use sensing::{ObstacleSensing, ObstacleSensor};
 pub use trace::{LeastClearance, ObstacleTrace, RunSummary, RunTrace, SolveTimeSummary, TraceRow};
 pub use weights::{ArmWeights, FuzzySource, RuleBase};

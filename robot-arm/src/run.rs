@@ -2,7 +2,7 @@
 //! simulated arm, recorded step by step for reports and checks.
 
 use nalgebra::{SVector, Vector3};
-use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_with};
+use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_fed};
 use nmpc_core::{
     Constraint, Controller, Number, SchedulerContext, SchedulerError, Stage, Status,
     WeightScheduler, WithMaxTerms,
@@ -11,8 +11,8 @@ use nmpc_core::{
 use crate::scenario::SchedulerKind;
 use crate::trace::{ObstacleTrace, RunTrace, TraceRow};
 use crate::{
-    ArmParams, ClearanceConstraint, CostWeights, Error, Obstacle, Scenario, clearance_rate,
-    end_effector, min_clearance,
+    ArmParams, ClearanceConstraint, CostWeights, Error, Obstacle, ObstacleSensor, Scenario,
+    clearance_rate, end_effector, min_clearance,
 };
 
 /// The weights of the paper's cost, chosen once per control step: fixed, or
@@ -49,6 +49,17 @@ impl ArmScheduler {
     /// The scheduler's kind.
     pub fn kind(&self) -> &SchedulerKind {
         &self.kind
+    }
+
+    /// Replaces the obstacles the fuzzy rules measure the clearance from
+    /// (the controller's belief, when it measures them).
+    ///
+    /// # Errors
+    /// [`Error::Invalid`] naming `obstacles` when the count differs.
+    pub fn set_obstacles(&mut self, obstacles: &[Obstacle]) -> Result<(), Error> {
+        crate::cost::same_count(self.obstacles.len(), obstacles.len())?;
+        self.obstacles.copy_from_slice(obstacles);
+        Ok(())
     }
 }
 
@@ -161,13 +172,32 @@ pub fn run_scenario(
         time,
         problem,
     };
-    let log = run_closed_loop_with(
+    let mut sensor = scenario
+        .obstacle_sensing
+        .map(|sensing| {
+            ObstacleSensor::new(
+                sensing,
+                &scenario.obstacles,
+                scenario.controller.sample_time,
+            )
+        })
+        .transpose()?;
+    let mut feed_error = None;
+    let log = run_closed_loop_fed(
         &mut controller,
         &mut plant,
         scenario.initial_state(),
         0.0,
         steps,
         &limits,
+        |controller, _, t| {
+            if let Some(sensor) = sensor.as_mut() {
+                sensor.measure(t);
+                if let Err(e) = believe(controller, sensor.belief()) {
+                    feed_error.get_or_insert(e);
+                }
+            }
+        },
         |record| progress(record.step + 1, steps),
     )
     .map_err(|e| match e {
@@ -187,6 +217,9 @@ pub fn run_scenario(
         ),
         other => Error::Core(other),
     })?;
+    if let Some(e) = feed_error {
+        return Err(e);
+    }
     if let Some(r) = log.records.iter().find(|r| !r.report.objective.is_finite()) {
         return Err(run_error(
             r.step,
@@ -233,6 +266,16 @@ pub fn run_scenario(
         fallbacks,
         arm: scenario.plant.clone(),
     })
+}
+
+/// Hands the controller's cost, clearance rows and scheduler the obstacles
+/// as it believes them to be.
+fn believe(controller: &mut ArmController, obstacles: &[Obstacle]) -> Result<(), Error> {
+    controller.cost_mut().set_obstacles(obstacles)?;
+    if let Some(c) = controller.constraints_mut().0.as_mut() {
+        c.set_obstacles(obstacles)?;
+    }
+    controller.scheduler_mut().set_obstacles(obstacles)
 }
 
 fn trace_row(

@@ -246,6 +246,11 @@ pub struct Scenario {
     pub start_q: SVector<f64, 4>,
     /// The simulation's configuration.
     pub simulation: SimulationConfig,
+    /// How the controller sees the obstacles (`[obstacle_sensing]`):
+    /// `None`, it knows their motion in advance; otherwise only through
+    /// noisy, delayed measurements ([`crate::ObstacleSensor`]), while the
+    /// plant's obstacles move as `obstacles` says.
+    pub obstacle_sensing: Option<crate::ObstacleSensing>,
     /// The prediction model's parameters: the defaults with `[robot]` applied.
     pub robot: ArmParams,
     /// The simulated plant's parameters: `robot` with `[plant]` applied.
@@ -265,6 +270,7 @@ struct RawScenario {
     start: RawStart,
     #[serde(default)]
     simulation: RawSimulation,
+    obstacle_sensing: Option<RawSensing>,
     #[serde(default)]
     robot: ParamOverrides,
     #[serde(default)]
@@ -347,6 +353,15 @@ struct RawSimulation {
     duration: Option<f64>,
     plant_substeps: Option<usize>,
     max_consecutive_fallbacks: Option<usize>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSensing {
+    position_noise: f64,
+    delay_samples: usize,
+    velocity_window: usize,
+    seed: Option<u64>,
 }
 
 /// Builds scenario errors for one file.
@@ -637,6 +652,25 @@ impl Scenario {
                 None => 10,
             },
         };
+        let obstacle_sensing = match &raw.obstacle_sensing {
+            None => None,
+            Some(r) => {
+                let sensing = crate::ObstacleSensing {
+                    position_noise: r.position_noise,
+                    delay_samples: r.delay_samples,
+                    velocity_window: r.velocity_window,
+                    seed: r.seed.unwrap_or(1),
+                };
+                sensing.validate().map_err(|e| ck.rebase("", e))?;
+                if obstacles.is_empty() {
+                    return Err(ck.err(
+                        "obstacle_sensing",
+                        "the scenario has no obstacles to measure",
+                    ));
+                }
+                Some(sensing)
+            }
+        };
         let steps = simulation.duration / controller.sample_time;
         if steps > MAX_STEPS as f64 {
             return Err(ck.err(
@@ -669,6 +703,7 @@ impl Scenario {
             obstacles,
             start_q,
             simulation,
+            obstacle_sensing,
             robot,
             plant,
         };

@@ -82,3 +82,42 @@ fn without_scaling_the_solver_stalls_and_scaling_fixes_it() {
         stalled(&scaled)
     );
 }
+
+#[test]
+fn a_set_point_changed_through_the_cost_parameter_is_tracked() {
+    // do-mpc's time-varying set point: 0.6 mol/l for 50 steps, then 0.5.
+    let change = example::SetPointChange {
+        step: 50,
+        set_point: 0.5,
+    };
+    let run = example::run_with(true, 100, Some(change)).expect("the loop runs");
+    assert_eq!(run.steps(), 100);
+    assert!(
+        run.set_points[..50]
+            .iter()
+            .all(|&s| s == example::CB_SET_POINT)
+    );
+    assert!(run.set_points[50..].iter().all(|&s| s == 0.5));
+    // The state measured at step 50 is the first loop's result...
+    assert!(
+        (run.states[50][1] - example::CB_SET_POINT).abs() <= 2e-3,
+        "C_b at the change {}",
+        run.states[50][1]
+    );
+    // ... and the loop settles at the new set point within the soft limit.
+    assert!(
+        (run.cb_final() - 0.5).abs() <= 2e-3,
+        "final C_b {}",
+        run.cb_final()
+    );
+    assert!(
+        run.converged_fraction() >= 0.9,
+        "{}",
+        run.converged_fraction()
+    );
+    assert!(run.tr_max() <= 140.5, "highest T_R {}", run.tr_max());
+    assert!(run.reports.iter().all(|r| !r.fallback));
+    let bounds = example::state_bounds();
+    assert!(run.states.iter().all(|x| bounds.contains(x)));
+    assert_eq!(run.json()["set_point_final"], 0.5);
+}

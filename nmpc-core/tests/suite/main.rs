@@ -23,6 +23,7 @@ mod limits;
 mod lqr;
 mod modes;
 mod ocp_qp;
+mod parameters;
 mod previous_input;
 mod qp_method;
 mod scaling;

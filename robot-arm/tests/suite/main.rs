@@ -5,6 +5,7 @@
 mod family;
 mod fuzz_props;
 mod rti;
+mod sensing;
 mod sizes;
 mod sweep_claims;
 mod weights;
