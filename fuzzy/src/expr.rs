@@ -18,7 +18,9 @@
 //! variable, bound to a system's input or output when an engine is built.
 
 use crate::error::{Error, Result};
-use crate::limits::{MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_STACK as MAX_STACK};
+use crate::limits::{
+    MAX_EXPRESSION_BYTES, MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_STACK as MAX_STACK,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Op {
@@ -149,8 +151,21 @@ impl Expression {
     /// [`Error::Expression`] with the column of the offending token, also
     /// for an expression nesting deeper than
     /// [`MAX_EXPRESSION_DEPTH`] or
-    /// needing more than [`MAX_EXPRESSION_STACK`](crate::limits::MAX_EXPRESSION_STACK) values at once.
+    /// needing more than [`MAX_EXPRESSION_STACK`](crate::limits::MAX_EXPRESSION_STACK) values at once,
+    /// or longer than [`MAX_EXPRESSION_BYTES`] (its start is quoted).
     pub fn parse(text: &str) -> Result<Expression> {
+        if text.len() > MAX_EXPRESSION_BYTES {
+            let start: String = text.chars().take(40).collect();
+            return Err(Error::Expression {
+                expression: format!("{start}..."),
+                column: 1,
+                message: format!(
+                    "{} bytes long, above the limit of {MAX_EXPRESSION_BYTES} \
+                     (MAX_EXPRESSION_BYTES)",
+                    text.len()
+                ),
+            });
+        }
         let toks = tokenize(text)?;
         let mut p = Parser {
             text,

@@ -71,7 +71,7 @@ fn fcl_err(line: usize, column: usize, message: impl Into<String>) -> Error {
     }
 }
 
-impl Lexer<'_> {
+impl<'a> Lexer<'a> {
     /// The `k`-th character ahead (`k` is 0 or 1: decoding is linear in it).
     fn peek_char(&self, k: usize) -> Option<char> {
         self.text[self.pos..].chars().nth(k)
@@ -182,23 +182,24 @@ impl Lexer<'_> {
         Err(fcl_err(line, col, format!("unexpected character `{c}`")))
     }
     /// Raw text to the end of the line or a `;` (consumed), without `//` comments.
-    fn raw_line(&mut self) -> (String, usize, usize) {
+    /// A slice of the text: the caller copies what it keeps, once.
+    fn raw_line(&mut self) -> (&'a str, usize, usize) {
         while self.peek_char(0).is_some_and(|c| c == ' ' || c == '\t') {
             self.bump();
         }
         let (line, col) = (self.line, self.col);
-        let mut s = String::new();
+        let start = self.pos;
         while let Some(c) = self.peek_char(0) {
             if c == '\n' || c == ';' || (c == '/' && self.peek_char(1) == Some('/')) {
                 break;
             }
-            s.push(c);
             self.bump();
         }
+        let text = self.text[start..self.pos].trim_end();
         if self.peek_char(0) == Some(';') {
             self.bump();
         }
-        (s.trim_end().to_string(), line, col)
+        (text, line, col)
     }
 }
 
@@ -456,7 +457,7 @@ impl Parser<'_> {
             // stands just after the keyword.
             let (text, l, c) = self.lex.raw_line();
             self.look = self.lex.next()?;
-            let e = Expression::parse(&text).map_err(|e| match e {
+            let e = Expression::parse(text).map_err(|e| match e {
                 Error::Expression {
                     column, message, ..
                 } => fcl_err(l, c + column - 1, format!("term `{name}`: {message}")),
@@ -685,7 +686,11 @@ impl Parser<'_> {
                 }
                 self.lex.bump();
                 let (text, line, col) = self.lex.raw_line();
-                b.rules.push(RawRule { text, line, col });
+                b.rules.push(RawRule {
+                    text: text.to_string(),
+                    line,
+                    col,
+                });
                 self.look = self.lex.next()?;
             } else {
                 return Err(self.err_here(format!(

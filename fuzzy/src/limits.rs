@@ -37,6 +37,17 @@ pub const MAX_RULE_DEPTH: usize = 256;
 /// function calls, unary signs and powers each count one level.
 pub const MAX_EXPRESSION_DEPTH: usize = 64;
 
+/// The longest a rule's text may be, in bytes: 64 KiB, checked before it
+/// is split into tokens (which take some thirty times the text). A
+/// condition within [`MAX_RULE_DEPTH`] needs far less: 256 chained clauses
+/// of 100 bytes each are 25 KiB.
+pub const MAX_RULE_BYTES: usize = 64 << 10;
+
+/// The longest an expression of a `Function` term may be, in bytes: 64 KiB,
+/// checked before it is split into tokens (some thirty times the text).
+/// Its evaluation's time is linear in its length.
+pub const MAX_EXPRESSION_BYTES: usize = 64 << 10;
+
 /// The most values an expression's evaluation may hold at once (its stack
 /// is a fixed array of this size, so evaluating allocates nothing).
 pub const MAX_EXPRESSION_STACK: usize = 64;
@@ -63,7 +74,8 @@ pub const MAX_POINTS: usize = 10_000;
 /// stops one byte past the limit, so that a stream (a pipe, a device, a file
 /// that grows) is bounded too. A system at the other limits (say
 /// [`MAX_RULES`] rules of a few hundred bytes) fits; the arm's rule base is
-/// under 2 KiB. The reader's own memory is linear in the file's bytes (its
-/// lexer borrows the text), so what this bounds is the text and the time to
-/// read it.
+/// under 2 KiB. Reading holds the text, and besides it little more than
+/// the system read: the FCL lexer borrows the text, and a rule's or an
+/// expression's tokens, some thirty times their text, exist one at a time
+/// and within [`MAX_RULE_BYTES`] or [`MAX_EXPRESSION_BYTES`].
 pub const MAX_FCL_BYTES: u64 = 64 << 20;

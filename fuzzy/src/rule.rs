@@ -15,7 +15,7 @@
 //! is the aggregated activation of that term by the rules evaluated before.
 
 use crate::error::{Error, Result};
-use crate::limits::MAX_RULE_DEPTH;
+use crate::limits::{MAX_RULE_BYTES, MAX_RULE_DEPTH};
 use crate::norm::Hedge;
 use crate::variable::{InputVariable, OutputVariable};
 
@@ -391,7 +391,8 @@ impl Rule {
     /// # Errors
     /// [`Error::Rule`] with the column and the word that is wrong, also for
     /// a condition nested deeper than
-    /// [`MAX_RULE_DEPTH`] allows.
+    /// [`MAX_RULE_DEPTH`] allows, or a text longer than
+    /// [`MAX_RULE_BYTES`].
     pub fn parse(
         text: &str,
         inputs: &[InputVariable],
@@ -407,6 +408,15 @@ impl Rule {
 }
 
 pub(crate) fn parse_at(text: &str, scope: Scope<'_>) -> PResult<Rule> {
+    if text.len() > MAX_RULE_BYTES {
+        return Err((
+            1,
+            format!(
+                "the rule is {} bytes long, above the limit of {MAX_RULE_BYTES} (MAX_RULE_BYTES)",
+                text.len()
+            ),
+        ));
+    }
     let toks = tokenize(text)?;
     let mut p = Parser {
         toks,

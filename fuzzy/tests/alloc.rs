@@ -155,3 +155,33 @@ fn reading_fcl_holds_no_copy_of_the_text() {
         text.len()
     );
 }
+
+/// A rule of megabytes is refused by its length before it is split into
+/// tokens (some thirty times its text): the refusal costs little more than
+/// the rule's line.
+#[test]
+fn an_over_long_rule_is_refused_before_its_tokens_exist() {
+    let rule = format!(
+        "RULE 1 : IF {}x IS a THEN y IS b;\n",
+        "x IS a AND ".repeat(400_000)
+    );
+    let text = format!(
+        "FUNCTION_BLOCK t
+VAR_INPUT x : REAL; END_VAR
+VAR_OUTPUT y : REAL; END_VAR
+FUZZIFY x RANGE := (0 .. 1); TERM a := (0, 1) (1, 0); END_FUZZIFY
+DEFUZZIFY y RANGE := (0 .. 1); TERM b := (0, 1) (1, 0); METHOD : COG; DEFAULT := 0; END_DEFUZZIFY
+RULEBLOCK r AND : MIN; ACT : MIN; ACCU : MAX;
+{rule}END_RULEBLOCK
+END_FUNCTION_BLOCK"
+    );
+    let base = reset_peak();
+    let err = fcl::load(&text).unwrap_err();
+    let used = peak().wrapping_sub(base);
+    assert!(err.to_string().contains("MAX_RULE_BYTES"), "{err}");
+    assert!(
+        used < 2 * text.len(),
+        "refusing a {}-byte rule took {used} bytes at its peak",
+        text.len()
+    );
+}

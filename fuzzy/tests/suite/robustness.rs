@@ -2,7 +2,9 @@
 //! never in a panic, an abort, a stack overflow or a hang. One test per
 //! class of bad input; each says what the input used to do.
 
-use fuzzy::limits::{MAX_EXPRESSION_DEPTH, MAX_RULE_DEPTH, MAX_RULES};
+use fuzzy::limits::{
+    MAX_EXPRESSION_BYTES, MAX_EXPRESSION_DEPTH, MAX_RULE_BYTES, MAX_RULE_DEPTH, MAX_RULES,
+};
 use fuzzy::{Antecedent, Engine, Error, Rule, System, fcl};
 
 /// A system with input `x` (terms `a`, `b`) and Mamdani output `y` (terms
@@ -79,11 +81,14 @@ fn chained_nots_are_refused_with_line_and_limit() {
     );
 }
 
-// Used to overflow the stack in the rule compiler at about 15,900 chained ANDs or ORs.
+// Used to overflow the stack in the rule compiler at about 15,900 chained
+// ANDs or ORs (a rule that long is now refused by its length first, see
+// `over_long_rules_and_expressions_are_refused_by_length`); a chain past the
+// depth within the length is refused at the operator past the limit.
 #[test]
 fn long_and_or_chains_are_refused_with_line_and_limit() {
     for op in ["AND", "OR"] {
-        let chain = vec!["x IS a"; 15_900].join(&format!(" {op} "));
+        let chain = vec!["x IS a"; 2 * MAX_RULE_DEPTH].join(&format!(" {op} "));
         let rule = format!("RULE 1 : IF {chain} THEN y IS g;");
         let (line, column, message) = fcl_error(&mamdani("", &rule));
         assert_eq!(line, RULE_LINE, "{op}");
@@ -537,4 +542,57 @@ fn too_many_terms_variables_or_points_are_refused_with_line_and_limit() {
             && message.contains(&(MAX_POINTS + 1).to_string()),
         "{message}"
     );
+}
+
+// A rule or an expression of megabytes used to be split into tokens first,
+// some thirty times its text.
+#[test]
+fn over_long_rules_and_expressions_are_refused_by_length() {
+    let clauses = MAX_RULE_BYTES / "x IS a AND ".len() + 1;
+    let rule = format!(
+        "RULE 1 : IF {}x IS a THEN y IS g;",
+        "x IS a AND ".repeat(clauses)
+    );
+    let (line, _, message) = fcl_error(&mamdani("", &rule));
+    assert_eq!(line, RULE_LINE);
+    assert!(
+        message.contains("rule 1")
+            && message.contains("MAX_RULE_BYTES")
+            && message.contains(&MAX_RULE_BYTES.to_string()),
+        "{message}"
+    );
+    // Within the length, the same chain is refused for its depth instead.
+    let (_, _, message) = fcl_error(&mamdani(
+        "",
+        &format!(
+            "RULE 1 : IF {}x IS a THEN y IS g;",
+            "x IS a AND ".repeat(300)
+        ),
+    ));
+    assert!(message.contains("MAX_RULE_DEPTH"), "{message}");
+
+    // An expression one byte too long, and one at the limit.
+    let long = "x + ".repeat(MAX_EXPRESSION_BYTES / 4) + "x";
+    assert_eq!(long.len(), MAX_EXPRESSION_BYTES + 1);
+    let Err(Error::Expression {
+        expression,
+        column,
+        message,
+    }) = fuzzy::Expression::parse(&long)
+    else {
+        panic!("accepted")
+    };
+    assert_eq!(column, 1);
+    assert!(expression.len() < 50, "the message quotes its start only");
+    assert!(
+        message.contains("MAX_EXPRESSION_BYTES")
+            && message.contains(&(MAX_EXPRESSION_BYTES + 1).to_string()),
+        "{message}"
+    );
+    let at = "x + ".repeat(MAX_EXPRESSION_BYTES / 4 - 1) + "1.5";
+    assert!(at.len() <= MAX_EXPRESSION_BYTES);
+    let e = fuzzy::Expression::parse(&at).expect("within the limit");
+    // (n - 1) copies of x plus 1.5, at x = 2.
+    let n = MAX_EXPRESSION_BYTES / 4;
+    assert_eq!(e.eval(|_| 2.0), 2.0 * (n - 1) as f64 + 1.5);
 }
