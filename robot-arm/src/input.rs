@@ -101,8 +101,10 @@ mod tests {
             assert!(text.contains(part), "{text} lacks {part}");
         }
         // At the limit it is read (1000 zero bytes are UTF-8).
+        std::fs::remove_file(&path).unwrap();
         let path = sparse("at-limit.toml", 1000);
         assert_eq!(read_text(&path, 1000, "scenario").unwrap().len(), 1000);
+        std::fs::remove_file(&path).unwrap();
     }
 
     #[cfg(unix)]
@@ -134,5 +136,6 @@ mod tests {
         std::fs::write(&path, b"name = \"caf\xe9\"").unwrap();
         let err = read_text(&path, 1000, "scenario").unwrap_err();
         assert!(matches!(err, Error::Io { .. }), "{err}");
+        std::fs::remove_file(&path).unwrap();
     }
 }

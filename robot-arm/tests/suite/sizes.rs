@@ -61,6 +61,7 @@ fn a_scenario_above_the_limit_is_refused() {
         MAX_SCENARIO_BYTES,
         "scenario",
     );
+    std::fs::remove_file(&path).unwrap();
 }
 
 #[test]
@@ -90,6 +91,9 @@ fn a_family_and_its_base_above_the_limit_are_refused() {
         MAX_SCENARIO_BYTES,
         "scenario",
     );
+    for file in [path, base, family] {
+        std::fs::remove_file(file).unwrap();
+    }
 }
 
 #[test]
@@ -116,6 +120,8 @@ fn a_rule_base_above_the_limit_is_refused() {
         text.contains("fuzzy_system") && text.contains(&format!("limit of {MAX_RULE_BASE_BYTES}")),
         "{text}"
     );
+    std::fs::remove_file(&path).unwrap();
+    std::fs::remove_file(&scenario).unwrap();
 }
 
 #[cfg(feature = "report")]
@@ -124,4 +130,5 @@ fn rows_above_the_limit_are_refused_by_a_merge() {
     let path = sparse("big-rows.csv", MAX_ROWS_BYTES + 1);
     let err = robot_arm::sweep::merge_files(std::slice::from_ref(&path)).unwrap_err();
     assert_too_large(&err, &path, MAX_ROWS_BYTES + 1, MAX_ROWS_BYTES, "rows");
+    std::fs::remove_file(&path).unwrap();
 }
