@@ -1329,8 +1329,9 @@ where
     /// delays no range's start. It pays where a stage's work outweighs
     /// handing it over, and only with cores to spare: the helpers keep
     /// their cores busy during a step, and a core busy with other work
-    /// makes a step slower, not faster. The README gives the arm's figures
-    /// (`bench --threads 2`).
+    /// makes a step slower, not faster. The workspace's performance notes
+    /// (`docs/performance.md`, "Threads") give the arm's figures (`bench
+    /// --threads 2`).
     ///
     /// It needs the model, the cost (with its weights) and the constraints
     /// to be `Sync`, which is why it is a method here rather than a

@@ -145,8 +145,8 @@ pub enum DefectPricing {
     /// ([`Convexification::Clip`]): on the arm it then tracks better at Np =
     /// 80, worse at 20, about as well at 5, 10 and 40. With the curvature
     /// mirrored (the default under real-time iteration) the steps are long
-    /// already, and it tracks a little worse (README, "Multiple
-    /// shooting").
+    /// already, and it tracks a little worse (the workspace's
+    /// `docs/performance.md`, "Closed-loop quality at long horizons").
     #[cfg_attr(feature = "serde", serde(rename = "per-stage"))]
     PerStage,
 }

@@ -147,16 +147,22 @@ fn x0() -> Vector4<f64> {
 
 #[test]
 fn a_changed_parameter_plans_as_a_controller_built_with_it() {
+    let held = Vector2::new(0.1, 0.0);
     for formulation in FORMULATIONS {
-        // Changed after a step with the old values...
+        // Changed after a step with the old values, then both started from
+        // the same plan (the input held over the horizon), so that the two
+        // solve one problem from one point: the obstacle makes it
+        // non-convex, and different warm starts may find different sides.
         let mut changed = controller(&before(), formulation, IterationMode::Sqp);
-        let old = changed.step(0.0, &x0()).unwrap().input;
+        changed.step(0.0, &x0()).unwrap();
         set(&mut changed, &after());
-        // ... and built with the new ones, stepped as often.
+        changed.reset(held);
         let mut built = controller(&after(), formulation, IterationMode::Sqp);
-        built.step(0.0, &x0()).unwrap();
+        built.reset(held);
+        let mut old = controller(&before(), formulation, IterationMode::Sqp);
+        old.reset(held);
         let a = changed.step(DT, &x0()).unwrap();
-        let (ra, ua, plan_a) = (a.report, a.input, a.predicted_inputs.to_vec());
+        let (ra, plan_a) = (a.report, a.predicted_inputs.to_vec());
         let b = built.step(DT, &x0()).unwrap();
         assert!(ra.status.is_converged(), "{formulation:?}: {ra}");
         assert!(
@@ -164,17 +170,22 @@ fn a_changed_parameter_plans_as_a_controller_built_with_it() {
             "{formulation:?}: {}",
             b.report
         );
-        // Two solves of one problem to a KKT residual of 1e-8.
+        assert_eq!(
+            ra.sqp_iterations, b.report.sqp_iterations,
+            "{formulation:?}"
+        );
         for (j, (pa, pb)) in plan_a.iter().zip(b.predicted_inputs).enumerate() {
             assert!(
-                (pa - pb).amax() < 1e-5,
+                (pa - pb).amax() < 1e-10,
                 "{formulation:?}, input {j}: {pa} against {pb}"
             );
         }
         // The change mattered.
+        let u_old = old.step(DT, &x0()).unwrap().input;
         assert!(
-            (ua - old).amax() > 1e-2,
-            "{formulation:?}: {ua} against {old}"
+            (plan_a[0] - u_old).amax() > 1e-2,
+            "{formulation:?}: {} against {u_old}",
+            plan_a[0]
         );
     }
 }
