@@ -1,0 +1,92 @@
+//! acados's hanging chain of masses: mass 0 fixed at the origin, the last
+//! mass moved by its velocity (the input), the masses between hanging on
+//! springs; after the chain is shaken, the controller brings it back to
+//! rest without the masses crossing the wall `y >= -0.05`. Multiple
+//! shooting with `Np = Nc = 40` samples of 0.2 s, 25 closed-loop steps;
+//! the formulation, and how acados's per-mass slacks and quadratic slack
+//! price map onto the crate, are in `examples/support/chain.rs`'s docs.
+//!
+//! Run with `cargo run --release --example chain -- --masses 4 --mode sqp`
+//! (`--mode rti` for real-time iteration, one SQP iteration a step; add
+//! `--json` for one JSON object with the keys `masses`, `mode`,
+//! `median_step_us`, `p95_step_us`, `max_step_us`, `sqp_iterations_mean`,
+//! `closed_loop_cost`, `min_wall_distance_m` and `first_inputs`, the first
+//! step's plan as an `N x 3` array).
+
+use clap::Parser;
+use nmpc_core::{Formulation, IterationMode};
+
+#[path = "support/chain.rs"]
+mod chain;
+
+/// The chain-of-masses closed loop.
+#[derive(Parser, Debug)]
+#[command(about, long_about = None)]
+struct Args {
+    /// The number of masses, both ends included: 3 to 6.
+    #[arg(long, default_value_t = 4, value_parser = parse_masses)]
+    masses: usize,
+    /// Full SQP (to a KKT tolerance of 1e-6, at most 50 iterations) or
+    /// real-time iteration: sqp or rti.
+    #[arg(long, default_value = "sqp", value_parser = parse_mode)]
+    mode: IterationMode,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_masses(s: &str) -> Result<usize, String> {
+    let n: usize = s
+        .parse()
+        .map_err(|_| format!("{s:?}: give a whole number of masses"))?;
+    if (chain::MIN_MASSES..=chain::MAX_MASSES).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!(
+            "{n} masses: the chain is built for {} to {} masses (both ends included)",
+            chain::MIN_MASSES,
+            chain::MAX_MASSES
+        ))
+    }
+}
+
+fn parse_mode(s: &str) -> Result<IterationMode, String> {
+    match s {
+        "sqp" => Ok(IterationMode::Sqp),
+        "rti" => Ok(IterationMode::RealTimeIteration),
+        _ => Err(format!("{s:?}: give sqp or rti")),
+    }
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = Args::parse();
+    let run = chain::run(args.masses, Formulation::MultipleShooting, args.mode)?;
+    if args.json {
+        println!("{}", run.json());
+        return Ok(());
+    }
+    let (median, p95, max) = run.step_times();
+    let first = &run.reports[0];
+    println!(
+        "chain of {} masses ({} states), multiple shooting, {}: {} steps",
+        run.masses,
+        chain::states(run.masses),
+        run.mode_name(),
+        run.reports.len()
+    );
+    println!(
+        "step time median {:.0} µs, p95 {:.0} µs, max {:.0} µs; SQP iterations mean {:.2} (first step {}, {}); QP rescues {}",
+        median.as_secs_f64() * 1e6,
+        p95.as_secs_f64() * 1e6,
+        max.as_secs_f64() * 1e6,
+        run.sqp_iterations_mean(),
+        first.sqp_iterations,
+        first.status,
+        run.qp_rescues()
+    );
+    println!(
+        "closed-loop cost {:.4}, smallest wall distance of the free masses {:.4} m",
+        run.closed_loop_cost, run.min_wall_distance_m
+    );
+    Ok(())
+}
