@@ -7,7 +7,9 @@
 //! arm with long horizons Np = Nc in {10, 20, 40, 80}; the cart-pole swing-up
 //! at Np = 20 and 50; a point mass with move penalties, a rate bound and a
 //! soft obstacle at Np = 30 in multiple shooting (on the automatic QP
-//! choice and on Clarabel); do-mpc's CSTR at Np = 20. The long horizons run with single and with multiple
+//! choice and on Clarabel); do-mpc's CSTR at Np = 20; acados's hanging
+//! chain of 3 to 6 masses at Np = Nc = 40 in multiple shooting, full SQP and
+//! real-time iteration. The long horizons run with single and with multiple
 //! shooting.
 //!
 //! Run with `cargo run --release --example bench -- --json`.
@@ -31,6 +33,8 @@ use serde_json::json;
 mod cart_pole;
 use cart_pole::{CART_POLE, SwingUpCost};
 
+#[path = "support/chain.rs"]
+mod chain;
 #[path = "support/convexification.rs"]
 mod convexification;
 #[path = "support/cstr.rs"]
@@ -368,6 +372,26 @@ fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
     })
 }
 
+/// acados's hanging chain of `masses` masses (as `examples/chain.rs`), 25
+/// steps in multiple shooting.
+fn chain_row(masses: usize, mode: IterationMode) -> Result<Row, Box<dyn std::error::Error>> {
+    let run = chain::run(masses, Formulation::MultipleShooting, mode)?;
+    Ok(Row {
+        case: format!("chain_m{masses}_{}", run.mode_name()),
+        formulation: Formulation::MultipleShooting,
+        prediction_horizon: chain::HORIZON,
+        control_horizon: chain::HORIZON,
+        states: chain::states(masses),
+        inputs: 3,
+        objective_mean: mean(run.reports.iter().map(|r| r.objective)),
+        reports: run.reports,
+        tracking: None,
+        threads: 1,
+        defect_pricing: DefectPricing::Uniform,
+        convexification: Convexification::Auto,
+    })
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let started = Instant::now();
@@ -383,7 +407,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         args.defect_pricing,
         args.convexification,
     );
-    let cases: Vec<(&str, Case)> = vec![
+    let mut cases: Vec<(&str, Case)> = vec![
         (
             "arm_paper_sqp",
             Box::new(|| arm_paper(IterationMode::Sqp, false, "arm_paper_sqp")),
@@ -478,6 +502,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("cart_pole_np50", Box::new(|| cart_pole(50, 40))),
         ("cstr_np20", Box::new(cstr_np20)),
     ];
+    for (masses, names) in [
+        (3, ["chain_m3_sqp", "chain_m3_rti"]),
+        (4, ["chain_m4_sqp", "chain_m4_rti"]),
+        (5, ["chain_m5_sqp", "chain_m5_rti"]),
+        (6, ["chain_m6_sqp", "chain_m6_rti"]),
+    ] {
+        cases.push((names[0], Box::new(move || chain_row(masses, sqp))));
+        cases.push((names[1], Box::new(move || chain_row(masses, rti))));
+    }
     if !args.json {
         println!(
             "{:<18} {:<17} {:>4} {:>4} {:>6} {:>14} {:>14} {:>9} {:>12} {:>10}",

@@ -4,6 +4,7 @@
 //! counting global allocator.
 
 mod browser;
+mod chain;
 mod cluster;
 mod cstr;
 mod doc_links;
