@@ -115,7 +115,10 @@ pub struct Chain<const NX: usize>;
 
 impl<const NX: usize> Chain<NX> {
     /// Refuses, at compile time, a state count that is no chain's.
-    const SHAPE: () = assert!(NX >= 9 && (NX - 3) % 6 == 0, "a chain has 6 M + 3 states");
+    const SHAPE: () = assert!(
+        NX >= 9 && (NX - 3).is_multiple_of(6),
+        "a chain has 6 M + 3 states"
+    );
     /// The free masses.
     pub const FREE: usize = {
         let () = Self::SHAPE;
