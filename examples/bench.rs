@@ -375,7 +375,10 @@ fn cstr_np20() -> Result<Row, Box<dyn std::error::Error>> {
 /// acados's hanging chain of `masses` masses (as `examples/chain.rs`), 25
 /// steps in multiple shooting.
 fn chain_row(masses: usize, mode: IterationMode) -> Result<Row, Box<dyn std::error::Error>> {
-    let run = chain::run(masses, Formulation::MultipleShooting, mode)?;
+    let run = chain::run(
+        masses,
+        chain::settings(Formulation::MultipleShooting, mode)?,
+    )?;
     Ok(Row {
         case: format!("chain_m{masses}_{}", run.mode_name()),
         formulation: Formulation::MultipleShooting,

@@ -1,20 +1,21 @@
 //! acados's hanging chain of masses: mass 0 fixed at the origin, the last
 //! mass moved by its velocity (the input), the masses between hanging on
 //! springs; after the chain is shaken, the controller brings it back to
-//! rest without the masses crossing the wall `y >= -0.05`. Multiple
+//! rest, keeping the masses behind the soft wall `y >= -0.05`. Multiple
 //! shooting with `Np = Nc = 40` samples of 0.2 s, 25 closed-loop steps;
 //! the formulation, and how acados's per-mass slacks and quadratic slack
 //! price map onto the crate, are in `examples/support/chain.rs`'s docs.
 //!
 //! Run with `cargo run --release --example chain -- --masses 4 --mode sqp`
-//! (`--mode rti` for real-time iteration, one SQP iteration a step; add
-//! `--json` for one JSON object with the keys `masses`, `mode`,
-//! `median_step_us`, `p95_step_us`, `max_step_us`, `sqp_iterations_mean`,
-//! `closed_loop_cost`, `min_wall_distance_m` and `first_inputs`, the first
-//! step's plan as an `N x 3` array).
+//! (`--mode rti` for real-time iteration, one SQP iteration a step;
+//! `--qp clarabel` for Clarabel's QPs; add `--json` for one JSON object
+//! with the keys `masses`, `mode`, `median_step_us`, `p95_step_us`,
+//! `max_step_us`, `sqp_iterations_mean`, `closed_loop_cost`,
+//! `min_wall_distance_m` and `first_inputs`, the first step's plan as an
+//! `N x 3` array).
 
 use clap::Parser;
-use nmpc_core::{Formulation, IterationMode};
+use nmpc_core::{Formulation, IterationMode, QpMethod};
 
 #[path = "support/chain.rs"]
 mod chain;
@@ -30,6 +31,10 @@ struct Args {
     /// real-time iteration: sqp or rti.
     #[arg(long, default_value = "sqp", value_parser = parse_mode)]
     mode: IterationMode,
+    /// The QP solver: auto (the Riccati interior point here), riccati or
+    /// clarabel.
+    #[arg(long, default_value = "auto", value_parser = parse_qp)]
+    qp: QpMethod,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     json: bool,
@@ -58,9 +63,20 @@ fn parse_mode(s: &str) -> Result<IterationMode, String> {
     }
 }
 
+fn parse_qp(s: &str) -> Result<QpMethod, String> {
+    match s {
+        "auto" => Ok(QpMethod::Auto),
+        "clarabel" => Ok(QpMethod::Clarabel),
+        "riccati" => Ok(QpMethod::Riccati),
+        _ => Err(format!("{s:?}: give auto, clarabel or riccati")),
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
-    let run = chain::run(args.masses, Formulation::MultipleShooting, args.mode)?;
+    let mut settings = chain::settings(Formulation::MultipleShooting, args.mode)?;
+    settings.qp_method = args.qp;
+    let run = chain::run(args.masses, settings)?;
     if args.json {
         println!("{}", run.json());
         return Ok(());
@@ -68,10 +84,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (median, p95, max) = run.step_times();
     let first = &run.reports[0];
     println!(
-        "chain of {} masses ({} states), multiple shooting, {}: {} steps",
+        "chain of {} masses ({} states), multiple shooting, {}, QPs {:?}: {} steps",
         run.masses,
         chain::states(run.masses),
         run.mode_name(),
+        args.qp,
         run.reports.len()
     );
     println!(

@@ -8,8 +8,8 @@
 //! rest length [`REST_LENGTH`]), and the last mass `M + 1` is moved
 //! directly: its velocity is the input `u` in R^3. The state is `(p_1, ..,
 //! p_{M+1}, v_1, .., v_M)`, `6 M + 3` numbers. The controller brings the
-//! chain back to rest after it was shaken, without the masses crossing the
-//! wall `y >= -0.05` (soft).
+//! chain back to rest after it was shaken, with the masses kept behind the
+//! wall `y >= -0.05` at a price (soft).
 //!
 //! The formulation, as acados states it:
 //! - the predictor is RK4 with one step per sample ([`SAMPLE_TIME`]), the
@@ -367,7 +367,11 @@ pub type ChainController<const NX: usize> =
 /// The settings: `Np = Nc = N`, the given formulation and mode, the KKT
 /// tolerance and iteration cap of the SQP (cold start included), the QP
 /// solver chosen automatically (the Riccati interior point in multiple
-/// shooting).
+/// shooting, since `Nc = Np`).
+///
+/// The Hessian is the default `Exact`: multiple shooting refuses
+/// `GaussNewton`, and `Exact` leaves the dynamics' curvature out, which for
+/// this quadratic cost makes it acados's Gauss-Newton Hessian.
 ///
 /// # Errors
 /// None for these constants; [`Settings::builder`]'s otherwise.
@@ -496,21 +500,17 @@ impl ChainRun {
 }
 
 /// The closed loop of a chain of `masses` masses ([`MIN_MASSES`] to
-/// [`MAX_MASSES`]) in the given formulation and mode.
+/// [`MAX_MASSES`]) with `settings` (usually [`settings`]'s).
 ///
 /// # Errors
 /// A message naming the number of masses when it is outside the range;
 /// whatever building the controller or a step returns.
-pub fn run(
-    masses: usize,
-    formulation: Formulation,
-    mode: IterationMode,
-) -> Result<ChainRun, Box<dyn std::error::Error>> {
+pub fn run(masses: usize, settings: Settings) -> Result<ChainRun, Box<dyn std::error::Error>> {
     match masses {
-        3 => run_states::<{ states(3) }>(masses, formulation, mode),
-        4 => run_states::<{ states(4) }>(masses, formulation, mode),
-        5 => run_states::<{ states(5) }>(masses, formulation, mode),
-        6 => run_states::<{ states(6) }>(masses, formulation, mode),
+        3 => run_states::<{ states(3) }>(masses, settings),
+        4 => run_states::<{ states(4) }>(masses, settings),
+        5 => run_states::<{ states(5) }>(masses, settings),
+        6 => run_states::<{ states(6) }>(masses, settings),
         _ => Err(format!(
             "{masses} masses: the chain is built for {MIN_MASSES} to {MAX_MASSES} masses"
         )
@@ -520,11 +520,11 @@ pub fn run(
 
 fn run_states<const NX: usize>(
     masses: usize,
-    formulation: Formulation,
-    mode: IterationMode,
+    settings: Settings,
 ) -> Result<ChainRun, Box<dyn std::error::Error>> {
     let rest = rest_state::<NX>()?;
-    let mut controller = controller(settings(formulation, mode)?, rest)?;
+    let mode = settings.mode;
+    let mut controller = controller(settings, rest)?;
     let mut plant = IntegratedPlant::new(Chain::<NX>, PLANT_SUBSTEPS)?;
     let q = state_weights::<NX>() * 2.0;
     let free = Chain::<NX>::FREE;

@@ -62,21 +62,22 @@ fn single_and_multiple_shooting_reach_the_same_first_optimum() {
         .zip(&plans[1])
         .map(|(a, b)| (a - b).amax())
         .fold(0.0, f64::max);
-    // Both plans are within the KKT tolerance of one optimum. The input
-    // weight makes the Gauss-Newton model strongly convex in the inputs
-    // (eigenvalues at least Ts R = 0.004, the rest of the cost positive
-    // semi-definite), so a plan whose gradient is below 1e-6 in every one of
-    // the 120 components (a 2-norm of at most 1.1e-5) is within
-    // 1.1e-5 / 0.004 = 2.7e-3 of the optimum; two such plans within twice
-    // that of each other, the bound asserted. A wrong optimum (another
-    // local one, the wall priced differently) moves inputs by tenths.
+    // Each plan's gradient of the Lagrangian is below 1e-6 in every one of
+    // the 120 input components (a 2-norm of at most 1.1e-5). The input
+    // weight bounds the curvature in the inputs from below by Ts R = 0.004
+    // (the state terms' Gauss-Newton part and the wall's quadratic price
+    // add positive semi-definite terms), so each plan is within
+    // 1.1e-5 / 0.004 = 2.7e-3 of the optimum, and the two within twice
+    // that of each other: the bound asserted. Another local optimum, or
+    // the wall priced differently, moves inputs by tenths.
     assert!(gap <= 5.5e-3, "the plans differ by {gap:e}");
 }
 
 #[test]
 fn the_closed_loop_costs_what_acados_loop_costs() {
-    let run =
-        example::run(3, Formulation::MultipleShooting, IterationMode::Sqp).expect("the loop runs");
+    let settings = example::settings(Formulation::MultipleShooting, IterationMode::Sqp)
+        .expect("valid settings");
+    let run = example::run(3, settings).expect("the loop runs");
     assert_eq!(run.reports.len(), example::STEPS);
     assert!(
         run.reports.iter().all(|r| r.status.is_converged()),
@@ -131,9 +132,10 @@ fn the_closed_loop_costs_what_acados_loop_costs() {
 
 #[test]
 fn a_chain_outside_the_range_is_refused_by_name() {
+    let settings = example::settings(Formulation::MultipleShooting, IterationMode::Sqp)
+        .expect("valid settings");
     for masses in [2, 7] {
-        let err = example::run(masses, Formulation::MultipleShooting, IterationMode::Sqp)
-            .expect_err("outside 3..6");
+        let err = example::run(masses, settings.clone()).expect_err("outside 3..6");
         let message = err.to_string();
         assert!(message.contains(&format!("{masses} masses")), "{message}");
         assert!(message.contains("3 to 6"), "{message}");
