@@ -8,14 +8,15 @@
 //!
 //! Run with `cargo run --release --example chain -- --masses 4 --mode sqp`
 //! (`--mode rti` for real-time iteration, one SQP iteration a step;
-//! `--qp clarabel` for Clarabel's QPs; add `--json` for one JSON object
+//! `--qp clarabel` for Clarabel's QPs, `--qp-accuracy adaptive` for the
+//! Riccati path's inexact-Newton QPs; add `--json` for one JSON object
 //! with the keys `masses`, `mode`, `median_step_us`, `p95_step_us`,
 //! `max_step_us`, `sqp_iterations_mean`, `closed_loop_cost`,
 //! `min_wall_distance_m` and `first_inputs`, the first step's plan as an
 //! `N x 3` array).
 
 use clap::Parser;
-use nmpc_core::{Formulation, IterationMode, QpMethod};
+use nmpc_core::{Formulation, IterationMode, QpAccuracy, QpMethod};
 
 #[path = "support/chain.rs"]
 mod chain;
@@ -35,6 +36,10 @@ struct Args {
     /// clarabel.
     #[arg(long, default_value = "auto", value_parser = parse_qp)]
     qp: QpMethod,
+    /// How accurately the Riccati interior point solves each QP: full or
+    /// adaptive (`Settings::qp_accuracy`).
+    #[arg(long, default_value = "full", value_parser = parse_accuracy)]
+    qp_accuracy: QpAccuracy,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     json: bool,
@@ -72,10 +77,19 @@ fn parse_qp(s: &str) -> Result<QpMethod, String> {
     }
 }
 
+fn parse_accuracy(s: &str) -> Result<QpAccuracy, String> {
+    match s {
+        "full" => Ok(QpAccuracy::Full),
+        "adaptive" => Ok(QpAccuracy::Adaptive),
+        _ => Err(format!("{s:?}: give full or adaptive")),
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = Args::parse();
     let mut settings = chain::settings(Formulation::MultipleShooting, args.mode)?;
     settings.qp_method = args.qp;
+    settings.qp_accuracy = args.qp_accuracy;
     let run = chain::run(args.masses, settings)?;
     if args.json {
         println!("{}", run.json());

@@ -55,7 +55,7 @@ use nmpc_core::nalgebra::{Matrix3, SVector, Vector3};
 use nmpc_core::simulate::{IntegratedPlant, Plant, summarize};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Discretized, Dynamics, Fixed, Formulation, Integrator,
-    IterationMode, Number, QpMethod, Report, Settings, Softening, Stage,
+    IterationMode, Number, QpAccuracy, QpMethod, Report, Settings, Softening, Stage,
 };
 
 /// The fewest masses (two fixed ends and one free mass).
@@ -385,6 +385,10 @@ pub fn settings(
         .formulation(formulation)
         .mode(mode)
         .qp_method(QpMethod::Auto)
+        // Measured on this chain: full QPs take the SQP to Clarabel's
+        // iteration counts in less time than adaptive ones, and real-time
+        // iteration to converged SQP's closed-loop cost.
+        .qp_accuracy(QpAccuracy::Full)
         .kkt_tolerance(KKT_TOLERANCE)
         .max_iterations(MAX_ITERATIONS)
         .cold_start_max_iterations(MAX_ITERATIONS)

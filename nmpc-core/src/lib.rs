@@ -172,7 +172,7 @@ pub use report::{
 pub use settings::{
     Bounds, Convexification, DEFAULT_MEMORY_LIMIT, DEFAULT_PREDICTION_HORIZON, DefectPricing,
     Formulation, HessianApproximation, IterationMode, MAX_ITERATIONS, MAX_PREDICTION_HORIZON,
-    MAX_SUBSTEPS, ProblemSize, QpMethod, Settings, SettingsBuilder, Softening,
+    MAX_SUBSTEPS, ProblemSize, QpAccuracy, QpMethod, Settings, SettingsBuilder, Softening,
 };
 
 pub use nalgebra;

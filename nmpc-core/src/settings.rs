@@ -90,6 +90,34 @@ pub enum QpMethod {
     Riccati,
 }
 
+/// How accurately multiple shooting's Riccati interior point solves each
+/// QP ([`QpMethod`]); Clarabel always solves to its tolerances.
+///
+/// With the `serde` feature it reads and writes as `"adaptive"` or
+/// `"full"`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
+pub enum QpAccuracy {
+    /// An inexact Newton method: far from a solution a QP is solved to a
+    /// tenth of the SQP's KKT residual, and to the finest tolerances within
+    /// 100 times the KKT tolerance, throughout a cold start and wherever
+    /// stages read the previous input. Fewer interior-point iterations per
+    /// QP; more SQP iterations where the SQP converges, and a real-time
+    /// iteration's one step is less exact. Suits loops that stop at the
+    /// iteration cap or the time budget (the arm's long horizons).
+    #[default]
+    #[cfg_attr(feature = "serde", serde(rename = "adaptive"))]
+    Adaptive,
+    /// Every QP to the finest tolerances, as Clarabel's. On acados's chain
+    /// of masses the SQP then takes Clarabel's iteration counts and less
+    /// time than with [`QpAccuracy::Adaptive`], and real-time iteration
+    /// tracks as well as converged SQP, at more time per step
+    /// (`docs/performance.md` in the repository).
+    #[cfg_attr(feature = "serde", serde(rename = "full"))]
+    Full,
+}
+
 /// The quadratic model of the cost that each SQP iteration minimises.
 ///
 /// Single shooting accepts each; multiple shooting only
@@ -376,6 +404,8 @@ pub struct Settings {
     pub mode: IterationMode,
     /// The QP solver of multiple shooting.
     pub qp_method: QpMethod,
+    /// How accurately the Riccati interior point solves each QP.
+    pub qp_accuracy: QpAccuracy,
     /// How multiple shooting's merit function prices the defects.
     pub defect_pricing: DefectPricing,
     /// How the Hessian model is made positive semi-definite.
@@ -447,6 +477,7 @@ impl Default for Settings {
             hessian: HessianApproximation::default(),
             mode: IterationMode::default(),
             qp_method: QpMethod::default(),
+            qp_accuracy: QpAccuracy::default(),
             defect_pricing: DefectPricing::default(),
             convexification: Convexification::default(),
             max_iterations: 20,
@@ -721,6 +752,8 @@ setters! {
     mode: IterationMode;
     /// [`Settings::qp_method`].
     qp_method: QpMethod;
+    /// [`Settings::qp_accuracy`].
+    qp_accuracy: QpAccuracy;
     /// [`Settings::defect_pricing`].
     defect_pricing: DefectPricing;
     /// [`Settings::convexification`].

@@ -341,7 +341,7 @@ impl<const NX: usize, const NU: usize> MultipleShooting<NX, NU> {
                 input_bounds,
                 &me.state_rows,
                 (&me.g_price, &me.x_price),
-                settings.kkt_tolerance,
+                (settings.kkt_tolerance, settings.qp_accuracy),
             )));
         }
         me

@@ -65,11 +65,11 @@ pub(super) struct Structured<const NX: usize, const NU: usize> {
     /// for the SQP to reach its tolerance rather than stop short of it on
     /// the merit's rounding.
     near: f64,
-    /// Whether the stages read the previous input: the coupled recursion
-    /// loses digits that a coarse QP's warm-started refinement does not
-    /// recover, so its QPs are always solved to the finest, from a cold
-    /// start.
-    coupled: bool,
+    /// Whether every QP is solved to the finest: asked for
+    /// ([`crate::QpAccuracy::Full`]), or the stages read the previous
+    /// input, whose coupled recursion loses digits that a coarse QP's
+    /// warm-started refinement does not recover.
+    always_full: bool,
     /// Whether the last solve succeeded at tolerances coarser than the
     /// finest.
     coarse: bool,
@@ -124,7 +124,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
         input_bounds: &Bounds<NU>,
         state_rows: &[(usize, bool)],
         (g_price, x_price): (&Pricing, &Pricing),
-        kkt_tolerance: f64,
+        (kkt_tolerance, accuracy): (f64, crate::QpAccuracy),
     ) -> Self {
         let (gc, xc) = (g_price.classes(), x_price.classes());
         let mut soft_side = Vec::with_capacity(state_rows.len());
@@ -223,7 +223,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
             target: 0.0,
             fully: false,
             near: NEAR * kkt_tolerance,
-            coupled: lay.cost_prev || lay.g_prev,
+            always_full: lay.cost_prev || lay.g_prev || accuracy == crate::QpAccuracy::Full,
             coarse: false,
             warm: false,
         }
@@ -239,7 +239,7 @@ impl<const NX: usize, const NU: usize> Structured<NX, NU> {
     /// test is unaffected.
     pub fn follow(&mut self, r: f64) {
         if self.adaptive {
-            self.target = if r.is_finite() && r > self.near && !self.fully && !self.coupled {
+            self.target = if r.is_finite() && r > self.near && !self.fully && !self.always_full {
                 FORCING * r
             } else {
                 0.0
