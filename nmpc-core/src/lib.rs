@@ -80,6 +80,8 @@
 //!   the bounds, and never one whose predicted next state is not finite
 //!   while another is at hand ([`InputSource`]).
 //! - [`simulate`]: plants, closed loops and their statistics.
+//! - [`estimate`]: measurement models and an extended Kalman filter on the
+//!   same [`Model`] ([`estimate::ExtendedKalmanFilter`]).
 //!
 //! # Constants in generic code
 //!
@@ -135,6 +137,7 @@ mod ad;
 mod controller;
 mod diagnose;
 mod error;
+pub mod estimate;
 mod iterations;
 mod problem;
 mod qp;
@@ -151,6 +154,7 @@ pub use qp::ocp_qp;
 pub use ad::number::{Number, sin_cos};
 pub use controller::{Controller, ControllerBuilder, Step};
 pub use error::Error;
+pub use estimate::{EstimateError, ExtendedKalmanFilter, MeasurementModel, StateSelection};
 pub use iterations::IterationRecord;
 pub use problem::constraint::{Constraint, NoConstraints};
 pub use problem::cost::{

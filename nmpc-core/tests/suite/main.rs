@@ -17,6 +17,7 @@ mod convexification;
 mod derivatives;
 mod diagnostics;
 mod errors;
+mod estimate;
 mod formulations;
 mod fuzz_props;
 mod limits;
