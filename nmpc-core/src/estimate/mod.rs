@@ -48,7 +48,7 @@
 //! }
 //! let error = filter.state() - x;
 //! assert!(error.norm() < 1e-2, "estimation error {error}");
-//! # Ok::<(), nmpc_core::estimate::EstimateError>(())
+//! Ok::<(), nmpc_core::estimate::EstimateError>(())
 //! ```
 
 mod check;

@@ -568,3 +568,43 @@ fn a_model_that_goes_non_finite_is_named_and_the_estimate_kept() {
     );
     assert_eq!(filter.state()[0], 0.0);
 }
+
+/// The code of the first fenced block opened by a line ending in `open`,
+/// each line's `prefix` removed.
+fn first_block(text: &str, open: &str, prefix: &str) -> Vec<String> {
+    let mut lines = text.lines();
+    lines
+        .by_ref()
+        .find(|l| l.trim_end().ends_with(open))
+        .unwrap_or_else(|| panic!("no block opened by `{open}`"));
+    lines
+        .map(|l| l.strip_prefix(prefix).unwrap_or(l).to_string())
+        .map(|l| {
+            if l == prefix.trim_end() {
+                String::new()
+            } else {
+                l
+            }
+        })
+        .take_while(|l| l.trim_end() != "```")
+        .collect()
+}
+
+#[test]
+fn the_guide_shows_the_module_doctest() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |p: &str| {
+        std::fs::read_to_string(root.join(p)).unwrap_or_else(|e| panic!("cannot read {p}: {e}"))
+    };
+    let module = first_block(
+        &read("src/estimate/mod.rs"),
+        "doc = \"```ignore\")]",
+        "//! ",
+    );
+    let guide = first_block(&read("../docs/guide/estimation.md"), "```rust", "");
+    assert!(module.len() > 20, "{} lines", module.len());
+    assert_eq!(
+        module, guide,
+        "docs/guide/estimation.md and the estimate module's doctest"
+    );
+}
