@@ -140,7 +140,6 @@ impl<const NX: usize, const NU: usize, const NY: usize> ClosedForm<NX, NU, NY> {
 /// Runs the filter and the closed form side by side for 50 samples on a
 /// simulated truth with Gaussian process and measurement noise, and
 /// compares state, covariance, innovation and NIS to 1e-12.
-#[allow(clippy::too_many_arguments)]
 fn against_closed_form<const NX: usize, const NY: usize, M, H>(
     model: M,
     measurement: H,
@@ -403,6 +402,7 @@ fn bad_covariances_and_missing_fields_are_refused_by_name() {
             "`process_noise`",
             "not symmetric",
             "(0, 1) = 0.2",
+            "`process_noise` is not symmetric: entry (0, 1) = 0.2 but entry (1, 0) = 0.3",
             "(1, 0) = 0.3",
         ],
     );
@@ -441,6 +441,16 @@ fn bad_covariances_and_missing_fields_are_refused_by_name() {
             ..
         }
     ));
+    // The guide's message, in full.
+    assert_eq!(
+        oscillator_builder()
+            .measurement_noise(Matrix2::new(1.0, 0.0, 0.0, -1.0))
+            .build()
+            .unwrap_err()
+            .to_string(),
+        "`measurement_noise` must be positive definite: its smallest eigenvalue is -1e0 \
+         (largest 1e0)"
+    );
     message(
         oscillator_builder()
             .initial_covariance(Matrix3::identity() * -1.0)
@@ -473,7 +483,7 @@ fn bad_covariances_and_missing_fields_are_refused_by_name() {
             .initial_covariance(Matrix3::identity())
             .measurement_noise(Matrix2::identity())
             .build(),
-        &["`process_noise` is not set"],
+        &["`process_noise` is not set: call the builder's `process_noise` before `build`"],
     );
     message(
         StateSelection::<3, 2>::new([0, 3]),
@@ -549,7 +559,7 @@ fn a_model_that_goes_non_finite_is_named_and_the_estimate_kept() {
             .unwrap();
     let err = message(
         filter.step(&Vector1::new(0.0), &Vector1::new(1.0)),
-        &["predicted state", "index 0", "NaN"],
+        &["the predicted state is not finite at index 0: NaN (the estimate is kept as it was)"],
     );
     assert!(matches!(
         err,
