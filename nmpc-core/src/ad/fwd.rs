@@ -4,10 +4,8 @@
 //! num-dual's `DualVec` keeps its derivative as an `Option` (absent for
 //! constants), so every operation branches on it and carries the tag; on the
 //! solver's hot loops (a model's dynamics over a few seeded directions) that
-//! costs most of the time: one RK4 prediction step of the arm's dynamics over
-//! four directions takes 1.65 times as long on `DualSVec64<4>` as on this
-//! type (medians of nine runs on a loaded 2-core machine: 14.5 µs against
-//! 8.8 µs; plain `f64`: 3.3 µs).
+//! costs most of the time (the measured ratio for the arm's RK4 step is in
+//! the workspace's `docs/performance.md`, "Dual numbers").
 //! [`Fwd`] stores the vector unconditionally. Its `DualNum` implementation
 //! (the elementary functions' derivatives, the operators, the numeric traits)
 //! comes from num-dual's own exported macros, the ones its `DualVec` is built

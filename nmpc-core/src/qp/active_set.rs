@@ -5,7 +5,7 @@
 //! Why beside Clarabel: a condensed QP of the paper's arm has 14 variables
 //! and about 90 rows, of which a handful are active, and the active set
 //! changes little from one SQP iteration to the next. An interior point
-//! spends ~14 iterations of a sparse LDL^T on it (~0.3 ms); the active-set
+//! spends about 14 iterations of a sparse LDL^T on it; the active-set
 //! method starts on the rows that are active at the linearisation point and
 //! usually needs one to three small dense solves. It is only used from a
 //! feasible start with a linearly independent working set; whenever it

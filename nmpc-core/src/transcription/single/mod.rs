@@ -1507,9 +1507,8 @@ const ACTIVE_SET_MAX_VARIABLES: usize = 64;
 const ACTIVE_SET_PAUSE: usize = 16;
 
 /// Up to this size a failure costs less than an interior-point solve, and
-/// the next QP is the active-set method's again (measured on the paper's arm,
-/// 14 variables: pausing raised the two-iteration setting's p95 from 0.3 to
-/// 0.9 ms).
+/// the next QP is the active-set method's again (on the paper's arm, 14
+/// variables, pausing raised the two-iteration setting's p95 step time).
 const ACTIVE_SET_NO_PAUSE_VARIABLES: usize = 32;
 
 /// The dual numbers the few-inputs pass evaluates the constraints, the
