@@ -10,6 +10,22 @@ use nmpc_core::{Discretized, Dynamics, Integrator, Model, Number};
 mod cart_pole;
 pub use cart_pole::{CartPole, SwingUpCost};
 
+/// A unicycle with its speed as a state: position `(x, y)`, heading and
+/// speed; the inputs are the acceleration and the turn rate, and `drag`
+/// slows the speed (a parameter: an estimated rolling resistance).
+#[derive(Clone, Copy, Debug, Model)]
+#[model(states = 4, inputs = 2, dynamics = ode, integrator = rk4, substeps = 1, sample_time = 0.1)]
+pub struct Unicycle {
+    pub drag: f64,
+}
+
+impl Unicycle {
+    fn ode<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 2>) -> SVector<D, 4> {
+        let (cos, sin) = (x[2].cos(), x[2].sin());
+        SVector::from([x[3] * cos, x[3] * sin, u[1], u[0] - x[3] * self.drag])
+    }
+}
+
 /// A damped pendulum driven by a torque: `theta'' = -(g/l) sin(theta) - b
 /// theta' + u`, with `g/l = 9.81 / 0.8` and `b = 0.3`.
 #[derive(Clone, Copy, Debug)]

@@ -4,6 +4,7 @@
 //! real-time iteration (whose preparation a change discards), and a model
 //! whose sample time changed is refused.
 
+use crate::common::Unicycle;
 use nmpc_core::nalgebra::{SVector, Vector2, Vector4};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Error, Fixed, Formulation, IterationMode, Model, Number,
@@ -12,21 +13,6 @@ use nmpc_core::{
 
 const NP: usize = 20;
 const DT: f64 = 0.1;
-
-/// A unicycle with its speed as a state; `drag` is a parameter (an
-/// estimated rolling resistance).
-#[derive(Clone, Copy, Debug, Model)]
-#[model(states = 4, inputs = 2, dynamics = ode, integrator = rk4, substeps = 1, sample_time = 0.1)]
-struct Unicycle {
-    drag: f64,
-}
-
-impl Unicycle {
-    fn ode<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 2>) -> SVector<D, 4> {
-        let (cos, sin) = (x[2].cos(), x[2].sin());
-        SVector::from([x[3] * cos, x[3] * sin, u[1], u[0] - x[3] * self.drag])
-    }
-}
 
 /// To the point `goal` (a reference from a planner, per stage: the goal of
 /// stage `j` is `goal + j * drift`), with move penalties.

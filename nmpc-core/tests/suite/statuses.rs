@@ -7,6 +7,7 @@
 
 use std::cell::Cell;
 
+use crate::common::Unicycle;
 use nmpc_core::nalgebra::{SVector, Vector1, Vector2, Vector4};
 use nmpc_core::simulate::{IntegratedPlant, Plant};
 use nmpc_core::{
@@ -17,21 +18,6 @@ use nmpc_core::{
 
 const NP: usize = 30;
 const DT: f64 = 0.1;
-
-/// A unicycle with its speed as a state: position `(x, y)`, heading and
-/// speed; the inputs are the acceleration and the turn rate.
-#[derive(Clone, Copy, Debug, Model)]
-#[model(states = 4, inputs = 2, dynamics = ode, integrator = rk4, substeps = 1, sample_time = 0.1)]
-struct Unicycle {
-    drag: f64,
-}
-
-impl Unicycle {
-    fn ode<D: Number>(&self, x: &SVector<D, 4>, u: &SVector<D, 2>) -> SVector<D, 4> {
-        let (cos, sin) = (x[2].cos(), x[2].sin());
-        SVector::from([x[3] * cos, x[3] * sin, u[1], u[0] - x[3] * self.drag])
-    }
-}
 
 const UNICYCLE: Unicycle = Unicycle { drag: 0.2 };
 
