@@ -41,6 +41,8 @@ mod convexification;
 mod cstr;
 #[path = "support/moves.rs"]
 mod moves;
+#[path = "support/qp_choice.rs"]
+mod qp_choice;
 
 /// Closed-loop solve-time benchmark.
 #[derive(Parser, Debug)]
@@ -54,7 +56,7 @@ struct Args {
     only: Option<String>,
     /// Multiple shooting's QP solver in the arm's rows: auto, clarabel or
     /// riccati.
-    #[arg(long, value_name = "METHOD", default_value = "auto", value_parser = parse_qp)]
+    #[arg(long, value_name = "METHOD", default_value = "auto", value_parser = qp_choice::parse_method)]
     qp: QpMethod,
     /// Threads for multiple shooting's per-stage work in the arm's rows
     /// (`Controller::set_threads`).
@@ -75,15 +77,6 @@ fn parse_pricing(s: &str) -> Result<DefectPricing, String> {
         "uniform" => Ok(DefectPricing::Uniform),
         "per-stage" => Ok(DefectPricing::PerStage),
         _ => Err(format!("{s:?}: give uniform or per-stage")),
-    }
-}
-
-fn parse_qp(s: &str) -> Result<QpMethod, String> {
-    match s {
-        "auto" => Ok(QpMethod::Auto),
-        "clarabel" => Ok(QpMethod::Clarabel),
-        "riccati" => Ok(QpMethod::Riccati),
-        _ => Err(format!("{s:?}: give auto, clarabel or riccati")),
     }
 }
 

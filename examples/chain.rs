@@ -20,6 +20,8 @@ use nmpc_core::{Formulation, IterationMode, QpAccuracy, QpMethod};
 
 #[path = "support/chain.rs"]
 mod chain;
+#[path = "support/qp_choice.rs"]
+mod qp_choice;
 
 /// The chain-of-masses closed loop.
 #[derive(Parser, Debug)]
@@ -34,11 +36,11 @@ struct Args {
     mode: IterationMode,
     /// The QP solver: auto (the Riccati interior point here), riccati or
     /// clarabel.
-    #[arg(long, default_value = "auto", value_parser = parse_qp)]
+    #[arg(long, default_value = "auto", value_parser = qp_choice::parse_method)]
     qp: QpMethod,
     /// How accurately the Riccati interior point solves each QP: full or
     /// adaptive (`Settings::qp_accuracy`).
-    #[arg(long, default_value = "full", value_parser = parse_accuracy)]
+    #[arg(long, default_value = "full", value_parser = qp_choice::parse_accuracy)]
     qp_accuracy: QpAccuracy,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
@@ -65,23 +67,6 @@ fn parse_mode(s: &str) -> Result<IterationMode, String> {
         "sqp" => Ok(IterationMode::Sqp),
         "rti" => Ok(IterationMode::RealTimeIteration),
         _ => Err(format!("{s:?}: give sqp or rti")),
-    }
-}
-
-fn parse_qp(s: &str) -> Result<QpMethod, String> {
-    match s {
-        "auto" => Ok(QpMethod::Auto),
-        "clarabel" => Ok(QpMethod::Clarabel),
-        "riccati" => Ok(QpMethod::Riccati),
-        _ => Err(format!("{s:?}: give auto, clarabel or riccati")),
-    }
-}
-
-fn parse_accuracy(s: &str) -> Result<QpAccuracy, String> {
-    match s {
-        "full" => Ok(QpAccuracy::Full),
-        "adaptive" => Ok(QpAccuracy::Adaptive),
-        _ => Err(format!("{s:?}: give full or adaptive")),
     }
 }
 
