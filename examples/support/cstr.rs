@@ -15,7 +15,7 @@
 use std::time::Duration;
 
 use nmpc_core::nalgebra::SVector;
-use nmpc_core::simulate::{IntegratedPlant, run_closed_loop, summarize};
+use nmpc_core::simulate::{IntegratedPlant, LoopLimits, run_closed_loop_fed, summarize};
 use nmpc_core::{
     Bounds, Constraint, Controller, Cost, Fixed, Model, Number, Report, Settings, Softening, Stage,
 };
@@ -322,41 +322,30 @@ pub fn run_with(
     }
     let mut controller = builder.build()?;
     let mut plant = IntegratedPlant::new(model, PLANT_SUBSTEPS)?;
-    let dt = model.sample_time();
-    let first = change.map_or(steps, |c| c.step.min(steps));
-    let mut run = CstrRun {
-        reports: Vec::with_capacity(steps),
-        states: Vec::with_capacity(steps + 1),
-        inputs: Vec::with_capacity(steps),
-        set_points: Vec::with_capacity(steps),
-    };
-    let mut x = SVector::from(X0);
-    for (from, to) in [(0, first), (first, steps)] {
-        if from > 0
-            && let Some(c) = change
-        {
-            controller.cost_mut().set_point = c.set_point;
-        }
-        if to <= from {
-            continue;
-        }
-        let log = run_closed_loop(
-            &mut controller,
-            &mut plant,
-            x,
-            from as f64 * dt,
-            to - from,
-            |_| {},
-        )?;
-        let set_point = controller.cost().set_point;
-        for r in &log.records {
-            run.reports.push(r.report);
-            run.states.push(r.state);
-            run.inputs.push(r.input);
-            run.set_points.push(set_point);
-        }
-        x = log.final_state;
-    }
-    run.states.push(x);
-    Ok(run)
+    let mut set_points = Vec::with_capacity(steps);
+    let log = run_closed_loop_fed(
+        &mut controller,
+        &mut plant,
+        SVector::from(X0),
+        0.0,
+        steps,
+        &LoopLimits::default(),
+        |controller, k, _| {
+            if let Some(c) = change
+                && k == c.step
+            {
+                controller.cost_mut().set_point = c.set_point;
+            }
+            set_points.push(controller.cost().set_point);
+        },
+        |_| {},
+    )?;
+    let mut states: Vec<_> = log.records.iter().map(|r| r.state).collect();
+    states.push(log.final_state);
+    Ok(CstrRun {
+        reports: log.records.iter().map(|r| r.report).collect(),
+        states,
+        inputs: log.records.iter().map(|r| r.input).collect(),
+        set_points,
+    })
 }
